@@ -1,0 +1,98 @@
+"""Contact sheets: grids of labelled images, and the hand model's poses-and-shapes sheet."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image, ImageDraw
+
+from chord.viz.raster import shade_mesh, view_camera
+
+
+def grid_image(tiles: list[np.ndarray], labels: list[str], columns: int, pad: int = 4) -> Image.Image:
+    """Arrange equally sized (H,W,3) uint8 tiles in a grid with a caption under each.
+
+    Returns a PIL image.
+    """
+    h, w = tiles[0].shape[:2]
+    caption = 14
+    rows = (len(tiles) + columns - 1) // columns
+    sheet = Image.new("RGB", (columns * (w + pad) + pad, rows * (h + caption + pad) + pad), "white")
+    draw = ImageDraw.Draw(sheet)
+    for i, (tile, label) in enumerate(zip(tiles, labels)):
+        r, c = divmod(i, columns)
+        x, y = pad + c * (w + pad), pad + r * (h + caption + pad)
+        sheet.paste(Image.fromarray(tile), (x, y))
+        draw.text((x + 2, y + h + 1), label, fill=(20, 20, 20))
+    return sheet
+
+
+def save_image_atomic(image: Image.Image, path: str | Path) -> Path:
+    """Write a PNG through a temporary file and a rename, so a crash leaves no half file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
+    os.close(fd)
+    try:
+        image.save(tmp, format="PNG")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+# Views in the hand's rest frame (fingers -x, back +y, thumb +z): direction to the eye, up.
+HAND_VIEWS = {
+    "back": ((0.0, 1.0, 0.0), (-1.0, 0.0, 0.0)),
+    "palm": ((0.0, -1.0, 0.0), (-1.0, 0.0, 0.0)),
+    "thumb side": ((0.2, 0.3, 1.0), (0.0, 1.0, 0.0)),
+}
+
+
+def hand_contact_sheet(hand, seed: int = 0, n_poses: int = 6, tile: int = 200) -> Image.Image:
+    """Render the hand model: the rest pose from three views, +-2 units of each shape mode,
+    and random plausible poses (back and palm views).
+
+    Args:
+        hand: a :class:`chord.hand.HandModel`.
+        seed: seed of the sampled poses.
+        n_poses: number of sampled poses.
+        tile: tile size in pixels.
+    Returns:
+        PIL image of the sheet.
+    """
+    from chord.hand.limits import joint_limits, sample_plausible_poses
+
+    faces = hand.faces.cpu().numpy()
+    tiles, labels = [], []
+
+    def add(vertices: torch.Tensor, view: str, label: str) -> None:
+        v = vertices.detach().cpu().double().numpy()
+        direction, up = HAND_VIEWS[view]
+        T, K = view_camera(v, np.array(direction), np.array(up), tile)
+        tiles.append(shade_mesh(v, faces, T, K, tile, tile))
+        labels.append(label)
+
+    with torch.no_grad():
+        rest = hand().vertices[0]
+        for view in HAND_VIEWS:
+            add(rest, view, f"rest, {view}")
+        names = hand.shape_mode_names or tuple(f"beta{k}" for k in range(hand.num_betas))
+        for k, name in enumerate(names):
+            for sign in (-2.0, 2.0):
+                shape = torch.zeros(1, hand.num_betas)
+                shape[0, k] = sign
+                add(hand(shape=shape).vertices[0], "back", f"{name} {sign:+.0f}")
+        limits = joint_limits(hand)
+        g = torch.Generator().manual_seed(seed)
+        poses = sample_plausible_poses(n_poses, limits, generator=g, random_root=False)
+        for i in range(n_poses):
+            out = hand.articulate(poses[i : i + 1]).vertices[0]
+            add(out, "thumb side", f"pose {i} side")
+            add(out, "palm", f"pose {i} palm")
+    return grid_image(tiles, labels, columns=6)

@@ -1,0 +1,136 @@
+"""A small exact z-buffer rasteriser in numpy, for looking at meshes (contact sheets).
+
+Not the dataset renderer (that is ``chord.render``); this one has no dependencies beyond
+numpy and is deterministic. Camera: OpenCV pinhole (x right, y down, z forward), pixel
+centres at integer + 0.5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 1.0, 0.0])) -> np.ndarray:
+    """Camera-from-world rigid transform of an OpenCV camera at ``eye`` looking at ``target``.
+
+    Args:
+        eye, target: (3,) world points; up: (3,) world direction that appears upwards.
+    Returns:
+        (4,4) ``T_cam_world``.
+    """
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking along up: pick any perpendicular
+        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z])
+    T[:3, 3] = -T[:3, :3] @ eye
+    return T
+
+
+def rasterize(
+    vertices_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, height: int, width: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel depth and face index of a triangle mesh.
+
+    Args:
+        vertices_cam: (V,3) camera-frame vertices (z > 0 in front of the camera).
+        faces: (F,3) vertex indices.
+        K: (3,3) intrinsics.
+        height, width: image size.
+    Returns:
+        depth (H,W) camera z, ``inf`` where empty; face_id (H,W) int, -1 where empty.
+    """
+    depth = np.full((height, width), np.inf)
+    face_id = np.full((height, width), -1, dtype=np.int64)
+    z = vertices_cam[:, 2]
+    uv = (vertices_cam @ K.T)[:, :2] / np.maximum(z, 1e-9)[:, None]
+    tri_uv = uv[faces]  # (F,3,2)
+    tri_z = z[faces]
+    valid = (tri_z > 1e-6).all(1)
+    lo = np.floor(tri_uv.min(1) - 0.5).astype(int)
+    hi = np.ceil(tri_uv.max(1) - 0.5).astype(int)
+    for f in np.where(valid)[0]:
+        x0, y0 = max(lo[f, 0], 0), max(lo[f, 1], 0)
+        x1, y1 = min(hi[f, 0], width - 1), min(hi[f, 1], height - 1)
+        if x0 > x1 or y0 > y1:
+            continue
+        px, py = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
+        (ax, ay), (bx, by), (cx, cy) = tri_uv[f]
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if abs(area) < 1e-12:
+            continue
+        w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
+        w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
+        w2 = 1.0 - w0 - w1
+        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
+        if not inside.any():
+            continue
+        # perspective-correct depth: interpolate 1/z
+        inv_z = w0 / tri_z[f, 0] + w1 / tri_z[f, 1] + w2 / tri_z[f, 2]
+        zz = np.where(inside, 1.0 / np.maximum(inv_z, 1e-12), np.inf)
+        block = depth[y0 : y1 + 1, x0 : x1 + 1]
+        closer = zz < block
+        block[closer] = zz[closer]
+        face_id[y0 : y1 + 1, x0 : x1 + 1][closer] = f
+    return depth, face_id
+
+
+def shade_mesh(
+    vertices_world: np.ndarray,
+    faces: np.ndarray,
+    T_cam_world: np.ndarray,
+    K: np.ndarray,
+    height: int,
+    width: int,
+    color: tuple[float, float, float] = (0.87, 0.68, 0.58),
+    background: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    face_colors: np.ndarray | None = None,
+) -> np.ndarray:
+    """Lambert-shaded image of a mesh with a headlight and a fill light.
+
+    Args:
+        vertices_world: (V,3); faces: (F,3); T_cam_world: (4,4); K: (3,3).
+        face_colors: optional (F,3) per-face RGB in [0,1], overriding ``color``.
+    Returns:
+        (H,W,3) uint8 RGB image.
+    """
+    v_cam = vertices_world @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    _, face_id = rasterize(v_cam, faces, K, height, width)
+    tri = v_cam[faces]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    centres = tri.mean(1)
+    view = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
+    lambert = np.abs((normals * view).sum(1))  # headlight, two-sided
+    fill = np.clip(normals @ np.array([0.5, -0.7, -0.5]) / np.linalg.norm([0.5, -0.7, -0.5]), 0, None)
+    intensity = 0.25 + 0.6 * lambert + 0.2 * fill
+    base = np.tile(np.asarray(color, float), (len(faces), 1)) if face_colors is None else face_colors
+    face_rgb = np.clip(base * intensity[:, None], 0, 1)
+    img = np.tile(np.asarray(background, float), (height, width, 1))
+    hit = face_id >= 0
+    img[hit] = face_rgb[face_id[hit]]
+    return (img * 255 + 0.5).astype(np.uint8)
+
+
+def view_camera(
+    points: np.ndarray, direction: np.ndarray, up: np.ndarray, size: int, fov_deg: float = 30.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """A camera looking at the bounding-sphere centre of ``points`` from ``direction``, framing them.
+
+    Args:
+        points: (N,3) world points to frame; direction: (3,) from the target towards the eye.
+        up: (3,) world up; size: image side in pixels.
+    Returns:
+        (T_cam_world (4,4), K (3,3)).
+    """
+    centre = 0.5 * (points.min(0) + points.max(0))
+    radius = np.linalg.norm(points - centre, axis=1).max()
+    f = 0.5 * size / np.tan(np.radians(fov_deg) / 2)
+    dist = radius / np.sin(np.radians(fov_deg) / 2) * 1.05
+    eye = centre + dist * direction / np.linalg.norm(direction)
+    K = np.array([[f, 0, size / 2], [0, f, size / 2], [0, 0, 1.0]])
+    return look_at(eye, centre, up), K
