@@ -1,0 +1,1 @@
+"""File formats: reading and writing meshes and arrays, always atomically."""
