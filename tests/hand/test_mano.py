@@ -116,7 +116,8 @@ def test_missing_file_and_not_mano(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_hand_model("mano", path=tmp_path / "nope.pkl")
     path = tmp_path / "small.pkl"
-    path.write_bytes(pickle.dumps({"v_template": np.zeros((3, 3))}, protocol=2))
+    with open(path, "wb") as fh:
+        Py2Pickler(fh, protocol=2).dump({"v_template": np.zeros((3, 3))})
     with pytest.raises(ValueError, match="missing keys"):
         load_hand_model("mano", path=path)
     with pytest.raises(TypeError, match="path="):
