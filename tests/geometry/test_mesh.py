@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+from chord.geometry.mesh import boundary_loops, close_holes, is_watertight, signed_volume
+
+CUBE_V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+# outward-facing triangles of the unit cube
+CUBE_F = np.array(
+    [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+     [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+)
+
+
+def test_cube_volume_and_watertight():
+    assert signed_volume(CUBE_V, CUBE_F) == pytest.approx(1.0)
+    assert signed_volume(CUBE_V * 2, CUBE_F[:, ::-1]) == pytest.approx(-8.0)
+    assert is_watertight(CUBE_F)
+    assert boundary_loops(CUBE_F) == []
+
+
+def test_close_holes_restores_a_removed_face_pair():
+    open_faces = CUBE_F[2:]  # remove the two triangles of the x=0 face
+    assert not is_watertight(open_faces)
+    loops = boundary_loops(open_faces)
+    assert len(loops) == 1 and sorted(loops[0].tolist()) == [0, 1, 2, 3]
+    closed = close_holes(open_faces)
+    assert len(closed) == 12 and is_watertight(closed)
+    assert signed_volume(CUBE_V, closed) == pytest.approx(1.0)
+
+
+def test_inconsistent_orientation_is_not_watertight():
+    bad = CUBE_F.copy()
+    bad[0] = bad[0][::-1]
+    assert not is_watertight(bad)
