@@ -359,7 +359,7 @@ def convert(raw: dict) -> dict:
             "finger_thickness_scale": FINGER_THICKNESS_SCALE,
             "palm_thickness_scale": PALM_THICKNESS_SCALE,
         },
-        "shape_modes": dict(zip(SHAPE_MODE_NAMES, SHAPE_MODE_SIGMA)),
+        "shape_modes": dict(zip(SHAPE_MODE_NAMES, SHAPE_MODE_SIGMA, strict=True)),
     }
     return {
         "v_template": vertices.astype(np.float32),

@@ -190,9 +190,14 @@ def fit_keypoints(
 
     basis = torch.eye(P, dtype=torch.float64, device=device).unsqueeze(1).expand(P, B, P)
 
-    def _jac(directional):
-        r, Jt = vmap(directional)(basis)
-        return r[0], Jt.permute(1, 2, 0)  # (B,M), (B,M,P)
+    def jacobian(x: torch.Tensor, R0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Residuals (B,M) and their exact Jacobian (B,M,P): one jvp per parameter, vmapped."""
+
+        def directional(v):
+            return jvp(lambda y: residuals(y, R0), (x,), (v,))
+
+        r, Jt = vmap(directional)(basis)  # (P,B,M) twice
+        return r[0].detach(), Jt.permute(1, 2, 0).detach()
 
     def project(x: torch.Tensor) -> torch.Tensor:
         if hand.use_pca:
@@ -209,10 +214,9 @@ def fit_keypoints(
     with torch.no_grad():
         cost = residuals(x, R0).pow(2).sum(1)
     mu = torch.full((B,), 1e-3, dtype=torch.float64, device=device)
-    it, stalled = 0, 0
-    for it in range(1, iterations + 1):
-        r, Jm = _jac(lambda v: jvp(lambda y: residuals(y, R0), (x,), (v,)))
-        r, Jm = r.detach(), Jm.detach()
+    done, stalled = 0, 0
+    for done in range(1, iterations + 1):  # noqa: B007 (reported as IKResult.iterations)
+        r, Jm = jacobian(x, R0)
         JtJ = Jm.transpose(1, 2) @ Jm
         g = (Jm.transpose(1, 2) @ r.unsqueeze(-1)).squeeze(-1)
         diag = torch.diagonal(JtJ, dim1=1, dim2=2).clamp_min(1e-10)
@@ -242,4 +246,4 @@ def fit_keypoints(
             pose = full.clone()
             pose[:, 1:] = pose[:, 1:] - pose_mean
     c = lambda v: v.to(out_dtype)  # noqa: E731
-    return IKResult(pose=c(pose), shape=c(beta), transl=c(t), full_pose=c(full), residual=c(residual), iterations=it)
+    return IKResult(pose=c(pose), shape=c(beta), transl=c(t), full_pose=c(full), residual=c(residual), iterations=done)

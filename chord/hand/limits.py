@@ -53,7 +53,7 @@ class JointLimits:
     lower: torch.Tensor
     upper: torch.Tensor
 
-    def to(self, *args, **kwargs) -> "JointLimits":
+    def to(self, *args, **kwargs) -> JointLimits:
         return JointLimits(self.frames.to(*args, **kwargs), self.lower.to(*args, **kwargs), self.upper.to(*args, **kwargs))
 
 
@@ -94,7 +94,7 @@ def default_ranges() -> tuple[torch.Tensor, torch.Tensor]:
             kinds = _THUMB
         else:
             kinds = ((_FINGER_MCP[0], _MCP_ABDUCTION[finger], _FINGER_MCP[2]), _FINGER_PIP, _FINGER_DIP)
-        for j, ranges in zip(chain, kinds):
+        for j, ranges in zip(chain, kinds, strict=True):
             for axis, (lo, hi) in enumerate(ranges):
                 lower[j, axis], upper[j, axis] = lo, hi
     return lower, upper

@@ -23,7 +23,7 @@ def grid_image(tiles: list[np.ndarray], labels: list[str], columns: int, pad: in
     rows = (len(tiles) + columns - 1) // columns
     sheet = Image.new("RGB", (columns * (w + pad) + pad, rows * (h + caption + pad) + pad), "white")
     draw = ImageDraw.Draw(sheet)
-    for i, (tile, label) in enumerate(zip(tiles, labels)):
+    for i, (tile, label) in enumerate(zip(tiles, labels, strict=True)):
         r, c = divmod(i, columns)
         x, y = pad + c * (w + pad), pad + r * (h + caption + pad)
         sheet.paste(Image.fromarray(tile), (x, y))

@@ -10,14 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 1.0, 0.0])) -> np.ndarray:
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
     """Camera-from-world rigid transform of an OpenCV camera at ``eye`` looking at ``target``.
 
     Args:
-        eye, target: (3,) world points; up: (3,) world direction that appears upwards.
+        eye, target: (3,) world points; up: (3,) world direction that appears upwards
+            (default +y).
     Returns:
         (4,4) ``T_cam_world``.
     """
+    up = np.array([0.0, 1.0, 0.0]) if up is None else np.asarray(up, dtype=float)
     z = target - eye
     z = z / np.linalg.norm(z)
     x = np.cross(z, up)

@@ -1,9 +1,9 @@
 import pytest
 import torch
 
+from chord.geometry import random_rotations
 from chord.hand import joint_limits, limit_penalty, load_hand_model, sample_plausible_poses
 from chord.hand.ik import fit_keypoints, kabsch
-from chord.geometry import random_rotations
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,14 @@
 import pytest
 import torch
 
-from chord.hand import clamp_to_limits, joint_limits, limit_penalty, load_hand_model, openpose_to_mano_tips, sample_plausible_poses
+from chord.hand import (
+    clamp_to_limits,
+    joint_limits,
+    limit_penalty,
+    load_hand_model,
+    openpose_to_mano_tips,
+    sample_plausible_poses,
+)
 from chord.hand.limits import anatomical_to_pose, limit_violation, pose_to_anatomical
 
 

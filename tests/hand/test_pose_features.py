@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from chord.hand import load_hand_model, sample_plausible_poses, joint_limits
+from chord.hand import joint_limits, load_hand_model, sample_plausible_poses
 from chord.hand.pose_features import points_in_joint_frames
 
 
