@@ -18,7 +18,8 @@ What it does, in order (every choice is written down in the output's ``notes``):
    its vertices (no new vertex), so the mesh is watertight (genus 0).
 5. Flattens the hand (a MANO-like rest pose): each of the four fingers is rotated, joint by
    joint with the model's own skinning, so that its phalanges lie in the palm plane; the
-   thumb's MCP and IP bends are straightened likewise.
+   thumb metacarpal is lifted towards the palm plane (a quarter of its drop kept) and the
+   thumb's MCP and IP bends are straightened.
 6. Moves it into a MANO-like frame: wrist at the origin, fingers pointing to -x, the back
    of the hand facing +y (palm facing -y), the thumb on the +z side.
 7. Calibrates bone lengths to adult anthropometric means: the palm is scaled so that the
@@ -73,6 +74,7 @@ TARGET_HAND_LENGTH = 0.185  # wrist joint to middle fingertip, flat hand (adult 
 # the knuckles; adult means are ~17-18 mm and ~29-30 mm.
 FINGER_THICKNESS_SCALE = 1.08
 PALM_THICKNESS_SCALE = 1.12
+THUMB_DROP_KEPT = 0.25  # fraction of the thumb metacarpal's palmar drop kept in the rest pose
 
 SHAPE_MODE_NAMES = (
     "overall_scale",
@@ -206,7 +208,10 @@ def flatten_fingers(vertices, joints, weights, tips):
             bone = rotations[parent] @ (child - joints[j])  # direction after the parents moved
             if name == "thumb":
                 if k == 0:
-                    rotations[j] = rotations[parent]
+                    # MakeHuman's relaxed thumb hangs ~40 degrees below the palm; MANO's rest
+                    # thumb lies near the palm plane. Lift it, keeping a quarter of the drop.
+                    target = bone - (1.0 - THUMB_DROP_KEPT) * (bone @ dorsal) * dorsal
+                    rotations[j] = _rotation_between(bone, target) @ rotations[parent]
                     continue
                 # straighten the thumb MCP/IP bends: align with the parent segment
                 parent_dir = rotations[parent] @ (joints[j] - joints[parent])
@@ -352,7 +357,7 @@ def convert(raw: dict) -> dict:
         "anny_version": raw["anny_version"],
         "converted_by": "scripts/convert_anny_hand.py",
         "frame": "metres; wrist joint at origin; fingers point to -x; back of hand +y; thumb +z (right hand)",
-        "rest_pose": "flat hand: fingers' phalanges in the palm plane, thumb MCP/IP straightened",
+        "rest_pose": "flat hand: fingers' phalanges in the palm plane, thumb lifted towards it, thumb MCP/IP straightened",
         "calibration": {
             "hand_length_m": TARGET_HAND_LENGTH,
             "segments_m": TARGET_SEGMENTS,
