@@ -39,6 +39,7 @@ def _load_hand(args):
 
 
 def cmd_info(args) -> int:
+    """``chord info``: versions, the hand backend in use, GPU visibility."""
     import numpy
     import torch
     import torchvision
@@ -66,6 +67,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_hand_sheet(args) -> int:
+    """``chord hand sheet``: render the hand model's contact sheet to a PNG."""
     from chord.viz.contact_sheet import hand_contact_sheet, save_image_atomic
 
     if args.out.suffix.lower() != ".png":
@@ -78,6 +80,7 @@ def cmd_hand_sheet(args) -> int:
 
 
 def cmd_hand_export(args) -> int:
+    """``chord hand export``: write the rest or a random plausible posed hand as OBJ."""
     import torch
 
     from chord.hand import joint_limits, sample_plausible_poses
@@ -103,6 +106,7 @@ def cmd_hand_export(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
         prog="chord",
         description="chord: reconstruct hand-held objects from one RGB image (CHORD, ICCV 2023). "
@@ -135,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``chord`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:

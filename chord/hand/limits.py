@@ -54,6 +54,7 @@ class JointLimits:
     upper: torch.Tensor
 
     def to(self, *args, **kwargs) -> JointLimits:
+        """Same limits with every tensor moved/cast like ``Tensor.to``."""
         return JointLimits(self.frames.to(*args, **kwargs), self.lower.to(*args, **kwargs), self.upper.to(*args, **kwargs))
 
 

@@ -83,6 +83,7 @@ class AllowListUnpickler(pickle.Unpickler):
     """Unpickler that resolves only the globals the official MANO file uses."""
 
     def find_class(self, module: str, name: str):
+        """Return the allowed stand-in for ``module.name``; refuse anything else."""
         try:
             return _ALLOWED[(module, name)]
         except KeyError:
@@ -91,6 +92,7 @@ class AllowListUnpickler(pickle.Unpickler):
             ) from None
 
     def persistent_load(self, pid):
+        """Persistent ids never appear in MANO files: refuse them."""
         raise UnsafePickleError("refusing to unpickle: persistent ids are not allowed")
 
 

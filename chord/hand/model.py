@@ -165,14 +165,17 @@ class HandModel(nn.Module):
     # ---------------------------------------------------------------- properties
     @property
     def num_vertices(self) -> int:
+        """V, the number of mesh vertices."""
         return int(self.v_template.shape[0])
 
     @property
     def num_betas(self) -> int:
+        """Number of shape coefficients (10)."""
         return int(self.shapedirs.shape[-1])
 
     @property
     def use_pca(self) -> bool:
+        """True if ``pose`` takes PCA coefficients instead of 15 finger axis-angles."""
         return self.pca_components is not None
 
     @property
