@@ -37,13 +37,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from chord.geometry.mesh import close_holes, is_watertight, signed_volume
+from chord.io.atomic import atomic_path
 
 # MANO joint -> anny bone index (anny-hand.R rig, see ``bone_labels``).
 ANNY_BONE_FOR_MANO = {
@@ -395,11 +394,8 @@ def main() -> None:
         if args.raw_cache is not None:
             np.savez(args.raw_cache, **{k: np.asarray(v) for k, v in raw.items()})
     data = convert(raw)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".npz")
-    os.close(fd)
-    np.savez_compressed(tmp, **data)
-    os.replace(tmp, args.out)
+    with atomic_path(args.out) as tmp:
+        np.savez_compressed(tmp, **data)
     print(f"wrote {args.out}: {len(data['v_template'])} vertices, {len(data['faces'])} faces")
 
 

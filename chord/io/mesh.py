@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from chord.io.atomic import atomic_path
 
 
 def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
@@ -27,17 +27,10 @@ def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path
         raise ValueError("vertices must be (V,3) and faces (F,3)")
     if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise ValueError("face indices out of range")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".obj")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write("# written by chord\n")
-            np.savetxt(f, vertices, fmt="v %.6f %.6f %.6f")
-            np.savetxt(f, faces + 1, fmt="f %d %d %d")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
+        f.write("# written by chord\n")
+        np.savetxt(f, vertices, fmt="v %.6f %.6f %.6f")
+        np.savetxt(f, faces + 1, fmt="f %d %d %d")
     return path
 
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
+from chord.io.atomic import atomic_path
 from chord.viz.raster import shade_mesh, view_camera
 
 
@@ -33,17 +32,9 @@ def grid_image(tiles: list[np.ndarray], labels: list[str], columns: int, pad: in
 
 def save_image_atomic(image: Image.Image, path: str | Path) -> Path:
     """Write a PNG through a temporary file and a rename, so a crash leaves no half file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         image.save(tmp, format="PNG")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    return Path(path)
 
 
 # Views in the hand's rest frame (fingers -x, back +y, thumb +z): direction to the eye, up.

@@ -21,3 +21,12 @@ def test_obj_bad_input_leaves_existing_file(tmp_path):
     with pytest.raises(ValueError, match=".obj"):
         write_obj(tmp_path / "cube.ply", CUBE_V, CUBE_F)
     assert path.read_bytes() == before
+
+
+def test_written_files_get_umask_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0)
+    os.umask(umask)
+    path = write_obj(tmp_path / "cube.obj", CUBE_V, CUBE_F)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
