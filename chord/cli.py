@@ -150,10 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return args.func(args)
-    except CLIError as e:
-        print(f"chord: error: {e}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, ValueError) as e:
+    except (CLIError, FileNotFoundError, ValueError) as e:
         print(f"chord: error: {e}", file=sys.stderr)
         return 2
 
