@@ -87,3 +87,45 @@ def hand_contact_sheet(hand, seed: int = 0, n_poses: int = 6, tile: int = 200) -
             add(out, "thumb side", f"pose {i} side")
             add(out, "palm", f"pose {i} palm")
     return grid_image(tiles, labels, columns=6)
+
+
+# Default 3/4 view of an object in its canonical frame (+y up): front-right-above.
+OBJECT_VIEW = ((1.0, 0.9, 1.6), (0.0, 1.0, 0.0))
+OBJECT_COLOR = (0.55, 0.70, 0.88)
+HAND_COLOR = (0.87, 0.68, 0.58)
+
+
+def render_meshes(
+    parts: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]],
+    direction=OBJECT_VIEW[0],
+    up=OBJECT_VIEW[1],
+    tile: int = 200,
+) -> np.ndarray:
+    """Shade several meshes together, framed from ``direction``.
+
+    Args:
+        parts: list of (vertices (V,3), faces (F,3), RGB colour in [0,1]) in one world frame.
+        direction: (3,) from the scene centre towards the eye; up: (3,) world up.
+    Returns:
+        (tile, tile, 3) uint8 image.
+    """
+    vertices, faces, colors, offset = [], [], [], 0
+    for v, f, c in parts:
+        vertices.append(np.asarray(v, float))
+        faces.append(np.asarray(f, np.int64) + offset)
+        colors.append(np.tile(np.asarray(c, float), (len(f), 1)))
+        offset += len(v)
+    v, f = np.concatenate(vertices), np.concatenate(faces)
+    T, K = view_camera(v, np.asarray(direction, float), np.asarray(up, float), tile)
+    return shade_mesh(v, f, T, K, tile, tile, face_colors=np.concatenate(colors))
+
+
+def object_contact_sheet(instances, tile: int = 200, columns: int = 8) -> Image.Image:
+    """One tile per :class:`chord.objects.ObjectInstance`, 3/4 view, labelled with seed and styles."""
+    tiles, labels = [], []
+    for inst in instances:
+        tiles.append(render_meshes([(inst.mesh.vertices, inst.mesh.faces, OBJECT_COLOR)], tile=tile))
+        styles = "/".join(str(v) for k, v in inst.params.items() if k.endswith("style"))
+        ext = "x".join(f"{e * 100:.0f}" for e in inst.mesh.extents)
+        labels.append(f"#{inst.seed} {styles} {ext}cm")
+    return grid_image(tiles, labels, columns=min(columns, len(tiles)))
