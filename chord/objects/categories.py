@@ -43,8 +43,10 @@ class ObjectInstance:
         category: category name.
         seed: the seed it was generated from.
         params: the shape parameters (floats and style names), for records and analysis.
-        anchors: named points / directions in the canonical frame that grasp templates use
-            (e.g. ``"handle_center"``); each a (3,) float array.
+        anchors: named points in the canonical frame that grasp templates use (e.g.
+            ``"handle_center"``); each a (3,) float array.
+        grasp_proxy: a closed stand-in that grasp synthesis keeps the hand out of, where the
+            object has openings a hand should not enter (a mug's cavity); ``None``: the mesh.
     """
 
     mesh: trimesh.Trimesh
@@ -52,13 +54,14 @@ class ObjectInstance:
     seed: int
     params: dict
     anchors: dict[str, np.ndarray] = field(default_factory=dict)
+    grasp_proxy: trimesh.Trimesh | None = None
 
 
 @dataclass(frozen=True)
 class Category:
     """A category's declaration. ``generator`` is the dotted path of a function
-    ``(rng: numpy.random.Generator) -> (mesh, params, anchors)`` building an instance
-    (not yet centred: :func:`sample_instance` centres it)."""
+    ``(rng: numpy.random.Generator) -> (mesh, params, anchors[, grasp_proxy])`` building an
+    instance (not yet centred: :func:`sample_instance` centres it)."""
 
     name: str
     symmetry: Symmetry
@@ -153,11 +156,11 @@ def sample_instance(category: str, seed: int) -> ObjectInstance:
     """
     cat = get_category(category)
     rng = np.random.default_rng([int(seed), sum(map(ord, cat.name))])
-    mesh, params, anchors = cat.generate()(rng)
+    mesh, params, anchors, *proxy = cat.generate()(rng)
     centre = (mesh.bounds[0] + mesh.bounds[1]) / 2
     mesh.apply_translation(-centre)
-    anchors = {k: (np.asarray(v, float) - centre if not k.endswith("_dir") else np.asarray(v, float))
-               for k, v in anchors.items()}
+    proxy = proxy[0].apply_translation(-centre) if proxy else None
+    anchors = {k: np.asarray(v, float) - centre for k, v in anchors.items()}
     if not mesh.is_watertight:
         raise RuntimeError(f"{cat.name} seed {seed}: the generator made a mesh that is not watertight")
-    return ObjectInstance(mesh=mesh, category=cat.name, seed=int(seed), params=params, anchors=anchors)
+    return ObjectInstance(mesh, cat.name, int(seed), params, anchors, proxy)

@@ -257,10 +257,13 @@ def sample_sdf(
     return SdfSamples(points=points, sdf=sdf, kind=kind)
 
 
+_SAMPLE_SIGNATURE = inspect.signature(sample_sdf)
+
+
 def _sample_args(sample_args: dict) -> dict:
     """``sample_args`` completed with :func:`sample_sdf`'s defaults (the mesh left out)."""
     try:
-        bound = inspect.signature(sample_sdf).bind(None, **sample_args)
+        bound = _SAMPLE_SIGNATURE.bind(None, **sample_args)
     except TypeError as e:
         raise ValueError(f"bad sample_sdf arguments: {e}") from None
     bound.apply_defaults()

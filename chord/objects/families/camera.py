@@ -78,7 +78,6 @@ def build(rng: np.random.Generator):
         "grip_center": grip_c + np.array([0.0, 0.0, grip_d]),
         "shutter": shutter_c + np.array([0.0, 0.004, 0.0]),
         "body_center": np.zeros(3),
-        "body_size": np.array([w, h, d]),
         "lens_center": np.array([lens_x, lens_y, z0 + lens_l / 2]),
     }
     return mesh, params, anchors

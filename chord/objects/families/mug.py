@@ -86,6 +86,7 @@ def build(rng: np.random.Generator):
         handle = B.tube(path, thickness)
         handle = B.union(handle, B.tube(np.array([[x_wall - wall / 2, y_c, 0], [cx - ring_r, y_c, 0]]), thickness * 1.1))
         reach, h_handle, y_top, y_bot = 2 * ring_r + thickness, 2 * ring_r, y_c + ring_r, y_c - ring_r
+        x_outer = cx + ring_r
     else:
         y_top = height * rng.uniform(0.76, 0.9)
         h_handle = min(height * rng.uniform(0.5, 0.75), y_top - bottom - 0.005)
@@ -101,17 +102,22 @@ def build(rng: np.random.Generator):
         path = np.stack([x_wall + (reach + wall * 0.5) * sx, yy, 0 * s], 1)
         handle = B.tube(path, thickness)
         y_c = y_mid
+        x_outer = float(r_out(np.array([y_mid / height]))[0]) + reach
     handle = handle.scale((1.0, 1.0, widen))
     solid = B.union(body, handle) - cavity
     mesh = B.to_trimesh(solid)
+    # Grasp stand-in: the same mug with its cavity filled (hands wrap mugs, they do not reach in).
+    lid = np.array([[0.0, height + wall / 2]])
+    proxy = B.to_trimesh(B.union(B.lathe(np.concatenate([profile[: 3 + len(u) - 1 + len(rim)], lid])), handle))
     params.update(handle_thickness=thickness, handle_widen=widen, handle_reach=reach, handle_height=h_handle)
     x_wall_c = float(r_out(np.array([y_c / height]))[0])
     anchors = {
         "body_axis_bottom": np.array([0.0, 0.0, 0.0]),
         "body_axis_top": np.array([0.0, height, 0.0]),
         "handle_center": np.array([x_wall_c + reach / 2 + thickness, (y_top + y_bot) / 2, 0.0]),
+        "handle_outer": np.array([x_outer, (y_top + y_bot) / 2, 0.0]),
         "handle_top": np.array([x_wall_c + reach / 2, y_top, 0.0]),
         "handle_bottom": np.array([x_wall_c + reach / 2, y_bot, 0.0]),
     }
     params["body_radius_max"] = float(np.max(r_out(u)))
-    return mesh, params, anchors
+    return mesh, params, anchors, proxy

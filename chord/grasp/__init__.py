@@ -1,0 +1,1 @@
+"""Grasps: synthesis, templates and quality figures."""

@@ -1,0 +1,330 @@
+"""Import a real object mesh into its category's canonical frame (units, axes, centre, repair).
+
+See :func:`import_mesh`. The canonical frames are declared in :mod:`chord.objects.categories`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from chord.objects.categories import Category, get_category
+
+SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl")
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+_AXIS_RE = re.compile(r"^\s*([+-]?)\s*([xyz])\s*$", re.IGNORECASE)
+_SKEW_REL_TOL = 1e-4  # |skewness| below this counts as symmetric: fall back to a sign convention
+
+
+@dataclass
+class ImportedMesh:
+    """A mesh in its category's canonical frame.
+
+    Attributes:
+        mesh: the repaired ``trimesh.Trimesh`` in the canonical frame (m), centred on its
+            axis-aligned bounding box.
+        T_canon_source: (4,4) ``x_canon = T[:3,:3] @ x_source + T[:3,3]``; ``T[:3,:3] = s R``
+            with ``s`` the unit scale and ``R`` a proper rotation.
+        units: the source units used, ``"m"``, ``"cm"`` or ``"mm"``.
+        watertight: whether the repaired mesh is watertight.
+        report: every repair done and every problem that remains, one line each.
+        category: the category name.
+    """
+
+    mesh: trimesh.Trimesh
+    T_canon_source: np.ndarray
+    units: str
+    watertight: bool
+    report: list[str] = field(default_factory=list)
+    category: str = ""
+
+
+def parse_axis(spec: str) -> np.ndarray:
+    """(3,) unit vector of an axis spec such as ``"+z"``, ``"-y"`` or ``"x"`` (sign optional)."""
+    m = _AXIS_RE.match(str(spec))
+    if not m:
+        raise ValueError(f"bad axis {spec!r}; use one of +x, -x, +y, -y, +z, -z")
+    v = np.zeros(3)
+    v["xyz".index(m.group(2).lower())] = -1.0 if m.group(1) == "-" else 1.0
+    return v
+
+
+def _load(path: Path) -> trimesh.Trimesh:
+    if not path.is_file():
+        raise FileNotFoundError(f"mesh file not found: {path}")
+    if path.suffix.lower() not in SUPPORTED_EXTENSIONS:
+        raise ValueError(f"unsupported mesh format {path.suffix!r} ({path}); supported: {', '.join(SUPPORTED_EXTENSIONS)}")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types for malformed files
+        raise ValueError(f"cannot read mesh {path}: {e}") from e
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) == 0:
+        raise ValueError(f"mesh file {path} contains no triangles")
+    if not np.isfinite(mesh.vertices).all():
+        raise ValueError(f"mesh file {path} has NaN or infinite vertex coordinates")
+    # keep geometry only: colours/uv/normals would stop duplicate vertices from merging
+    return trimesh.Trimesh(vertices=np.asarray(mesh.vertices, np.float64), faces=np.asarray(mesh.faces, np.int64),
+                           process=False)
+
+
+def _face_components(mesh: trimesh.Trimesh) -> tuple[int, np.ndarray]:
+    """Number of edge-connected face components and the (F,) component label of each face."""
+    n = len(mesh.faces)
+    adj = mesh.face_adjacency
+    graph = coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)
+
+
+def boundary_loop_count(mesh: trimesh.Trimesh) -> int:
+    """Number of connected boundary curves (edges used by exactly one face)."""
+    edges = mesh.edges_sorted
+    _, inverse, counts = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+    boundary = edges[counts[inverse.ravel()] == 1]
+    if len(boundary) == 0:
+        return 0
+    verts, idx = np.unique(boundary, return_inverse=True)
+    idx = idx.reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(idx)), (idx[:, 0], idx[:, 1])), shape=(len(verts), len(verts)))
+    return int(connected_components(graph, directed=False)[0])
+
+
+def _signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    tri = vertices[faces]
+    tri = tri - tri.reshape(-1, 3).mean(0)  # about the centroid: less dependent on the origin if open
+    return float(np.einsum("fi,fi->f", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+
+
+def repair_mesh(mesh: trimesh.Trimesh, keep_largest: bool = False) -> list[str]:
+    """Repair ``mesh`` in place and return the report lines.
+
+    Steps: merge duplicate vertices (exact up to 1e-8), remove degenerate and duplicate faces and
+    unreferenced vertices, make the winding consistent, fill holes (``trimesh.repair.fill_holes``),
+    orient every body outwards (positive volume about its centroid), optionally keep only the
+    connected component with the largest area. Then list what is still wrong.
+    """
+    report: list[str] = []
+    n = len(mesh.vertices)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    if len(mesh.vertices) < n:
+        report.append(f"merged {n - len(mesh.vertices)} duplicate vertices")
+    for what, mask in (("degenerate", mesh.nondegenerate_faces), ("duplicate", mesh.unique_faces)):
+        keep = mask()
+        if not keep.all():
+            mesh.update_faces(keep)
+            report.append(f"removed {int((~keep).sum())} {what} faces")
+    if len(mesh.faces) == 0:
+        raise ValueError("the mesh has no non-degenerate faces")
+    n = len(mesh.vertices)
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.vertices) < n:
+        report.append(f"removed {n - len(mesh.vertices)} unreferenced vertices")
+
+    before = mesh.faces.copy()
+    trimesh.repair.fix_winding(mesh)
+    flipped = int((mesh.faces != before).any(1).sum())
+    if flipped:
+        report.append(f"flipped {flipped} faces for consistent winding")
+
+    if not mesh.is_watertight:
+        loops, n_faces = boundary_loop_count(mesh), len(mesh.faces)
+        trimesh.repair.fill_holes(mesh)
+        if len(mesh.faces) > n_faces:
+            filled = loops - boundary_loop_count(mesh)
+            report.append(f"filled {filled} holes with {len(mesh.faces) - n_faces} faces")
+
+    n_bodies, label = _face_components(mesh)
+    flip = np.zeros(len(mesh.faces), bool)
+    for b in range(n_bodies):
+        faces = label == b
+        if _signed_volume(mesh.vertices, mesh.faces[faces]) < 0:
+            flip |= faces
+    if flip.any():
+        open_note = "" if mesh.is_watertight else " (judged by volume about the centroid: the mesh is open)"
+        mesh.faces = np.where(flip[:, None], mesh.faces[:, ::-1], mesh.faces)
+        report.append(f"inverted {int(flip.sum())} faces of inside-out bodies to face outwards{open_note}")
+
+    if keep_largest and n_bodies > 1:
+        area = np.bincount(label, weights=mesh.area_faces, minlength=n_bodies)
+        mesh.update_faces(label == int(np.argmax(area)))
+        mesh.remove_unreferenced_vertices()
+        report.append(f"kept the largest of {n_bodies} bodies by area")
+        n_bodies = 1
+
+    if not mesh.is_watertight:
+        loops = boundary_loop_count(mesh)
+        problem = f"{loops} boundary loops" if loops else "non-manifold edges"
+        report.append(f"not watertight after repair: {problem}")
+    if not mesh.is_winding_consistent:
+        report.append("winding still inconsistent (non-manifold or non-orientable)")
+    if n_bodies > 1:
+        report.append(f"{n_bodies} disconnected bodies")
+    return report
+
+
+def _surface_moments(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Area-weighted surface mean (3,), covariance (3,3) and total area, exact per triangle."""
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    total = float(area.sum())
+    if not total > 0:
+        raise ValueError("the mesh has zero surface area")
+    mean = (area[:, None] * tri.mean(1)).sum(0) / total
+    t = tri - mean
+    s = t.sum(1)
+    # integral of x x^T over a triangle = A/12 (sum_i v_i v_i^T + s s^T), s = sum_i v_i
+    second = np.einsum("f,fij->ij", area, np.einsum("fki,fkj->fij", t, t) + np.einsum("fi,fj->fij", s, s)) / 12
+    return mean, second / total, total
+
+
+def _third_moments(vertices: np.ndarray, faces: np.ndarray, mean: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(K,) area integral of ((x - mean) . axes[k])^3 over the surface, exact per triangle.
+
+    For a linear f over a triangle of area A, the integral of f^3 is A/10 times the complete
+    homogeneous symmetric polynomial h3 of the corner values.
+    """
+    tri = vertices[faces] - mean
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = tri @ axes.T  # (F,3 corners,K)
+    a, b, c = f[:, 0], f[:, 1], f[:, 2]
+    h3 = a**3 + b**3 + c**3 + a * a * (b + c) + b * b * (a + c) + c * c * (a + b) + a * b * c
+    return (area[:, None] * h3).sum(0) / 10
+
+
+def _orient_by_skew(vertices, faces, mean, axes: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flip each row of ``axes`` (K,3) to give positive third moment; returns axes and the
+    reliability |skewness| per axis. Near-symmetric axes make their largest component positive."""
+    skew = _third_moments(vertices, faces, mean, axes) / np.maximum(scale, 1e-300)
+    axes = axes.copy()
+    for k in range(len(axes)):
+        if abs(skew[k]) > _SKEW_REL_TOL:
+            sign = np.sign(skew[k])
+        else:
+            sign = np.sign(axes[k][np.argmax(np.abs(axes[k]) + 1e-9 * np.arange(3)[::-1])])
+        axes[k] *= sign
+    return axes, np.abs(skew)
+
+
+def _estimated_rotation(mesh: trimesh.Trimesh, cat: Category) -> np.ndarray:
+    """(3,3) R with canonical = R @ source, from principal axes and skewness."""
+    if cat.principal_axes is None:
+        raise ValueError(f"category {cat.name!r} has no principal-axis rule; give up= (and front=) to import_mesh")
+    mean, cov, total = _surface_moments(mesh.vertices, mesh.faces)
+    w, vecs = np.linalg.eigh(cov)
+    order = np.argsort(w)[::-1]
+    axes = vecs[:, order].T  # rows: long, mid, short
+    std = np.sqrt(np.maximum(w[order], 0))
+    axes, reliability = _orient_by_skew(mesh.vertices, mesh.faces, mean, axes, total * std**3)
+    R = np.zeros((3, 3))
+    for k, target in enumerate(cat.principal_axes):
+        R[target] = axes[k]
+    if np.linalg.det(R) < 0:
+        weakest = int(np.argmin(reliability))
+        R[cat.principal_axes[weakest]] *= -1
+    return R
+
+
+def _rotation_from_up(mesh: trimesh.Trimesh, cat: Category, up: np.ndarray) -> np.ndarray:
+    """(3,3) R with R @ up = +y; x and z by the principal-axis rule in the plane normal to up, or
+    (no rule) x = the first source axis of (+x, +y, +z) not along up, z = x cross y."""
+    R = np.zeros((3, 3))
+    R[1] = up
+    if cat.principal_axes is None:
+        R[0] = np.eye(3)[[i for i in range(3) if up[i] == 0][0]]
+    else:
+        mean, cov, total = _surface_moments(mesh.vertices, mesh.faces)
+        basis = np.eye(3)[[i for i in range(3) if up[i] == 0]]  # (2,3) source axes spanning the plane
+        w, vecs = np.linalg.eigh(basis @ cov @ basis.T)
+        longer = vecs[:, int(np.argmax(w))] @ basis
+        longer, _ = _orient_by_skew(mesh.vertices, mesh.faces, mean, longer[None], total * np.sqrt(max(w.max(), 0)) ** 3)
+        # of canonical x and z, the one earlier in principal_axes receives the longer in-plane direction
+        rank = {a: i for i, a in enumerate(cat.principal_axes)}
+        target = 0 if rank[0] < rank[2] else 2
+        R[target] = longer[0]
+        if target == 2:
+            R[0] = np.cross(R[1], R[2])
+    R[2] = np.cross(R[0], R[1])
+    return R
+
+
+def _rotation(mesh: trimesh.Trimesh, cat: Category, up: str | None, front: str | None) -> np.ndarray:
+    if up is None:
+        if front is not None:
+            raise ValueError("front= needs up= as well")
+        return _estimated_rotation(mesh, cat)
+    u = parse_axis(up)
+    if front is None:
+        return _rotation_from_up(mesh, cat, u)
+    f = parse_axis(front)
+    if abs(float(u @ f)) > 0:
+        raise ValueError(f"up={up!r} and front={front!r} must be different axes")
+    return np.stack([f, u, np.cross(f, u)])
+
+
+def choose_units(diagonal: float, cat: Category) -> str:
+    """The unit among m, cm, mm whose scaled ``diagonal`` is nearest (in log) to the category's
+    expected bounding-box diagonal (the norm of the ``extent_range`` midpoints)."""
+    expected = float(np.linalg.norm([(lo + hi) / 2 for lo, hi in cat.extent_range]))
+    if not diagonal > 0:
+        raise ValueError("the mesh has a zero-size bounding box")
+    return min(UNIT_SCALES, key=lambda u: abs(math.log(diagonal * UNIT_SCALES[u] / expected)))
+
+
+def import_mesh(
+    path: str | Path,
+    category: str,
+    up: str | None = None,
+    front: str | None = None,
+    units: str = "auto",
+    keep_largest: bool = False,
+) -> ImportedMesh:
+    """Load a real mesh (.obj/.ply/.stl), repair it and put it into ``category``'s canonical frame.
+
+    Axes: ``up`` names the source axis (``"+z"``, ``"-y"``, ``"x"``...) that becomes canonical +y,
+    ``front`` the one that becomes canonical +x (z = x cross y). With ``up`` only, x and z come
+    from the category's principal-axis rule applied in the plane normal to ``up`` (the longer
+    in-plane principal direction goes to whichever of x, z the rule ranks first, signed by
+    skewness), or, for a category without a rule, x is the first of source +x, +y, +z not along
+    ``up``. With neither, the area-weighted principal axes of the surface are assigned by
+    ``principal_axes`` (longest, middle, shortest), each signed so the surface's third moment
+    along it is positive (near-symmetric axes: largest component positive), and the least skewed
+    axis is flipped if needed for a proper rotation. A category whose ``principal_axes`` is None
+    needs ``up`` (and ``front``).
+
+    Units/scale policy: ``units`` is ``"m"``, ``"cm"``, ``"mm"`` or ``"auto"``; auto picks the one
+    whose bounding-box diagonal (after rotation) is nearest, on a log scale, to the category's
+    expected diagonal (norm of the ``extent_range`` midpoints). The only scaling ever applied is
+    that unit conversion: the metric size of the object is kept, even if outside ``extent_range``.
+
+    The result is centred on its axis-aligned bounding box (as the generators' instances are).
+    Repairs (see :func:`repair_mesh`) and remaining problems are listed in ``report``.
+
+    Raises:
+        FileNotFoundError: missing file. ValueError: unsupported extension, empty mesh, bad
+        axis or units, or a category that needs ``up``.
+    """
+    path = Path(path)
+    cat = get_category(category)
+    if units not in (*UNIT_SCALES, "auto"):
+        raise ValueError(f"bad units {units!r}; choose one of m, cm, mm, auto")
+    mesh = _load(path)
+    report = repair_mesh(mesh, keep_largest=keep_largest)
+    R = _rotation(mesh, cat, up, front)
+    rotated = mesh.vertices @ R.T
+    if units == "auto":
+        units = choose_units(float(np.linalg.norm(np.ptp(rotated, axis=0))), cat)
+    s = UNIT_SCALES[units]
+    scaled = rotated * s
+    centre = (scaled.min(0) + scaled.max(0)) / 2
+    T = np.eye(4)
+    T[:3, :3] = s * R
+    T[:3, 3] = -centre
+    out = trimesh.Trimesh(vertices=scaled - centre, faces=mesh.faces.copy(), process=False)
+    return ImportedMesh(mesh=out, T_canon_source=T, units=units, watertight=bool(out.is_watertight), report=report,
+                        category=cat.name)
