@@ -105,6 +105,97 @@ def cmd_hand_export(args) -> int:
     return 0
 
 
+def _write_json(path: Path, data) -> None:
+    import json
+
+    from chord.io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, default=float))
+
+
+def cmd_objects_sample(args) -> int:
+    """``chord objects sample``: generate instances of a category, write meshes, parameters
+    and a contact sheet."""
+    from chord.io.mesh import write_obj
+    from chord.objects import get_category, sample_instance
+    from chord.viz.contact_sheet import object_contact_sheet, save_image_atomic
+
+    cat = get_category(args.category)
+    if args.n < 1:
+        raise CLIError(f"-n must be at least 1, got {args.n}")
+    instances, records = [], []
+    for i in range(args.n):
+        seed = args.seed + i
+        inst = sample_instance(cat.name, seed)
+        name = f"{cat.name}_{seed:05d}"
+        write_obj(args.out / f"{name}.obj", inst.mesh.vertices, inst.mesh.faces)
+        records.append({"file": f"{name}.obj", "seed": seed, "extents_m": inst.mesh.extents.tolist(),
+                        "volume_cm3": inst.mesh.volume * 1e6, "watertight": bool(inst.mesh.is_watertight),
+                        "params": inst.params})
+        instances.append(inst)
+        print(f"[{i + 1}/{args.n}] {name}.obj  {' x '.join(f'{e * 100:.1f}' for e in inst.mesh.extents)} cm", flush=True)
+    _write_json(args.out / "instances.json", {"category": cat.name, "symmetry": cat.symmetry.kind,
+                                              "frame": cat.frame, "instances": records})
+    sheet = object_contact_sheet(instances, tile=args.tile)
+    save_image_atomic(sheet, args.out / "contact_sheet.png")
+    print(f"wrote {args.n} meshes, instances.json and contact_sheet.png to {args.out}")
+    return 0
+
+
+def cmd_objects_import(args) -> int:
+    """``chord objects import``: put a real mesh into a category's canonical frame."""
+    from chord.io.mesh import write_obj
+    from chord.objects.canonical import import_mesh
+
+    imported = import_mesh(args.mesh, args.category, up=args.up, front=args.front, units=args.units)
+    write_obj(args.out, imported.mesh.vertices, imported.mesh.faces)
+    for line in imported.report:
+        print(f"  {line}")
+    print(f"wrote {args.out}: units {imported.units}, extents "
+          f"{' x '.join(f'{e * 100:.1f}' for e in imported.mesh.extents)} cm, watertight {imported.watertight}")
+    return 0
+
+
+def cmd_grasp(args) -> int:
+    """``chord grasp``: synthesise grasps of generated instances; write meshes, figures, a sheet."""
+    import torch
+
+    from chord.grasp.synthesis import HandGeometry, synthesize_grasp
+    from chord.io.mesh import write_obj
+    from chord.objects import get_category, sample_instance
+    from chord.viz.contact_sheet import grasp_contact_sheet, save_image_atomic
+
+    cat = get_category(args.category)
+    if args.n < 1:
+        raise CLIError(f"-n must be at least 1, got {args.n}")
+    hand = _load_hand(args)
+    geo = HandGeometry(hand)
+    faces = hand.faces.cpu().numpy()
+    items, records = [], []
+    for i in range(args.n):
+        seed = args.seed + i
+        inst = sample_instance(cat.name, seed)
+        grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, geometry=geo)
+        name = f"{cat.name}_{seed:05d}"
+        write_obj(args.out / f"{name}_object.obj", inst.mesh.vertices, inst.mesh.faces)
+        write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
+        q = grasp.quality
+        records.append({"object": f"{name}_object.obj", "hand": f"{name}_hand.obj", "seed": seed,
+                        "template": grasp.template, "hand_model": hand.backend,
+                        "pose": grasp.pose.tolist(), "shape": grasp.shape.tolist(), "transl": grasp.transl.tolist(),
+                        "quality": q.to_dict()})
+        items.append((inst, grasp))
+        print(f"[{i + 1}/{args.n}] {name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
+              f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
+              f"{', '.join(q.contact_fingers) or 'none'}", flush=True)
+    _write_json(args.out / "grasps.json", {"category": cat.name, "frame": "object canonical (m)", "grasps": records})
+    with torch.no_grad():
+        save_image_atomic(grasp_contact_sheet(items, faces), args.out / "contact_sheet.png")
+    print(f"wrote {args.n} grasps (hand + object OBJ), grasps.json and contact_sheet.png to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -135,6 +226,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shape", default="", help="comma-separated shape coefficients, e.g. '1.5,0,-1' (default: mean hand)")
     _add_hand_options(p)
     p.set_defaults(func=cmd_hand_export)
+
+    from chord.objects.categories import category_names
+
+    cats = ", ".join(category_names())
+    objects = sub.add_parser("objects", help="procedural object categories: sample instances, import real meshes")
+    obj_sub = objects.add_subparsers(dest="objects_command", metavar="OBJECTS_COMMAND")
+    p = obj_sub.add_parser("sample", help="generate instances of a category: OBJ meshes, parameters, contact sheet")
+    p.add_argument("--category", required=True, help=f"one of: {cats}")
+    p.add_argument("-n", type=int, default=16, help="number of instances (default: 16)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first instance; instance i uses seed+i (default: 0)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--tile", type=int, default=200, help="contact-sheet tile size in pixels (default: 200)")
+    p.set_defaults(func=cmd_objects_sample)
+    p = obj_sub.add_parser("import", help="put a real mesh (.obj/.ply/.stl) into a category's canonical frame")
+    p.add_argument("mesh", type=Path, help="input mesh file")
+    p.add_argument("--category", required=True, help=f"one of: {cats}")
+    p.add_argument("--up", default=None, help="source axis that becomes canonical +y, e.g. '+z' (default: estimated)")
+    p.add_argument("--front", default=None, help="source axis that becomes canonical +x, e.g. '-y' (default: estimated)")
+    p.add_argument("--units", choices=("auto", "m", "cm", "mm"), default="auto",
+                   help="units of the input (default: auto, from the category's size range)")
+    p.add_argument("--out", type=Path, required=True, help="output .obj")
+    p.set_defaults(func=cmd_objects_import)
+
+    p = sub.add_parser("grasp", help="synthesise hand grasps of generated instances of a category")
+    p.add_argument("--category", required=True, help=f"one of: {cats}")
+    p.add_argument("-n", type=int, default=8, help="number of grasps, one per instance (default: 8)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first instance and grasp (default: 0)")
+    p.add_argument("--template", default=None, help="force one of the category's grasp templates by name")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    _add_hand_options(p)
+    p.set_defaults(func=cmd_grasp)
     return parser
 
 
@@ -144,8 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command == "hand":
-            parser.parse_args(["hand", "--help"])
+        if args.command in ("hand", "objects"):
+            parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0
     try:

@@ -42,3 +42,39 @@ def test_hand_export_and_errors(tmp_path, capsys):
     assert main(["info", "--hand", "mano"]) == 0  # reports the backend as unavailable
     assert main(["hand", "export", "--hand", "mano", "--out", str(out)]) == 2
     assert "--mano-path" in capsys.readouterr().err
+
+
+def test_objects_sample_writes_meshes_params_and_sheet(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "boxes"
+    assert main(["objects", "sample", "--category", "box", "-n", "3", "--seed", "4", "--out", str(out), "--tile", "48"]) == 0
+    meta = json.loads((out / "instances.json").read_text())
+    assert meta["category"] == "box" and meta["symmetry"] == "discrete"
+    assert [r["seed"] for r in meta["instances"]] == [4, 5, 6]
+    for rec in meta["instances"]:
+        v, f = read_obj(out / rec["file"])
+        assert is_watertight(f)
+        np.testing.assert_allclose(v.max(0) - v.min(0), rec["extents_m"], atol=2e-6)
+    sheet = np.asarray(Image.open(out / "contact_sheet.png"))
+    assert sheet.shape[1] == 3 * (48 + 4) + 4 and sheet.std() > 10
+
+
+def test_objects_and_grasp_reject_unknown_category(tmp_path, capsys):
+    assert main(["objects", "sample", "--category", "cup", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown category 'cup'" in err and "trigger_sprayer" in err
+    assert main(["grasp", "--category", "spoon", "--out", str(tmp_path)]) == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_grasp_writes_hand_object_and_figures(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "g"
+    assert main(["grasp", "--category", "knife", "-n", "1", "--seed", "1", "--out", str(out)]) == 0
+    rec = json.loads((out / "grasps.json").read_text())["grasps"][0]
+    hand_v, _ = read_obj(out / rec["hand"])
+    assert hand_v.shape == (1609, 3) and np.asarray(rec["pose"]).shape == (16, 3)
+    assert rec["quality"]["penetration_depth_mm"] <= 5.0 and rec["quality"]["n_contact_fingers"] >= 3
+    assert (out / "contact_sheet.png").exists()

@@ -13,16 +13,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import trimesh
 
+from chord.hand import joints as J
 from chord.objects.sdf import MeshSDF
 
 N_PARTS = 16
 PALM = 0
 FINGERS: dict[str, tuple[int, int, int]] = {
-    "thumb": (13, 14, 15),
-    "index": (1, 2, 3),
-    "middle": (4, 5, 6),
-    "ring": (10, 11, 12),
-    "little": (7, 8, 9),
+    ("little" if name == "pinky" else name): chain for name, chain in J.FINGER_JOINTS.items()
 }
 """Finger name -> (proximal, middle, distal) part ids, thumb first."""
 

@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from chord.grasp.quality import FINGERS
 from chord.objects.categories import ObjectInstance, get_category
 
-FINGER_NAMES = ("thumb", "index", "middle", "ring", "little")
+FINGER_NAMES = tuple(FINGERS)  # thumb, index, middle, ring, little
 
 
 @dataclass

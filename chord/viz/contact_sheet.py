@@ -91,6 +91,8 @@ def hand_contact_sheet(hand, seed: int = 0, n_poses: int = 6, tile: int = 200) -
 
 # Default 3/4 view of an object in its canonical frame (+y up): front-right-above.
 OBJECT_VIEW = ((1.0, 0.9, 1.6), (0.0, 1.0, 0.0))
+# Per-category view directions where the default hides the shape (a knife is seen edge-on).
+CATEGORY_VIEWS = {"knife": (0.35, 0.7, 1.0)}
 OBJECT_COLOR = (0.55, 0.70, 0.88)
 HAND_COLOR = (0.87, 0.68, 0.58)
 
@@ -124,8 +126,30 @@ def object_contact_sheet(instances, tile: int = 200, columns: int = 8) -> Image.
     """One tile per :class:`chord.objects.ObjectInstance`, 3/4 view, labelled with seed and styles."""
     tiles, labels = [], []
     for inst in instances:
-        tiles.append(render_meshes([(inst.mesh.vertices, inst.mesh.faces, OBJECT_COLOR)], tile=tile))
+        direction = CATEGORY_VIEWS.get(inst.category, OBJECT_VIEW[0])
+        tiles.append(render_meshes([(inst.mesh.vertices, inst.mesh.faces, OBJECT_COLOR)], direction, tile=tile))
         styles = "/".join(str(v) for k, v in inst.params.items() if k.endswith("style"))
         ext = "x".join(f"{e * 100:.0f}" for e in inst.mesh.extents)
         labels.append(f"#{inst.seed} {styles} {ext}cm")
     return grid_image(tiles, labels, columns=min(columns, len(tiles)))
+
+
+GRASP_VIEWS = ((1.0, 0.9, 1.6), (-1.0, 0.5, -1.2))
+
+
+def grasp_contact_sheet(items, hand_faces: np.ndarray, tile: int = 220) -> Image.Image:
+    """Two views (front-right and back-left) of each grasp: object blue, hand skin-coloured.
+
+    Args:
+        items: list of (:class:`chord.objects.ObjectInstance`, :class:`chord.grasp.GraspResult`).
+        hand_faces: (F,3) hand triangles.
+    """
+    tiles, labels = [], []
+    for inst, grasp in items:
+        parts = [(inst.mesh.vertices, inst.mesh.faces, OBJECT_COLOR), (grasp.vertices, hand_faces, HAND_COLOR)]
+        q = grasp.quality
+        for k, direction in enumerate(GRASP_VIEWS):
+            tiles.append(render_meshes(parts, direction=direction, tile=tile))
+            labels.append(f"#{inst.seed} {grasp.template}" if k == 0 else
+                          f"PD {q.penetration_depth_mm:.1f}mm IV {q.intersection_volume_cm3:.1f} n{q.n_contact_fingers}")
+    return grid_image(tiles, labels, columns=min(6, len(tiles)))

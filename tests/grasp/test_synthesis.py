@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+import torch
+
+from chord.grasp.quality import FINGERS
+from chord.grasp.synthesis import GraspSettings, HandGeometry, synthesize_grasp
+from chord.grasp.templates import TEMPLATES, choose_template
+from chord.hand import load_hand_model
+from chord.hand.limits import joint_limits, pose_to_anatomical
+from chord.objects import category_names, sample_instance
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_hand_model()
+
+
+@pytest.fixture(scope="module")
+def box_grasp(hand):
+    inst = sample_instance("box", 3)
+    return inst, synthesize_grasp(hand, inst, seed=3)
+
+
+def test_grasp_reproduces_its_mesh_and_respects_limits(hand, box_grasp):
+    inst, g = box_grasp
+    with torch.no_grad():
+        out = hand.articulate(g.pose[None], g.shape[None], g.transl[None]).vertices[0].numpy()
+    np.testing.assert_allclose(out, g.vertices, atol=1e-5)
+    limits = joint_limits(hand)
+    angles = pose_to_anatomical(g.pose[None], limits)[0, 1:]
+    assert (angles >= limits.lower[1:] - 1e-5).all() and (angles <= limits.upper[1:] + 1e-5).all()
+
+
+def test_grasp_quality_is_a_real_grasp(box_grasp):
+    _, g = box_grasp
+    q = g.quality
+    assert q.penetration_depth_mm <= 5.0
+    assert q.intersection_volume_cm3 <= 2.0
+    assert q.n_contact_fingers >= 3
+    assert set(q.contact_fingers) <= set(FINGERS)
+
+
+def test_same_seed_same_grasp(hand):
+    inst = sample_instance("knife", 1)
+    fast = GraspSettings(approach_iters=10, close_iters=20, settle_iters=3)
+    a = synthesize_grasp(hand, inst, seed=5, settings=fast)
+    b = synthesize_grasp(hand, inst, seed=5, settings=fast)
+    assert torch.equal(a.pose, b.pose) and torch.equal(a.transl, b.transl)
+
+
+def test_hand_geometry_palm_region(hand):
+    geo = HandGeometry(hand)
+    # palm centre on the palmar side (-y) of the rest hand, between wrist and knuckles (-x)
+    assert geo.palm_centre[1] < 0 and geo.palm_centre[0] < 0
+    assert len(geo.palm_ids) > 20
+    assert (geo.labels[geo.palm_ids.numpy()] == 0).all()
+
+
+@pytest.mark.parametrize("category", category_names())
+def test_templates_give_orthonormal_right_handed_rotations(category):
+    inst = sample_instance(category, 0)
+    rng = np.random.default_rng(0)
+    for tpl in TEMPLATES[category](inst, rng):
+        R = tpl.rotation()
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        # the hand's palm normal (-y in its rest frame) points along the approach
+        np.testing.assert_allclose(R @ np.array([0, -1.0, 0]), tpl.approach / np.linalg.norm(tpl.approach), atol=1e-9)
+        for finger in tpl.contact_fingers + tuple(tpl.tip_targets):
+            assert finger in FINGERS
+
+
+def test_wrap_puts_the_thumb_side_along_the_axis():
+    inst = sample_instance("bottle", 2)
+    tpl = choose_template(inst, np.random.default_rng(0), "bottle wrap")
+    thumb_side = tpl.rotation() @ np.array([0, 0, 1.0])
+    np.testing.assert_allclose(thumb_side, [0, 1, 0], atol=1e-9)
+
+
+def test_unknown_template_name_lists_the_options():
+    inst = sample_instance("mug", 0)
+    with pytest.raises(ValueError, match="mug body wrap, mug handle grasp"):
+        choose_template(inst, np.random.default_rng(0), "mug lid grasp")
