@@ -26,10 +26,22 @@ import torch
 from chord.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 from chord.grasp.quality import FINGERS, GraspQuality, grasp_quality, hand_part_labels
 from chord.grasp.templates import GraspTemplate, choose_template
+from chord.hand import joints as J
 from chord.hand.limits import anatomical_to_pose, joint_limits
 from chord.objects.categories import ObjectInstance, get_category
 from chord.objects.sdf import MeshSDF, sdf_torch
 from chord.objects.sdf_grid import SdfGrid
+
+
+def trimesh_sample(mesh, n: int, seed: int) -> np.ndarray:
+    """(n,3) area-weighted random points on a trimesh surface, seeded."""
+    tri = mesh.vertices[mesh.faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(area), size=n, p=area / area.sum())
+    uv = rng.random((n, 2))
+    uv[uv.sum(1) > 1] = 1 - uv[uv.sum(1) > 1]
+    return tri[face, 0] + uv[:, :1] * (tri[face, 1] - tri[face, 0]) + uv[:, 1:] * (tri[face, 2] - tri[face, 0])
 
 
 @dataclass
@@ -70,9 +82,11 @@ class GraspSettings:
     w_settle_penetration: float = 20.0
     w_contact: float = 2.0
     w_palm: float = 0.5
-    w_tip: float = 1.0
+    w_tip: float = 3.0
     w_prior: float = 10.0
     w_rotation: float = 2000.0
+    w_object_penetration: float = 4.0
+    n_object_points: int = 4000
     grid_spacing: float = 0.003
 
 
@@ -100,6 +114,17 @@ class HandGeometry:
         self.palm_centre = torch.from_numpy(rest[palmar].mean(0)).float()
         self.part_ids = {j: torch.from_numpy(np.flatnonzero(self.labels == j)) for j in range(16)}
         self.tip_ids = {name: int(hand.tip_vertex_ids[k]) for k, name in enumerate(FINGERS)}
+        # Finger bones as capsules (joint -> child keypoint), radius 80% of the median distance
+        # of the bone's vertices to its axis: a conservative inside of the finger's flesh.
+        keypoints = np.concatenate([joints, rest[hand.tip_vertex_ids.cpu().numpy()]])
+        self.bone_child = torch.tensor(J.MANO_CHILD_KEYPOINT[1:])
+        radii = []
+        for j in range(1, 16):
+            a, b = joints[j], keypoints[J.MANO_CHILD_KEYPOINT[j]]
+            v = rest[self.labels == j]
+            t = np.clip((v - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+            radii.append(0.8 * np.median(np.linalg.norm(v - (a + t[:, None] * (b - a)), axis=1)))
+        self.bone_radius = torch.tensor(radii, dtype=torch.float32)
 
 
 def _preshape(template: GraspTemplate, geo: HandGeometry) -> torch.Tensor:
@@ -157,17 +182,35 @@ def synthesize_grasp(
     targets = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in tpl.tip_targets.items()}
     contact_parts = [j for name in tpl.contact_fingers for j in FINGERS[name] if len(geo.part_ids[j])]
 
+    surface = torch.from_numpy(
+        trimesh_sample(keepout, s.n_object_points, int(rng.integers(2**31)))
+    ).float()
+
     def full_angles():
         return torch.cat([torch.zeros(1, 3), fingers])
 
-    def vertices():
-        local = hand.articulate(anatomical_to_pose(full_angles()[None], geo.limits), shape).vertices[0]
+    def posed():
+        out = hand.articulate(anatomical_to_pose(full_angles()[None], geo.limits), shape)
         R = axis_angle_to_matrix(omega[None])[0] @ R0
-        return local @ R.T + t0 + delta
+        keypoints = torch.cat([out.transforms[0, :, :3, 3], out.vertices[0, hand.tip_vertex_ids]])
+        return out.vertices[0] @ R.T + t0 + delta, keypoints @ R.T + t0 + delta
 
-    def losses(v, sdf, w_pen, fingers_on):
+    def vertices():
+        return posed()[0]
+
+    def object_in_fingers(keypoints):
+        """mm^2 penalty of object surface points inside the finger-bone capsules."""
+        a, b = keypoints[1:16], keypoints[geo.bone_child]  # (15,3)
+        ab = b - a
+        t = (((surface[:, None] - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # (P,15)
+        dist = (surface[:, None] - (a + t[..., None] * ab)).norm(dim=-1)
+        return torch.relu((geo.bone_radius - dist) * 1000.0).pow(2).sum()
+
+    def losses(sdf, w_pen, fingers_on):
+        v, keypoints = posed()
         d = sdf(v) * 1000.0  # mm
-        out = {"penetration": w_pen * torch.relu(-d).pow(2).sum(), "rotation": s.w_rotation * omega.pow(2).sum()}
+        out = {"penetration": w_pen * torch.relu(-d).pow(2).sum(), "rotation": s.w_rotation * omega.pow(2).sum(),
+               "object_in_hand": s.w_object_penetration * object_in_fingers(keypoints)}
         if fingers_on:
             con = torch.stack([torch.relu(d[geo.part_ids[j]].min()).pow(2) for j in contact_parts]).sum()
             out["contact"] = s.w_contact * con
@@ -185,7 +228,7 @@ def synthesize_grasp(
         terms = {}
         for _ in range(iters):
             opt.zero_grad()
-            terms = losses(vertices(), sdf, w_pen, fingers_on)
+            terms = losses(sdf, w_pen, fingers_on)
             sum(terms.values()).backward()
             opt.step()
             with torch.no_grad():

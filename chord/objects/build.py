@@ -122,8 +122,18 @@ def smooth_polyline(points: np.ndarray, n: int) -> np.ndarray:
     )
 
 
+MIN_SHELL_VOLUME = 1e-9  # m^3 (1 mm^3): smaller shells are boolean slivers and are dropped
+
+
 def to_trimesh(solid: Manifold) -> trimesh.Trimesh:
-    """Convert a manifold to a ``trimesh.Trimesh`` (float64 vertices, outward faces)."""
+    """Convert a manifold to a ``trimesh.Trimesh`` (float64 vertices, outward faces).
+
+    Shells smaller than :data:`MIN_SHELL_VOLUME` (slivers that booleans occasionally leave
+    inside a solid) are dropped.
+    """
+    shells = solid.decompose()
+    if len(shells) > 1:
+        solid = Manifold.compose([m for m in shells if abs(m.volume()) > MIN_SHELL_VOLUME])
     mesh = solid.to_mesh()
     vertices = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(mesh.tri_verts, dtype=np.int64)

@@ -161,6 +161,6 @@ def sample_instance(category: str, seed: int) -> ObjectInstance:
     mesh.apply_translation(-centre)
     proxy = proxy[0].apply_translation(-centre) if proxy else None
     anchors = {k: np.asarray(v, float) - centre for k, v in anchors.items()}
-    if not mesh.is_watertight:
-        raise RuntimeError(f"{cat.name} seed {seed}: the generator made a mesh that is not watertight")
+    if not mesh.is_watertight or mesh.body_count != 1:
+        raise RuntimeError(f"{cat.name} seed {seed}: the generator made a mesh that is not one watertight body")
     return ObjectInstance(mesh, cat.name, int(seed), params, anchors, proxy)

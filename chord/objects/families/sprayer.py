@@ -62,7 +62,7 @@ def build(rng: np.random.Generator):
     trig_len = rng.uniform(0.035, 0.055)
     trig_t = rng.uniform(0.012, 0.018)
     trig_x = nose_x - rng.uniform(0.0, 0.012)
-    top_y = yh + head_h * 0.3
+    top_y = yh + head_h - nose_h - 0.002 + 0.004  # 4 mm into the nose, so the trigger is attached
     bend = 0.012 if trigger_style == "curved" else 0.004
     u = np.linspace(0, 1, 12)
     front = np.stack([trig_x + 0.006 - bend * np.sin(np.pi * u * 0.9) - 0.01 * u, top_y - trig_len * u], 1)
