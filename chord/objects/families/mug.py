@@ -23,7 +23,8 @@ def _outer_radius(style: str, radius: float, params: dict):
     if style == "tapered":
         foot = radius * params["foot_ratio"]
         return lambda u: foot + (radius - foot) * np.asarray(u, float)
-    # bulged: quadratic Bezier from the foot through the belly (at u = 0.5) to the mouth
+    # bulged: quadratic Bezier from the foot through the belly (at u = 0.5) to the mouth;
+    # foot and mouth share one ratio, so the belly is centred
     foot, belly, mouth = (radius * params[k] for k in ("mouth_ratio", "belly_ratio", "mouth_ratio"))
     ctrl = 2 * belly - 0.5 * (foot + mouth)
     return lambda u: (1 - np.asarray(u)) ** 2 * foot + 2 * np.asarray(u) * (1 - np.asarray(u)) * ctrl + np.asarray(u) ** 2 * mouth
