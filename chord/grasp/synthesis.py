@@ -29,19 +29,8 @@ from chord.grasp.templates import GraspTemplate, choose_template
 from chord.hand import joints as J
 from chord.hand.limits import anatomical_to_pose, joint_limits
 from chord.objects.categories import ObjectInstance, get_category
-from chord.objects.sdf import MeshSDF, sdf_torch
+from chord.objects.sdf import MeshSDF, sample_surface_points, sdf_torch
 from chord.objects.sdf_grid import SdfGrid
-
-
-def trimesh_sample(mesh, n: int, seed: int) -> np.ndarray:
-    """(n,3) area-weighted random points on a trimesh surface, seeded."""
-    tri = mesh.vertices[mesh.faces]
-    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(area), size=n, p=area / area.sum())
-    uv = rng.random((n, 2))
-    uv[uv.sum(1) > 1] = 1 - uv[uv.sum(1) > 1]
-    return tri[face, 0] + uv[:, :1] * (tri[face, 1] - tri[face, 0]) + uv[:, 1:] * (tri[face, 2] - tri[face, 0])
 
 
 @dataclass
@@ -183,7 +172,7 @@ def synthesize_grasp(
     contact_parts = [j for name in tpl.contact_fingers for j in FINGERS[name] if len(geo.part_ids[j])]
 
     surface = torch.from_numpy(
-        trimesh_sample(keepout, s.n_object_points, int(rng.integers(2**31)))
+        sample_surface_points(np.asarray(keepout.vertices), np.asarray(keepout.faces), s.n_object_points, rng)
     ).float()
 
     def full_angles():

@@ -175,8 +175,8 @@ class SdfSamples:
         return len(self.points)
 
 
-def _surface_points(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n,3) area-weighted uniform samples of the surface."""
+def sample_surface_points(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,3) area-weighted uniform samples of the surface of a (V,3), (F,3) mesh, drawn from ``rng``."""
     tri = V[F]
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     area = np.linalg.norm(np.cross(e1, e2), axis=1)
@@ -247,7 +247,7 @@ def sample_sdf(
     n_coarse = n_near - n_fine
 
     rng = np.random.default_rng(seed)
-    surface = _surface_points(msdf.vertices, msdf.faces, n_near, rng)
+    surface = sample_surface_points(msdf.vertices, msdf.faces, n_near, rng)
     sigma = np.repeat([s_coarse, s_fine], [n_coarse, n_fine])[:, None]
     near = surface + rng.standard_normal((n_near, 3)) * sigma
     uniform = rng.uniform(-half, half, (n_uniform, 3))
