@@ -49,6 +49,12 @@ def lathe(profile_ry: np.ndarray, segments: int = SEGMENTS) -> Manifold:
     return _transform(Manifold.revolve(section, circular_segments=segments), _Z_TO_Y)
 
 
+def base_fillet(radius: float, fillet: float, n: int = 7) -> list[list[float]]:
+    """(r, y) points of a quarter-circle fillet of radius ``fillet`` rounding the bottom edge
+    of a revolved profile of outer ``radius`` standing on y = 0, from the bottom to the side."""
+    return [[radius - fillet + fillet * np.cos(t), fillet + fillet * np.sin(t)] for t in np.linspace(-np.pi / 2, 0, n)]
+
+
 def extrude_z(points_xy: np.ndarray, thickness: float, z_center: float = 0.0) -> Manifold:
     """Extrude an (N,2) xy polygon to a slab of ``thickness`` along z, centred on ``z_center``."""
     slab = Manifold.extrude(polygon(points_xy), thickness)

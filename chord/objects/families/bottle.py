@@ -35,8 +35,7 @@ def build(rng: np.random.Generator):
     waist_at = rng.uniform(0.4, 0.6)
 
     pts = [[0.0, 0.0]]
-    a = np.linspace(-np.pi / 2, 0, 7)  # rounded base edge
-    pts += [[radius - base_round + base_round * np.cos(t), base_round + base_round * np.sin(t)] for t in a]
+    pts += B.base_fillet(radius, base_round)
     yb = np.linspace(base_round, body_h, 16)[1:]
     waist = waist_depth * np.exp(-(((yb / body_h - waist_at) / 0.17) ** 2))
     pts += [[radius - w, y] for w, y in zip(waist, yb, strict=True)]

@@ -30,8 +30,7 @@ def build(rng: np.random.Generator):
     base_round = rng.uniform(0.004, 0.01)
 
     pts = [[0.0, 0.0]]
-    pts += [[radius - base_round + base_round * np.cos(t), base_round + base_round * np.sin(t)]
-            for t in np.linspace(-np.pi / 2, 0, 7)]
+    pts += B.base_fillet(radius, base_round)
     y_body = height - shoulder
     pts += [[radius, y_body]]
     s = np.linspace(0, 1, 10)[1:]
