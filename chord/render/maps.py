@@ -1,0 +1,198 @@
+"""Depth, normal and mask maps of meshes seen by a pinhole camera (OpenCV frame).
+
+Every map is sampled at pixel centres (integer + 0.5) by exact ray casting, so a depth
+pixel unprojected with :func:`chord.geometry.camera.unproject_depth` lies on the mesh up
+to float rounding. Depth is camera-frame z in metres, 0 where empty; normals are unit
+camera-frame vectors facing the camera, 0 where empty.
+
+``render_scene_maps`` renders each named mesh on its own (the hand and the object
+"separately", occlusion ignored, as CHORD's appearance features use them) and combines
+them into the visible label map and the joint ("together") depth and normal maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from chord.render.raycast import RayHits, RayScene, camera_rays
+
+CREASE_DEGREES = 40.0
+
+
+def corner_normals(vertices: np.ndarray, faces: np.ndarray, crease_degrees: float = CREASE_DEGREES) -> np.ndarray:
+    """Per-corner shading normals with crease handling ("auto smooth").
+
+    A corner's normal is the area-weighted mean of the normals of the faces around its
+    vertex that are within ``crease_degrees`` of its own face, so smooth surfaces shade
+    smoothly and sharp edges (box corners, blade edges) stay sharp.
+
+    Args:
+        vertices: (V,3); faces: (F,3).
+    Returns:
+        (F,3,3) unit normals, ``[f, k]`` for corner ``k`` of face ``f``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    area_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2*area * unit normal
+    unit = area_n / np.maximum(np.linalg.norm(area_n, axis=1, keepdims=True), 1e-30)
+    # all (corner, neighbouring face) pairs sharing the corner's vertex
+    corner_vertex = f.ravel()  # corner c = 3*face + k
+    order = np.argsort(corner_vertex, kind="stable")
+    sorted_v = corner_vertex[order]
+    starts = np.searchsorted(sorted_v, np.arange(len(v)))
+    counts = np.bincount(corner_vertex, minlength=len(v))
+    deg = counts[corner_vertex]  # neighbours of each corner
+    c_idx = np.repeat(np.arange(len(corner_vertex)), deg)
+    offs = np.arange(len(c_idx)) - np.repeat(np.cumsum(deg) - deg, deg)
+    g_face = order[starts[corner_vertex[c_idx]] + offs] // 3
+    own = c_idx // 3
+    keep = np.einsum("ij,ij->i", unit[own], unit[g_face]) >= np.cos(np.radians(crease_degrees))
+    acc = np.zeros((len(corner_vertex), 3))
+    np.add.at(acc, c_idx[keep], area_n[g_face[keep]])
+    acc /= np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-30)
+    return acc.reshape(len(f), 3, 3)
+
+
+@dataclass
+class SurfaceMaps:
+    """Maps of one mesh (or the nearest of several).
+
+    Attributes:
+        depth: (H,W) float32 camera z, metres, 0 where empty.
+        normal: (H,W,3) float32 unit camera-frame shading normals facing the camera, 0 where empty.
+        mask: (H,W) bool, the surface covers the pixel centre.
+        face_id: (H,W) int32 face index, -1 where empty.
+        bary: (H,W,3) float32 barycentric weights of the hit on that face.
+    """
+
+    depth: np.ndarray
+    normal: np.ndarray
+    mask: np.ndarray
+    face_id: np.ndarray
+    bary: np.ndarray
+
+
+def _maps_from_hits(hits: RayHits, rays: np.ndarray, shading: np.ndarray | None, vertices, faces, height, width):
+    hit = hits.hit
+    depth = np.zeros(height * width, dtype=np.float32)
+    depth[hit] = hits.t[hit]  # rays have z = 1, so t is camera z
+    normal = np.zeros((height * width, 3), dtype=np.float64)
+    if hit.any():
+        fid = hits.face_id[hit]
+        if shading is None:
+            tri = vertices[faces[fid]]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        else:
+            n = np.einsum("nk,nkc->nc", hits.bary[hit], shading[fid])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        back = np.einsum("ij,ij->i", n, rays[hit]) > 0  # make normals face the camera
+        n[back] *= -1
+        normal[hit] = n
+    return SurfaceMaps(
+        depth=depth.reshape(height, width),
+        normal=normal.astype(np.float32).reshape(height, width, 3),
+        mask=hit.reshape(height, width),
+        face_id=hits.face_id.reshape(height, width),
+        bary=hits.bary.astype(np.float32).reshape(height, width, 3),
+    )
+
+
+def _pixel_window(vertices_cam: np.ndarray, K: np.ndarray, height: int, width: int) -> tuple[int, int, int, int]:
+    """Rows/columns (r0, r1, c0, c1) that can see the mesh; the whole image if it crosses z=0."""
+    z = vertices_cam[:, 2]
+    if len(z) == 0 or (z <= 1e-6).all():
+        return 0, 0, 0, 0
+    if (z <= 1e-6).any():
+        return 0, height, 0, width
+    uv = (vertices_cam @ K.T)[:, :2] / z[:, None]
+    c0, r0 = np.floor(uv.min(0) - 1).astype(int)
+    c1, r1 = np.ceil(uv.max(0) + 1).astype(int)
+    return max(r0, 0), min(r1, height), max(c0, 0), min(c1, width)
+
+
+def render_surface_maps(
+    vertices_cam: np.ndarray,
+    faces: np.ndarray,
+    K: np.ndarray,
+    height: int,
+    width: int,
+    smooth: bool = True,
+    crease_degrees: float = CREASE_DEGREES,
+) -> SurfaceMaps:
+    """Depth, normal and mask maps of one mesh.
+
+    Args:
+        vertices_cam: (V,3) camera-frame vertices, metres; faces: (F,3).
+        K: (3,3) intrinsics; height, width: image size.
+        smooth: interpolate crease-aware corner normals (else flat face normals).
+    Returns:
+        :class:`SurfaceMaps` of the image.
+    """
+    vertices_cam = np.asarray(vertices_cam, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    K = np.asarray(K, dtype=np.float64)
+    r0, r1, c0, c1 = _pixel_window(vertices_cam, K, height, width)
+    full = SurfaceMaps(
+        depth=np.zeros((height, width), np.float32),
+        normal=np.zeros((height, width, 3), np.float32),
+        mask=np.zeros((height, width), bool),
+        face_id=np.full((height, width), -1, np.int32),
+        bary=np.zeros((height, width, 3), np.float32),
+    )
+    if r1 <= r0 or c1 <= c0 or len(faces) == 0:
+        return full
+    # rays of the window only: shift the principal point so the window is its own image
+    K_win = K.copy()
+    K_win[0, 2] -= c0
+    K_win[1, 2] -= r0
+    h, w = r1 - r0, c1 - c0
+    rays = camera_rays(K_win, h, w)
+    hits = RayScene([(vertices_cam, faces)]).cast(np.zeros(3), rays)
+    shading = corner_normals(vertices_cam, faces, crease_degrees) if smooth else None
+    win = _maps_from_hits(hits, rays, shading, vertices_cam, faces, h, w)
+    for name in ("depth", "normal", "mask", "face_id", "bary"):
+        getattr(full, name)[r0:r1, c0:c1] = getattr(win, name)
+    return full
+
+
+@dataclass
+class SceneMaps:
+    """Maps of several named meshes, each on its own and together.
+
+    Attributes:
+        names: mesh names in label order.
+        layers: per-name :class:`SurfaceMaps`, each mesh rendered alone (occlusion by the
+            others ignored): its full silhouette, depth and normals.
+        visible: (H,W) uint8 label of the nearest surface: 0 background, ``i + 1`` for
+            ``names[i]``.
+        depth: (H,W) float32 depth of the nearest surface (0 where empty).
+        normal: (H,W,3) float32 normals of the nearest surface.
+    """
+
+    names: tuple[str, ...]
+    layers: dict[str, SurfaceMaps]
+    visible: np.ndarray
+    depth: np.ndarray
+    normal: np.ndarray
+
+    def visible_mask(self, name: str) -> np.ndarray:
+        """(H,W) bool, ``name`` is the nearest surface at the pixel."""
+        return self.visible == self.names.index(name) + 1
+
+
+def render_scene_maps(
+    meshes: dict[str, tuple[np.ndarray, np.ndarray]], K: np.ndarray, height: int, width: int, smooth: bool = True
+) -> SceneMaps:
+    """Render named meshes (camera frame) separately and together; see :class:`SceneMaps`."""
+    names = tuple(meshes)
+    layers = {n: render_surface_maps(v, f, K, height, width, smooth=smooth) for n, (v, f) in meshes.items()}
+    stack = np.stack([np.where(layers[n].mask, layers[n].depth, np.inf) for n in names])  # (M,H,W)
+    nearest = stack.argmin(0)
+    any_hit = np.isfinite(stack.min(0))
+    visible = np.where(any_hit, nearest + 1, 0).astype(np.uint8)
+    depth = np.where(any_hit, stack.min(0), 0).astype(np.float32)
+    normals = np.stack([layers[n].normal for n in names])
+    normal = np.take_along_axis(normals, nearest[None, :, :, None], 0)[0] * any_hit[..., None]
+    return SceneMaps(names, layers, visible, depth, normal.astype(np.float32))
