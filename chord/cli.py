@@ -196,6 +196,59 @@ def cmd_grasp(args) -> int:
     return 0
 
 
+def cmd_data_generate(args) -> int:
+    """``chord data generate``: make (or resume) a COMIC-style dataset."""
+    from chord.data.generate import GenerateConfig, generate
+
+    cats = [c for c in args.categories.split(",") if c.strip()]
+    if args.workers < 1:
+        raise CLIError(f"--workers must be at least 1, got {args.workers}")
+    config = GenerateConfig(
+        categories=tuple(c.strip() for c in cats),
+        instances=args.instances,
+        grasps=args.grasps,
+        views=args.views,
+        res=args.res,
+        seed=args.seed,
+        sdf_points=args.sdf_points,
+        grasp_preset=args.grasp_preset,
+        supersample=args.supersample,
+    )
+    generate(args.out, config, workers=args.workers, progress=not args.no_progress)
+    return 0
+
+
+def cmd_data_check(args) -> int:
+    """``chord data check``: validate a dataset; exit 1 listing every problem."""
+    from chord.data.check import check_dataset
+
+    report = check_dataset(args.dir, verify_checksums=not args.no_checksums)
+    for line in report.problems[: args.max_problems]:
+        print(f"problem: {line}")
+    if len(report.problems) > args.max_problems:
+        print(f"... and {len(report.problems) - args.max_problems} more problems")
+    counts = ", ".join(f"{v} {k}" for k, v in report.counts.items())
+    if report.ok:
+        print(f"ok: {args.dir}: {counts}")
+        return 0
+    print(f"chord: error: {args.dir} has {len(report.problems)} problem(s) ({counts})", file=sys.stderr)
+    return 1
+
+
+def cmd_data_show(args) -> int:
+    """``chord data show``: contact sheet of random samples (RGB, overlay, masks, depth, normals)."""
+    from chord.viz.contact_sheet import save_image_atomic
+    from chord.viz.data_sheet import dataset_contact_sheet
+
+    if args.n < 1:
+        raise CLIError(f"-n must be at least 1, got {args.n}")
+    sheet = dataset_contact_sheet(args.dir, n=args.n, split=args.split, seed=args.seed, tile=args.tile)
+    out = args.out or args.dir / "contact_sheet.png"
+    save_image_atomic(sheet, out)
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -257,6 +310,44 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _add_hand_options(p)
     p.set_defaults(func=cmd_grasp)
+
+    data = sub.add_parser("data", help="COMIC-style datasets: generate, check, show")
+    data_sub = data.add_subparsers(dest="data_command", metavar="DATA_COMMAND")
+    p = data_sub.add_parser(
+        "generate",
+        help="render a dataset: instances x grasps x camera views (resumable, seeded)",
+        description="Render a COMIC-style dataset: for each category, INSTANCES procedural objects, GRASPS "
+        "synthesised grasps each, VIEWS random camera views each; RGB, hand/object depth, normals, masks, K, hand "
+        "pose/shape/joints, T_cam_obj; splits by instance. Interrupted runs resume where they stopped; the same seed "
+        "gives the same arrays. Format: docs/data_format.md.",
+    )
+    p.add_argument("--out", type=Path, required=True, help="dataset folder (created; an existing one is resumed)")
+    p.add_argument("--categories", default="mug,bottle", help=f"comma-separated categories among: {cats} (default: mug,bottle)")
+    p.add_argument("--instances", type=int, default=10, help="object instances per category (default: 10)")
+    p.add_argument("--grasps", type=int, default=2, help="grasps per instance (default: 2)")
+    p.add_argument("--views", type=int, default=4, help="camera views per grasp (default: 4)")
+    p.add_argument("--res", type=int, default=256, help="side of the hand-centred crop in pixels (default: 256)")
+    p.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2)")
+    p.add_argument("--sdf-points", type=int, default=100_000, help="SDF samples stored per instance (default: 100000)")
+    p.add_argument("--grasp-preset", choices=("default", "fast"), default="default",
+                   help="grasp optimisation length: 'default' (full) or 'fast' (smoke tests) (default: default)")
+    p.add_argument("--supersample", type=int, default=2, help="RGB anti-aliasing samples per pixel side (default: 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
+    p.set_defaults(func=cmd_data_generate)
+    p = data_sub.add_parser("check", help="validate a dataset: files, shapes, masks vs depth, checksums, splits")
+    p.add_argument("dir", type=Path, help="dataset folder")
+    p.add_argument("--no-checksums", action="store_true", help="skip the SHA-256 verification (faster)")
+    p.add_argument("--max-problems", type=int, default=20, help="problems listed before summarising (default: 20)")
+    p.set_defaults(func=cmd_data_check)
+    p = data_sub.add_parser("show", help="contact sheet of random samples: RGB, overlay, masks, depth, normals")
+    p.add_argument("dir", type=Path, help="dataset folder")
+    p.add_argument("-n", type=int, default=16, help="number of samples, one row each (default: 16)")
+    p.add_argument("--split", choices=("train", "val", "test"), default=None, help="only this split (default: all)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random choice of samples (default: 0)")
+    p.add_argument("--tile", type=int, default=128, help="tile size in pixels (default: 128)")
+    p.add_argument("--out", type=Path, default=None, help="output PNG (default: DIR/contact_sheet.png)")
+    p.set_defaults(func=cmd_data_show)
     return parser
 
 
@@ -266,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects"):
+        if args.command in ("hand", "objects", "data"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

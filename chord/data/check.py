@@ -1,0 +1,122 @@
+"""``chord data check``: validate a generated dataset (files, shapes, checksums, splits)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from chord.data import comic_format as fmt
+
+
+@dataclass
+class CheckReport:
+    """What :func:`check_dataset` found: ``problems`` (one line each) and counts."""
+
+    problems: list[str] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, problems: list[str]) -> int | None:
+    try:
+        d = fmt.read_npz(path, tuple(fmt.SAMPLE_ARRAYS) + fmt.SAMPLE_STRINGS)
+    except (FileNotFoundError, ValueError) as e:
+        problems.append(str(e))
+        return n_hand_verts
+    for name, (dtype, shape) in fmt.SAMPLE_ARRAYS.items():
+        a = d[name]
+        if name == "hand_verts_cam" and n_hand_verts is None and a.ndim == 2:
+            n_hand_verts = a.shape[0]
+        want = tuple({"H": res, "W": res, "V": n_hand_verts}.get(s, s) for s in shape)
+        if a.dtype != np.dtype(dtype) or a.shape != want:
+            problems.append(f"{path}: {name} is {a.dtype}{list(a.shape)}, expected {dtype}{list(want)}")
+            return n_hand_verts
+    if str(d["sample_id"]) != sid:
+        problems.append(f"{path}: sample_id {str(d['sample_id'])!r} does not match the file name")
+    for part in ("obj", "hand"):
+        if not np.array_equal(d[f"{part}_mask"], d[f"{part}_depth"] > 0):
+            problems.append(f"{path}: {part}_mask disagrees with {part}_depth > 0")
+    vis = d["visible"]
+    if not (
+        np.array_equal(vis > 0, d["obj_mask"] | d["hand_mask"])
+        and d["obj_mask"][vis == 1].all()
+        and d["hand_mask"][vis == 2].all()
+    ):
+        problems.append(f"{path}: visible disagrees with the object and hand masks")
+    R = d["T_cam_obj"][:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or not np.allclose(d["T_cam_obj"][3], [0, 0, 0, 1]):
+        problems.append(f"{path}: T_cam_obj is not a rigid transform")
+    return n_hand_verts
+
+
+def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckReport:
+    """Validate a dataset folder; every problem is one line naming the file."""
+    from chord.data.generate import GenerateConfig, expected_files
+
+    root = Path(root)
+    report = CheckReport()
+    problems = report.problems
+    try:
+        manifest = fmt.read_manifest(root)
+        config = GenerateConfig.from_dict(manifest["config"])
+    except (FileNotFoundError, ValueError, KeyError, TypeError) as e:
+        problems.append(str(e))
+        return report
+    if manifest.get("status") != "complete":
+        problems.append(f"{root / 'manifest.json'}: status is {manifest.get('status')!r}, not 'complete'")
+    files = expected_files(config)
+    report.counts = {k: len(v) for k, v in files.items()}
+    for paths in files.values():
+        for p in paths:
+            if not (root / p).is_file():
+                problems.append(f"{root / p}: missing file")
+    # checksums
+    sums_path = root / "SHA256SUMS"
+    if verify_checksums and sums_path.is_file():
+        if manifest.get("sha256sums") != fmt.sha256_file(sums_path):
+            problems.append(f"{sums_path}: does not match the checksum recorded in manifest.json")
+        for line in sums_path.read_text().splitlines():
+            digest, _, rel = line.partition("  ")
+            if (root / rel).is_file() and fmt.sha256_file(root / rel) != digest:
+                problems.append(f"{root / rel}: checksum mismatch (file changed or corrupt)")
+    elif verify_checksums:
+        problems.append(f"{sums_path}: missing file")
+    # splits
+    splits = manifest.get("splits", {})
+    seen: dict[str, str] = {}
+    for split in fmt.SPLITS:
+        for iid in splits.get(split, []):
+            if iid in seen:
+                problems.append(f"{root / 'manifest.json'}: instance {iid} is in both {seen[iid]} and {split}")
+            seen[iid] = split
+    all_instances = {Path(p).stem for p in files["instances"]}
+    if set(seen) != all_instances:
+        problems.append(f"{root / 'manifest.json'}: splits do not cover exactly the dataset's instances")
+    report.counts.update({f"{s}_instances": len(splits.get(s, [])) for s in fmt.SPLITS})
+    # instances
+    for p in files["instances"]:
+        path = root / p
+        if not path.is_file():
+            continue
+        try:
+            d = fmt.read_npz(path, fmt.INSTANCE_ARRAYS + fmt.INSTANCE_STRINGS)
+        except ValueError as e:
+            problems.append(str(e))
+            continue
+        V, F = d["vertices"], d["faces"]
+        if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or F.min() < 0 or F.max() >= len(V):
+            problems.append(f"{path}: mesh arrays are malformed")
+        if d["sdf_points"].shape != (config.sdf_points, 3) or d["sdf"].shape != (config.sdf_points,):
+            problems.append(f"{path}: SDF samples are not ({config.sdf_points},3) and ({config.sdf_points},)")
+    # samples
+    n_verts = None
+    for p in files["samples"]:
+        path = root / p
+        if path.is_file():
+            n_verts = _check_sample(path, path.stem, config.res, n_verts, problems)
+    return report

@@ -1,0 +1,167 @@
+"""The on-disk format of chord's COMIC-style datasets (see docs/data_format.md).
+
+::
+
+    DIR/
+      manifest.json             format, version, config, seed, splits, counts, status
+      SHA256SUMS                sha256 of every data file (``sha256sum -c`` format)
+      instances/<instance>.npz  object mesh (canonical frame) + SDF samples
+      grasps/<grasp>.npz        hand pose / shape / translation in the object frame
+      samples/<sample>.npz      one rendered view (RGB, maps, masks, K, hand, T_cam_obj)
+
+Identifiers: ``<category>-<i:05d>`` (instance), ``<instance>-g<j:02d>`` (grasp),
+``<grasp>-v<k:02d>`` (sample). Every file is written to a temporary name beside it and
+renamed, so a file either is complete or does not exist.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from chord.io.atomic import atomic_path
+
+FORMAT_NAME = "chord-comic"
+FORMAT_VERSION = 1
+SPLITS = ("train", "val", "test")
+
+# name -> (dtype, shape with "H"/"W"/"V" placeholders) of the arrays in a sample file
+SAMPLE_ARRAYS: dict[str, tuple[str, tuple]] = {
+    "rgb": ("uint8", ("H", "W", 3)),
+    "obj_depth": ("float32", ("H", "W")),
+    "hand_depth": ("float32", ("H", "W")),
+    "obj_normal": ("float16", ("H", "W", 3)),
+    "hand_normal": ("float16", ("H", "W", 3)),
+    "obj_mask": ("bool", ("H", "W")),
+    "hand_mask": ("bool", ("H", "W")),
+    "visible": ("uint8", ("H", "W")),
+    "K": ("float64", (3, 3)),
+    "K_full": ("float64", (3, 3)),
+    "crop_box": ("float64", (4,)),
+    "hand_pose": ("float64", (16, 3)),
+    "hand_shape": ("float64", (10,)),
+    "hand_transl": ("float64", (3,)),
+    "joints_cam": ("float64", (21, 3)),
+    "hand_verts_cam": ("float32", ("V", 3)),
+    "T_cam_obj": ("float64", (4, 4)),
+}
+SAMPLE_STRINGS = ("category", "instance_id", "grasp_id", "sample_id", "look")
+INSTANCE_ARRAYS = ("vertices", "faces", "sdf_points", "sdf")
+INSTANCE_STRINGS = ("category", "instance_id", "params")
+GRASP_ARRAYS = ("pose", "shape", "transl")
+GRASP_STRINGS = ("instance_id", "grasp_id", "template", "quality")
+
+
+def instance_id(category: str, index: int) -> str:
+    return f"{category}-{index:05d}"
+
+
+def grasp_id(instance: str, index: int) -> str:
+    return f"{instance}-g{index:02d}"
+
+
+def sample_id(grasp: str, index: int) -> str:
+    return f"{grasp}-v{index:02d}"
+
+
+_SAMPLE_RE = re.compile(r"^(?P<instance>.+-\d{5})-g(?P<grasp>\d{2})-v(?P<view>\d{2})$")
+
+
+def parse_sample_id(sid: str) -> tuple[str, str]:
+    """``(instance_id, grasp_id)`` of a sample id."""
+    m = _SAMPLE_RE.match(sid)
+    if m is None:
+        raise ValueError(f"not a chord sample id: {sid!r}")
+    return m["instance"], f"{m['instance']}-g{m['grasp']}"
+
+
+def instance_path(root: Path, iid: str) -> Path:
+    return Path(root) / "instances" / f"{iid}.npz"
+
+
+def grasp_path(root: Path, gid: str) -> Path:
+    return Path(root) / "grasps" / f"{gid}.npz"
+
+
+def sample_path(root: Path, sid: str) -> Path:
+    return Path(root) / "samples" / f"{sid}.npz"
+
+
+def write_npz(path: Path, arrays: dict, strings: dict[str, str] | None = None) -> None:
+    """Write arrays (and strings, as 0-d unicode arrays) to a compressed npz, atomically."""
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    payload.update({k: np.asarray(str(v)) for k, v in (strings or {}).items()})
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **payload)
+
+
+def read_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """Read an npz written by :func:`write_npz` (no pickles), with errors naming the file.
+
+    Raises:
+        FileNotFoundError: the file is missing. ValueError: it is not a readable npz, or
+        a ``required`` key is missing.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise ValueError(f"{path}: corrupt or unreadable npz ({e})") from None
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise ValueError(f"{path}: missing keys {missing}")
+    return data
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_json(path: Path, data: dict) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def read_manifest(root: Path) -> dict:
+    """The manifest of a dataset, checked for format and version."""
+    path = Path(root) / "manifest.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing file (is {root} a chord dataset?)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    if manifest.get("format") != FORMAT_NAME:
+        raise ValueError(f"{path}: format {manifest.get('format')!r} is not {FORMAT_NAME!r}")
+    version = manifest.get("version")
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise ValueError(f"{path}: format version {version!r} is newer than this chord reads ({FORMAT_VERSION})")
+    return manifest
+
+
+def remove_stale_temporaries(root: Path) -> int:
+    """Delete temporary files left by a killed writer (``.<name>.*``); returns how many."""
+    n = 0
+    for sub in ("instances", "grasps", "samples", "."):
+        folder = Path(root) / sub
+        if not folder.is_dir():
+            continue
+        for entry in os.scandir(folder):
+            if entry.name.startswith(".") and entry.is_file():
+                os.remove(entry.path)
+                n += 1
+    return n

@@ -1,0 +1,459 @@
+"""The COMIC-style dataset generator: instance x grasp x camera view.
+
+For each category, ``instances`` procedural objects (``chord.objects``) are made, each with
+``grasps`` synthesised grasps (``chord.grasp``), each seen from ``views`` random cameras
+(``chord.data.views``) and rendered: exact depth / normal / mask maps of the hand and the
+object, separately and together (``chord.render.maps``), and a lit RGB image with a
+random look (``chord.render.rgb``). Splits are by object instance.
+
+Determinism: every instance, grasp, view and look draws from its own generator, seeded by
+``(seed, category, instance, grasp, view, stream)`` (the category by its index in chord's
+category list, so a category's data does not depend on which others are generated), and
+torch runs single-threaded in the generator, so the same seed gives the same arrays,
+whatever the number of workers and however often a run is interrupted.
+
+Resuming: every file is written atomically; a run looks at what is on disk and makes only
+what is missing. A run with a different config in the same folder is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chord.data import comic_format as fmt
+from chord.data.views import View, ViewSettings, propose_view, visibility_ok
+from chord.objects.categories import category_names, get_category
+
+GRASP_PRESETS = {
+    # the full optimisation (chord.grasp defaults) and a quick one for tests and smoke runs
+    "default": {},
+    "fast": {"approach_iters": 10, "close_iters": 30, "settle_iters": 5},
+}
+
+_INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT = 1, 2, 3, 4, 5
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that determines a dataset's content (stored in its manifest).
+
+    Attributes:
+        categories: category names. instances: per category. grasps: per instance.
+        views: per grasp. res: crop side in pixels. seed: the dataset seed.
+        split_fractions: (train, val, test) fractions of each category's instances; every
+            category with at least 2 instances gets a test instance, with at least 3 a
+            validation instance.
+        sdf_points: SDF samples stored per instance (DeepSDF-style, ``sample_sdf``).
+        grasp_preset: ``"default"`` or ``"fast"`` optimisation lengths (GRASP_PRESETS).
+        grasp_tries: grasp seeds tried per grasp until one is plausible (else the one
+            with the least penetration is kept; its quality is stored).
+        supersample: RGB supersampling per side (anti-aliasing); maps use pixel centres.
+        hand: hand backend (``"open"``).
+        view: camera ranges and the visibility rule (:class:`ViewSettings`).
+    """
+
+    categories: tuple[str, ...] = ("mug", "bottle")
+    instances: int = 10
+    grasps: int = 2
+    views: int = 4
+    res: int = 256
+    seed: int = 0
+    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    sdf_points: int = 100_000
+    grasp_preset: str = "default"
+    grasp_tries: int = 3
+    supersample: int = 2
+    hand: str = "open"
+    view: ViewSettings = field(default_factory=ViewSettings)
+
+    def __post_init__(self):
+        object.__setattr__(self, "categories", tuple(get_category(c).name for c in self.categories))
+        if len(set(self.categories)) != len(self.categories):
+            raise ValueError(f"categories repeat: {list(self.categories)}")
+        for name in ("instances", "grasps", "views", "res", "sdf_points", "grasp_tries", "supersample"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.grasp_preset not in GRASP_PRESETS:
+            raise ValueError(f"unknown grasp preset {self.grasp_preset!r}; choose one of {sorted(GRASP_PRESETS)}")
+        fr = self.split_fractions
+        if len(fr) != 3 or min(fr) < 0 or abs(sum(fr) - 1) > 1e-6:
+            raise ValueError(f"split_fractions must be three non-negative numbers summing to 1, got {fr}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["categories"] = list(self.categories)
+        d["split_fractions"] = list(self.split_fractions)
+        d["view"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["view"].items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GenerateConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown config keys {sorted(unknown)}")
+        d = dict(d)
+        if "view" in d:
+            d["view"] = ViewSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["view"].items()})
+        for k in ("categories", "split_fractions"):
+            if k in d:
+                d[k] = tuple(d[k])
+        return cls(**d)
+
+
+def derive_seed(seed: int, *keys: int) -> int:
+    """A 63-bit seed for one item, from the dataset seed and the item's integer keys."""
+    state = np.random.SeedSequence([int(seed), *[int(k) for k in keys]]).generate_state(2, np.uint32)
+    return int(state[0]) << 31 | int(state[1]) >> 1
+
+
+def _category_key(category: str) -> int:
+    return category_names().index(category)
+
+
+def make_splits(config: GenerateConfig) -> dict[str, list[str]]:
+    """Instance ids per split, drawn per category from the dataset seed."""
+    splits: dict[str, list[str]] = {s: [] for s in fmt.SPLITS}
+    for cat in config.categories:
+        n = config.instances
+        order = np.random.default_rng(derive_seed(config.seed, _SPLIT, _category_key(cat))).permutation(n)
+        n_test = max(int(round(config.split_fractions[2] * n)), 1 if n >= 2 else 0)
+        n_val = max(int(round(config.split_fractions[1] * n)), 1 if n >= 3 else 0)
+        n_val = min(n_val, n - n_test - 1) if n - n_test >= 1 else 0
+        parts = {"test": order[:n_test], "val": order[n_test : n_test + n_val], "train": order[n_test + n_val :]}
+        for split, idx in parts.items():
+            splits[split] += [fmt.instance_id(cat, int(i)) for i in sorted(idx)]
+    return splits
+
+
+# ----------------------------------------------------------------------------- per-item work
+
+
+def instance_seed(config: GenerateConfig, category: str, index: int) -> int:
+    return derive_seed(config.seed, _INSTANCE, _category_key(category), index)
+
+
+def make_instance(root: Path, config: GenerateConfig, category: str, index: int) -> str:
+    """Write ``instances/<id>.npz`` (mesh in the canonical frame + SDF samples) if missing."""
+    from chord.objects.categories import sample_instance
+    from chord.objects.sdf import sample_sdf
+
+    iid = fmt.instance_id(category, index)
+    path = fmt.instance_path(root, iid)
+    if path.is_file():
+        return iid
+    seed = instance_seed(config, category, index)
+    inst = sample_instance(category, seed)
+    sdf = sample_sdf(inst.mesh, n_points=config.sdf_points, seed=seed)
+    params = {"seed": seed, "params": inst.params}
+    fmt.write_npz(
+        path,
+        {
+            "vertices": inst.mesh.vertices.astype(np.float64),
+            "faces": inst.mesh.faces.astype(np.int32),
+            "sdf_points": sdf.points.astype(np.float32),
+            "sdf": sdf.sdf.astype(np.float32),
+        },
+        {"category": category, "instance_id": iid, "params": json.dumps(params, default=_json_default)},
+    )
+    return iid
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+class _Context:
+    """Per-process state: the hand model and its grasp geometry (built once)."""
+
+    hand = None
+    geometry = None
+    faces = None
+
+
+def _hand(config: GenerateConfig):
+    if _Context.hand is None:
+        from chord.grasp.synthesis import HandGeometry
+        from chord.hand import load_hand_model
+
+        _Context.hand = load_hand_model(config.hand).double()
+        _Context.geometry = HandGeometry(load_hand_model(config.hand))
+        _Context.faces = _Context.hand.faces.cpu().numpy().astype(np.int64)
+    return _Context.hand, _Context.geometry, _Context.faces
+
+
+def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g: int, instance=None) -> dict:
+    """Write ``grasps/<id>.npz`` if missing; returns its arrays (object frame)."""
+    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
+    path = fmt.grasp_path(root, gid)
+    if path.is_file():
+        return fmt.read_npz(path, fmt.GRASP_ARRAYS)
+    from chord.grasp.synthesis import GraspSettings, synthesize_grasp
+
+    hand, geometry, _ = _hand(config)
+    settings = GraspSettings(**GRASP_PRESETS[config.grasp_preset])
+    best = None
+    for attempt in range(config.grasp_tries):
+        seed = derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt)
+        result = synthesize_grasp(geometry.hand, instance, seed=seed, settings=settings, geometry=geometry)
+        if best is None or result.quality.penetration_depth_mm < best.quality.penetration_depth_mm:
+            best = result
+        if result.quality.plausible:
+            best = result
+            break
+    arrays = {
+        "pose": best.pose.detach().double().numpy(),
+        "shape": best.shape.detach().double().numpy().reshape(-1),
+        "transl": best.transl.detach().double().numpy().reshape(-1),
+    }
+    quality = {**best.quality.to_dict(), "seed": best.seed, "attempts": attempt + 1}
+    strings = {"instance_id": fmt.instance_id(category, index), "grasp_id": gid, "template": best.template}
+    fmt.write_npz(path, arrays, {**strings, "quality": json.dumps(quality, default=_json_default)})
+    return fmt.read_npz(path, fmt.GRASP_ARRAYS)
+
+
+def render_view(
+    config: GenerateConfig,
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+    grasp: dict,
+    category: str,
+    index: int,
+    g: int,
+    v: int,
+) -> tuple[dict, dict]:
+    """Render one sample; returns (arrays, strings) as stored in ``samples/<id>.npz``."""
+    from chord.hand.transform import transform_hand_params
+    from chord.render.maps import render_scene_maps
+    from chord.render.rgb import render_rgb, sample_look
+
+    hand, _, hand_faces = _hand(config)
+    pose = torch.as_tensor(grasp["pose"], dtype=torch.float64)[None]
+    shape = torch.as_tensor(grasp["shape"], dtype=torch.float64)[None]
+    transl = torch.as_tensor(grasp["transl"], dtype=torch.float64)[None]
+    with torch.no_grad():
+        out = hand.articulate(pose, shape, transl)
+        wrist_rest = hand.rest_joints(shape)[:, 0]
+    hand_obj = out.vertices[0].numpy()
+    keys = (_category_key(category), index, g, v)
+    rng = np.random.default_rng(derive_seed(config.seed, _VIEW, *keys))
+    res = config.res
+    for _ in range(config.view.max_tries):
+        view: View | None = propose_view(hand_obj, obj_vertices, res, rng, config.view)
+        if view is None:
+            continue
+        R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
+        obj_cam, hand_cam = obj_vertices @ R.T + t, hand_obj @ R.T + t
+        maps = render_scene_maps({"object": (obj_cam, obj_faces), "hand": (hand_cam, hand_faces)}, view.K, res, res)
+        o, h = maps.layers["object"], maps.layers["hand"]
+        if visibility_ok(o.mask, h.mask, maps.visible, config.view):
+            break
+    else:
+        raise RuntimeError(
+            f"no view of {fmt.grasp_id(fmt.instance_id(category, index), g)} passed the visibility rule "
+            f"in {config.view.max_tries} tries"
+        )
+    T = torch.as_tensor(view.T_cam_obj)[None]
+    root_cam, transl_cam = transform_hand_params(T, pose[:, 0], transl, wrist_rest)
+    pose_cam = pose.clone()
+    pose_cam[:, 0] = root_cam
+    joints_cam = out.joints[0].numpy() @ R.T + t
+    look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))
+    look = sample_look(look_rng, res, res)
+    T_obj_cam = np.linalg.inv(view.T_cam_obj)
+    rgb = render_rgb(
+        [(obj_cam, obj_faces, T_obj_cam), (hand_cam, hand_faces, T_obj_cam)],
+        view.K,
+        res,
+        res,
+        look,
+        supersample=config.supersample,
+    )
+    arrays = {
+        "rgb": np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8),
+        "obj_depth": o.depth,
+        "hand_depth": h.depth,
+        "obj_normal": o.normal.astype(np.float16),
+        "hand_normal": h.normal.astype(np.float16),
+        "obj_mask": o.mask,
+        "hand_mask": h.mask,
+        "visible": maps.visible,
+        "K": view.K,
+        "K_full": view.K_full,
+        "crop_box": view.crop_box,
+        "hand_pose": pose_cam[0].numpy(),
+        "hand_shape": grasp["shape"].astype(np.float64),
+        "hand_transl": transl_cam[0].numpy(),
+        "joints_cam": joints_cam,
+        "hand_verts_cam": hand_cam.astype(np.float32),
+        "T_cam_obj": view.T_cam_obj,
+    }
+    iid = fmt.instance_id(category, index)
+    gid = fmt.grasp_id(iid, g)
+    strings = {
+        "category": category,
+        "instance_id": iid,
+        "grasp_id": gid,
+        "sample_id": fmt.sample_id(gid, v),
+        "look": json.dumps(look.to_dict() if hasattr(look, "to_dict") else {}, default=_json_default),
+    }
+    return arrays, strings
+
+
+def grasp_complete(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> bool:
+    """The grasp file and all its sample files exist."""
+    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
+    samples = (fmt.sample_path(root, fmt.sample_id(gid, v)) for v in range(config.views))
+    return fmt.grasp_path(root, gid).is_file() and all(p.is_file() for p in samples)
+
+
+def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> int:
+    """Make one grasp and all its views (what is missing); returns the number of views."""
+    from chord.objects.categories import sample_instance
+
+    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
+    missing = [v for v in range(config.views) if not fmt.sample_path(root, fmt.sample_id(gid, v)).is_file()]
+    if not missing and fmt.grasp_path(root, gid).is_file():
+        return config.views
+    inst = sample_instance(category, instance_seed(config, category, index))
+    grasp = make_grasp(root, config, category, index, g, instance=inst)
+    V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
+    for v in missing:
+        arrays, strings = render_view(config, V, F, grasp, category, index, g, v)
+        fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)
+    return config.views
+
+
+# ----------------------------------------------------------------------------- the driver
+
+
+def _worker_init():
+    torch.set_num_threads(1)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _run_job(job):
+    kind, root, config_dict, args = job
+    config = GenerateConfig.from_dict(config_dict)
+    if kind == "instance":
+        make_instance(Path(root), config, *args)
+        return 1
+    return make_grasp_views(Path(root), config, *args)
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="item", disable=not enabled, dynamic_ncols=True, leave=True)
+
+
+def _run(jobs: list, workers: int, bar) -> None:
+    if workers <= 1:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            for job in jobs:
+                bar.update(_run_job(job))
+        finally:
+            torch.set_num_threads(threads)
+        return
+    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+        for n in pool.imap_unordered(_run_job, jobs):
+            bar.update(n)
+
+
+def expected_files(config: GenerateConfig) -> dict[str, list[str]]:
+    """Relative paths of every data file a complete dataset has, by kind."""
+    out: dict[str, list[str]] = {"instances": [], "grasps": [], "samples": []}
+    for cat in config.categories:
+        for i in range(config.instances):
+            iid = fmt.instance_id(cat, i)
+            out["instances"].append(f"instances/{iid}.npz")
+            for g in range(config.grasps):
+                gid = fmt.grasp_id(iid, g)
+                out["grasps"].append(f"grasps/{gid}.npz")
+                out["samples"] += [f"samples/{fmt.sample_id(gid, v)}.npz" for v in range(config.views)]
+    return out
+
+
+def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progress: bool = True, log=print) -> dict:
+    """Generate (or resume) a dataset in ``root``; returns the final manifest.
+
+    Raises:
+        ValueError: ``root`` holds a dataset made with a different config.
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    stale = fmt.remove_stale_temporaries(root)
+    manifest_path = root / "manifest.json"
+    config_dict = config.to_dict()
+    if manifest_path.exists():
+        old = fmt.read_manifest(root)
+        if old["config"] != config_dict:
+            diff = sorted(k for k in set(old["config"]) | set(config_dict) if old["config"].get(k) != config_dict.get(k))
+            raise ValueError(f"{root} holds a dataset with a different config (differs in {diff}); use another --out")
+    files = expected_files(config)
+    done = sum((root / p).is_file() for p in files["samples"])
+    total = len(files["samples"])
+    log(
+        f"chord data generate: {len(files['instances'])} instances, {len(files['grasps'])} grasps, "
+        f"{total} samples at {config.res}px -> {root}"
+        + (f" (resuming: {done} samples on disk, {stale} stale temporary files removed)" if done or stale else "")
+    )
+    manifest = {
+        "format": fmt.FORMAT_NAME,
+        "version": fmt.FORMAT_VERSION,
+        "config": config_dict,
+        "seed": config.seed,
+        "splits": make_splits(config),
+        "status": "in progress",
+        "counts": {k: len(v) for k, v in files.items()},
+    }
+    fmt.write_json(manifest_path, manifest)
+    start = time.time()
+    cfg = config_dict
+    inst_jobs = [
+        ("instance", str(root), cfg, (c, i))
+        for c in config.categories
+        for i in range(config.instances)
+        if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()
+    ]
+    with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
+        _run(inst_jobs, workers, bar)
+    todo = [
+        ("grasp", str(root), cfg, (c, i, g))
+        for c in config.categories
+        for i in range(config.instances)
+        for g in range(config.grasps)
+        if not grasp_complete(root, config, c, i, g)
+    ]
+    with _progress(total, "samples", progress) as bar:
+        bar.update(total - len(todo) * config.views)
+        _run(todo, workers, bar)
+    elapsed = time.time() - start
+    all_files = [p for kind in ("instances", "grasps", "samples") for p in files[kind]]
+    sums = "".join(f"{fmt.sha256_file(root / p)}  {p}\n" for p in all_files)
+    from chord.io.atomic import atomic_path
+
+    with atomic_path(root / "SHA256SUMS") as tmp:
+        tmp.write_text(sums)
+    manifest.update(
+        status="complete",
+        sha256sums=fmt.sha256_file(root / "SHA256SUMS"),
+        seconds_last_run=round(elapsed, 1),
+    )
+    fmt.write_json(manifest_path, manifest)
+    log(f"chord data generate: complete, {total} samples ({total - done} new in {elapsed:.1f} s)")
+    return manifest
