@@ -1,0 +1,116 @@
+"""The generator: splits, determinism, resume after a kill, refusing a different config."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chord.data import comic_format as fmt
+from chord.data.check import check_dataset
+from chord.data.generate import GenerateConfig, derive_seed, expected_files, generate, make_splits
+
+
+def _arrays(root: Path, rel: str) -> dict:
+    return fmt.read_npz(root / rel)
+
+
+def test_splits_are_disjoint_by_instance_and_cover_every_instance(tiny_config):
+    splits = make_splits(tiny_config)
+    sets = {k: set(v) for k, v in splits.items()}
+    assert not (sets["train"] & sets["val"]) and not (sets["train"] & sets["test"]) and not (sets["val"] & sets["test"])
+    all_ids = {fmt.instance_id(c, i) for c in tiny_config.categories for i in range(3)}
+    assert sets["train"] | sets["val"] | sets["test"] == all_ids
+    for cat in tiny_config.categories:  # 3 instances: one per split
+        assert [sum(i.startswith(cat) for i in splits[s]) for s in fmt.SPLITS] == [1, 1, 1]
+    bigger = make_splits(GenerateConfig(categories=("mug",), instances=20))
+    assert [len(bigger[s]) for s in fmt.SPLITS] == [16, 2, 2]
+
+
+def test_seeds_are_independent_of_other_categories():
+    a = make_splits(GenerateConfig(categories=("mug",), instances=10, seed=3))
+    b = make_splits(GenerateConfig(categories=("box", "mug"), instances=10, seed=3))
+    assert a["test"] == [i for i in b["test"] if i.startswith("mug")]
+    assert derive_seed(1, 2, 3) == derive_seed(1, 2, 3) != derive_seed(1, 2, 4)
+
+
+def test_generated_dataset_checks_clean(tiny_dataset, tiny_config):
+    report = check_dataset(tiny_dataset)
+    assert report.ok, report.problems
+    assert report.counts["samples"] == 12 and report.counts["instances"] == 6
+    manifest = fmt.read_manifest(tiny_dataset)
+    assert manifest["status"] == "complete" and manifest["config"] == tiny_config.to_dict()
+    sums = (tiny_dataset / "SHA256SUMS").read_text().splitlines()
+    assert len(sums) == 6 + 6 + 12
+
+
+def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_path):
+    """Kill a 2-worker CLI run mid-way, resume it, and compare with the 1-worker fixture."""
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "chord.cli", "data", "generate", "--out", str(out), "--categories", "box,bottle",
+           "--instances", "3", "--grasps", "1", "--views", "2", "--res", "64", "--sdf-points", "1000",
+           "--grasp-preset", "fast", "--seed", "5", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "samples").glob("*.npz"))) < 3:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = len(list((out / "samples").glob("*.npz")))
+    assert 3 <= n_before < 12, "the run should have been killed part-way"
+    assert fmt.read_manifest(out)["status"] == "in progress"
+    (out / "samples" / ".mug-00000-g00-v00.npz.tmpXYZ.npz").write_bytes(b"half a file")  # a torn write
+    lines = []
+    generate(out, tiny_config, workers=1, progress=False, log=lines.append)
+    assert "resuming" in lines[0]
+    assert not [p for p in (out / "samples").iterdir() if p.name.startswith(".")]
+    assert check_dataset(out).ok
+    files = expected_files(tiny_config)
+    for rel in files["samples"] + files["instances"] + files["grasps"]:
+        a, b = _arrays(tiny_dataset, rel), _arrays(out, rel)
+        assert a.keys() == b.keys()
+        for k in a:
+            assert np.array_equal(a[k], b[k]), f"{rel}:{k} differs"
+
+
+def test_a_different_config_in_the_same_folder_is_refused(tiny_dataset, tiny_config):
+    other = GenerateConfig(**{**tiny_config.to_dict(), "views": 3, "view": tiny_config.view})
+    with pytest.raises(ValueError, match=r"different config \(differs in \['views'\]\)"):
+        generate(tiny_dataset, other, progress=False, log=lambda *_: None)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="unknown category|choose one of"):
+        GenerateConfig(categories=("teapot",))
+    with pytest.raises(ValueError, match="views must be at least 1"):
+        GenerateConfig(views=0)
+    with pytest.raises(ValueError, match="split_fractions"):
+        GenerateConfig(split_fractions=(0.5, 0.1, 0.1))
+    cfg = GenerateConfig(categories=("Trigger-Sprayer",))
+    assert cfg.categories == ("trigger_sprayer",)
+    assert GenerateConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_check_finds_corrupt_missing_and_changed_files(tiny_dataset, tmp_path):
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, root)
+    samples = sorted((root / "samples").glob("*.npz"))
+    samples[0].write_bytes(b"not an npz")
+    samples[1].unlink()
+    data = dict(np.load(samples[2]))
+    data["obj_mask"] = ~data["obj_mask"]
+    np.savez_compressed(samples[2], **data)
+    problems = check_dataset(root).problems
+    text = "\n".join(problems)
+    assert f"{samples[0]}: corrupt or unreadable npz" in text
+    assert f"{samples[1]}: missing file" in text
+    assert f"{samples[2]}: obj_mask disagrees with obj_depth > 0" in text
+    assert f"{samples[2]}: checksum mismatch" in text
