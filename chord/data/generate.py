@@ -236,8 +236,9 @@ def render_view(
 ) -> tuple[dict, dict]:
     """Render one sample; returns (arrays, strings) as stored in ``samples/<id>.npz``."""
     from chord.hand.transform import transform_hand_params
+    from chord.render.appearance import sample_look
     from chord.render.maps import render_scene_maps
-    from chord.render.rgb import render_rgb, sample_look
+    from chord.render.rgb import RenderMesh, render_rgb
 
     hand, _, hand_faces = _hand(config)
     pose = torch.as_tensor(grasp["pose"], dtype=torch.float64)[None]
@@ -271,16 +272,13 @@ def render_view(
     pose_cam[:, 0] = root_cam
     joints_cam = out.joints[0].numpy() @ R.T + t
     look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))
-    look = sample_look(look_rng, res, res)
+    centre = 0.5 * (obj_cam.mean(0) + hand_cam.mean(0))
+    look = sample_look(look_rng, res, res, mesh_names=("object", "hand"), centre=centre)
+    # solid textures are evaluated in the object frame: they stick to the object (and, the
+    # grasp being rigid, to the hand) across the views
     T_obj_cam = np.linalg.inv(view.T_cam_obj)
-    rgb = render_rgb(
-        [(obj_cam, obj_faces, T_obj_cam), (hand_cam, hand_faces, T_obj_cam)],
-        view.K,
-        res,
-        res,
-        look,
-        supersample=config.supersample,
-    )
+    meshes = [RenderMesh(obj_cam, obj_faces, T_obj_cam), RenderMesh(hand_cam, hand_faces, T_obj_cam)]
+    rgb = render_rgb(meshes, view.K, res, res, look, supersample=config.supersample)
     arrays = {
         "rgb": np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8),
         "obj_depth": o.depth,
@@ -307,7 +305,7 @@ def render_view(
         "instance_id": iid,
         "grasp_id": gid,
         "sample_id": fmt.sample_id(gid, v),
-        "look": json.dumps(look.to_dict() if hasattr(look, "to_dict") else {}, default=_json_default),
+        "look": json.dumps(look.to_dict()),
     }
     return arrays, strings
 

@@ -85,6 +85,22 @@ class RayScene:
             t[hit] = np.where(np.isfinite(refined), refined, t[hit])
         return RayHits(t, mesh_id, face_id, bary)
 
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, max_t: np.ndarray) -> np.ndarray:
+        """(N,) bool: something lies on the segment ``origin + t * direction``, ``0 <= t < max_t``.
+
+        An Embree occlusion query (any hit, no hit record): about three times cheaper than
+        :meth:`cast`, and all a shadow ray needs.
+        """
+        if len(origins) == 0 or not self._geom_to_mesh:
+            return np.zeros(len(origins), dtype=bool)
+        out = self._scene.run(
+            np.ascontiguousarray(origins, dtype=np.float32),
+            np.ascontiguousarray(directions, dtype=np.float32),
+            dists=np.minimum(max_t, 1e30).astype(np.float32),
+            query="OCCLUDED",
+        )
+        return np.asarray(out) >= 0
+
     def _refine_t(self, origins, directions, mesh_id, face_id) -> np.ndarray:
         """Exact ray parameter of the hit: intersect the ray with the hit face's plane."""
         o = origins.astype(np.float64)

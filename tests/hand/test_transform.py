@@ -6,7 +6,7 @@ import torch
 
 from chord.geometry import random_rotations
 from chord.geometry.transforms import make_transform, transform_points
-from chord.hand import load_hand_model, sample_plausible_poses, joint_limits
+from chord.hand import joint_limits, load_hand_model, sample_plausible_poses
 from chord.hand.transform import transform_hand_params
 
 
