@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from chord.data import comic_format as fmt
-from chord.data.generate import GenerateConfig, generate, instance_seed, make_grasp, render_view
+from chord.data.generate import GenerateConfig, build_instance, generate, make_grasp, render_view
 
 _STATE: dict = {}
 
@@ -45,13 +45,11 @@ def _warm(_):
 
 
 def _render(job):
-    from chord.objects.categories import sample_instance
-
     category, index, v, out = job
     cfg = _STATE["config"]
     key = (category, index)
     if key not in _STATE["meshes"]:
-        inst = sample_instance(category, instance_seed(cfg, category, index))
+        inst = build_instance(cfg, category, index)
         _STATE["meshes"][key] = (inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64))
     V, F = _STATE["meshes"][key]
     t0 = time.perf_counter()
@@ -74,14 +72,12 @@ def main() -> None:
     cats = tuple(args.categories.split(","))
     config = GenerateConfig(categories=cats, instances=args.instances, grasps=1, views=args.views, res=args.res,
                             grasp_preset="fast")
-    from chord.objects.categories import sample_instance
-
     with tempfile.TemporaryDirectory() as tmp:
         grasps = {}
         t = time.time()
         for c in cats:
             for i in range(args.instances):
-                inst = sample_instance(c, instance_seed(config, c, i))
+                inst = build_instance(config, c, i)
                 grasps[(c, i)] = make_grasp(Path(tmp), config, c, i, 0, instance=inst)
         print(f"setup: {len(grasps)} grasps synthesised in {time.time() - t:.1f} s (not timed below)")
         jobs = [(c, i, v, tmp) for c in cats for i in range(args.instances) for v in range(args.views)]

@@ -137,21 +137,38 @@ def make_splits(config: GenerateConfig) -> dict[str, list[str]]:
 # ----------------------------------------------------------------------------- per-item work
 
 
-def instance_seed(config: GenerateConfig, category: str, index: int) -> int:
-    return derive_seed(config.seed, _INSTANCE, _category_key(category), index)
+INSTANCE_ATTEMPTS = 5
+
+
+def build_instance(config: GenerateConfig, category: str, index: int):
+    """The dataset's instance ``index`` of ``category`` (a :class:`ObjectInstance`).
+
+    Its seed is derived from the dataset seed; in the rare case the family's generator
+    fails its watertightness check for that seed, the next derived seed is taken (up to
+    :data:`INSTANCE_ATTEMPTS`), so the result is still a function of the dataset seed.
+    """
+    from chord.objects.categories import sample_instance
+
+    for attempt in range(INSTANCE_ATTEMPTS):
+        seed = derive_seed(config.seed, _INSTANCE, _category_key(category), index, attempt)
+        try:
+            return sample_instance(category, seed)
+        except RuntimeError:
+            if attempt == INSTANCE_ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def make_instance(root: Path, config: GenerateConfig, category: str, index: int) -> str:
     """Write ``instances/<id>.npz`` (mesh in the canonical frame + SDF samples) if missing."""
-    from chord.objects.categories import sample_instance
     from chord.objects.sdf import sample_sdf
 
     iid = fmt.instance_id(category, index)
     path = fmt.instance_path(root, iid)
     if path.is_file():
         return iid
-    seed = instance_seed(config, category, index)
-    inst = sample_instance(category, seed)
+    inst = build_instance(config, category, index)
+    seed = inst.seed
     sdf = sample_sdf(inst.mesh, n_points=config.sdf_points, seed=seed)
     params = {"seed": seed, "params": inst.params}
     fmt.write_npz(
@@ -319,13 +336,11 @@ def grasp_complete(root: Path, config: GenerateConfig, category: str, index: int
 
 def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> int:
     """Make one grasp and all its views (what is missing); returns the number of views."""
-    from chord.objects.categories import sample_instance
-
     gid = fmt.grasp_id(fmt.instance_id(category, index), g)
     missing = [v for v in range(config.views) if not fmt.sample_path(root, fmt.sample_id(gid, v)).is_file()]
     if not missing and fmt.grasp_path(root, gid).is_file():
         return config.views
-    inst = sample_instance(category, instance_seed(config, category, index))
+    inst = build_instance(config, category, index)
     grasp = make_grasp(root, config, category, index, g, instance=inst)
     V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
     for v in missing:

@@ -135,7 +135,8 @@ def to_trimesh(solid: Manifold) -> trimesh.Trimesh:
     """Convert a manifold to a ``trimesh.Trimesh`` (float64 vertices, outward faces).
 
     Shells smaller than :data:`MIN_SHELL_VOLUME` (slivers that booleans occasionally leave
-    inside a solid) are dropped.
+    inside a solid) are dropped, before and after trimesh merges duplicate vertices (the
+    merge can leave a zero-volume pair of faces touching the body only at vertices).
     """
     shells = solid.decompose()
     if len(shells) > 1:
@@ -143,5 +144,11 @@ def to_trimesh(solid: Manifold) -> trimesh.Trimesh:
     mesh = solid.to_mesh()
     vertices = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(mesh.tri_verts, dtype=np.int64)
-    return trimesh.Trimesh(vertices, faces, process=True)
+    result = trimesh.Trimesh(vertices, faces, process=True)
+    if not result.is_watertight:
+        with np.errstate(invalid="ignore", divide="ignore"):  # the sliver has zero volume
+            parts = [p for p in result.split(only_watertight=False) if abs(p.volume) > MIN_SHELL_VOLUME]
+        if len(parts) == 1:
+            result = parts[0]
+    return result
 
