@@ -76,7 +76,7 @@ keep the toolkit's order (subject, sequence, camera, frame); :attr:`DexYCB.toolk
 gives each sample's index in the toolkit's ``DexYCBDataset`` (the ``image_id`` of its
 evaluations).
 
-Categories (CHORD paper, appendix table): :data:`YCB_TO_CATEGORY` maps bottle:
+Categories (CHORD paper, appendix table): :data:`chord.data.public.YCB_TO_CATEGORY` maps bottle:
 002_master_chef_can, 005_tomato_soup_can, 006_mustard_bottle, 007_tuna_fish_can,
 021_bleach_cleanser; box: 003_cracker_box, 004_sugar_box, 008_pudding_box, 009_gelatin_box,
 010_potted_meat_can, 036_wood_block, 061_foam_brick; mug: 025_mug. Other objects are
@@ -87,8 +87,6 @@ is the YCB model frame of ``textured_simple.obj`` (not chord's canonical categor
 from __future__ import annotations
 
 import os
-import tempfile
-import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,9 +95,9 @@ import numpy as np
 import torch
 import trimesh
 
-from chord.data.sample import HAND_KEYS, build_sample, subsample_sdf
+from chord.data import public
+from chord.data.sample import build_sample
 from chord.io.atomic import atomic_path
-from chord.io.mesh import read_obj
 
 #: YCB class id -> model name (``dex_ycb.py`` ``_YCB_CLASSES``).
 YCB_CLASSES: dict[int, str] = {
@@ -125,25 +123,6 @@ YCB_CLASSES: dict[int, str] = {
     20: "052_extra_large_clamp",
     21: "061_foam_brick",
 }
-
-#: YCB model name -> chord category (CHORD paper, appendix); unlisted objects are "other".
-YCB_TO_CATEGORY: dict[str, str] = {
-    "002_master_chef_can": "bottle",
-    "005_tomato_soup_can": "bottle",
-    "006_mustard_bottle": "bottle",
-    "007_tuna_fish_can": "bottle",
-    "021_bleach_cleanser": "bottle",
-    "003_cracker_box": "box",
-    "004_sugar_box": "box",
-    "008_pudding_box": "box",
-    "009_gelatin_box": "box",
-    "010_potted_meat_can": "box",
-    "036_wood_block": "box",
-    "061_foam_brick": "box",
-    "025_mug": "mug",
-}
-
-OTHER_CATEGORY = "other"
 
 #: The subject folders, in the toolkit's order (``dex_ycb.py`` ``_SUBJECTS``).
 SUBJECTS: tuple[str, ...] = (
@@ -195,7 +174,6 @@ SETUPS: dict[tuple[str, str], tuple[tuple[int, ...], tuple[int, ...], tuple[int,
 }
 
 _INDEX_CACHE_VERSION = 1
-_MAX_MODEL_EXTENT_M = 3.0
 
 
 # ---------------------------------------------------------------------------------------- readers
@@ -233,7 +211,7 @@ def read_intrinsics(path: str | Path) -> np.ndarray:
     if not isinstance(color, dict) or any(k not in color for k in ("fx", "fy", "ppx", "ppy")):
         raise ValueError(f"{path}: expected a 'color' block with fx, fy, ppx, ppy")
     fx, fy, ppx, ppy = (float(color[k]) for k in ("fx", "fy", "ppx", "ppy"))
-    return np.array([[fx, 0.0, ppx + 0.5], [0.0, fy, ppy + 0.5], [0.0, 0.0, 1.0]])
+    return public.chord_intrinsics([[fx, 0.0, ppx], [0.0, fy, ppy], [0.0, 0.0, 1.0]])
 
 
 def read_mano_betas(path: str | Path) -> np.ndarray:
@@ -322,50 +300,6 @@ def read_sequence_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.nd
     return T, valid, pose_m
 
 
-def _read_image(path: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
-
-    if not path.is_file():
-        raise FileNotFoundError(f"DexYCB image not found: {path}")
-    try:
-        with Image.open(path) as im:
-            image = np.asarray(im.convert("RGB"))
-    except (UnidentifiedImageError, OSError) as e:
-        raise ValueError(f"{path}: not a readable image ({e})") from None
-    if image.shape[:2] != (IMAGE_HEIGHT, IMAGE_WIDTH):
-        raise ValueError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, expected {IMAGE_WIDTH}x{IMAGE_HEIGHT}")
-    return image
-
-
-def _writable_dir(preferred: Path, prefix: str) -> Path:
-    try:
-        preferred.mkdir(parents=True, exist_ok=True)
-        if os.access(preferred, os.W_OK):
-            return preferred
-    except OSError:
-        pass
-    return Path(tempfile.mkdtemp(prefix=prefix))
-
-
-def _resolve_categories(categories) -> set[str] | None:
-    """None -> chord's categories present in DexYCB; "all" -> no filter; names -> those."""
-    if categories is None:
-        return set(YCB_TO_CATEGORY.values())
-    if isinstance(categories, str):
-        if categories == "all":
-            return None
-        categories = [categories]
-    from chord.objects.categories import get_category
-
-    wanted = set()
-    for name in categories:
-        if str(name).lower() == OTHER_CATEGORY:
-            wanted.add(OTHER_CATEGORY)
-        else:
-            wanted.add(get_category(name).name)
-    return wanted
-
-
 @dataclass(frozen=True)
 class _Sequence:
     subject: str
@@ -390,11 +324,12 @@ class DexYCB(torch.utils.data.Dataset):
         sdf_points: SDF samples per item (0: no SDF keys, faster).
         sdf_cache: folder of the per-instance SDF sample cache (default
             ``<root>/.chord_sdf_cache``, or a temporary folder if that is not writable).
-        sdf_cache_points: SDF samples generated (and cached) per object instance.
+        sdf_pool: SDF samples generated (and cached) per object instance.
         mano_path: ``MANO_RIGHT.pkl`` (default ``$CHORD_MANO_PATH``). Without it the samples
             have no ``hand_pose`` and none of :data:`chord.data.sample.HAND_KEYS`.
-        categories: None (the objects mapped to chord's categories, :data:`YCB_TO_CATEGORY`),
-            ``"all"`` (every object; unmapped ones are ``"other"``), or category names.
+        categories: see :func:`chord.data.public.resolve_categories`: None (chord's categories;
+            in DexYCB the objects of :data:`chord.data.public.YCB_TO_CATEGORY`), ``"all"``
+            (every object; unmapped ones are ``"other"``), a name or category names.
         seed: SDF subsampling uses ``numpy.random.default_rng((seed, index))``.
         index_cache: folder caching which frames have a hand and an object pose (default
             ``<root>/.chord_index_cache``, or a temporary folder if that is not writable).
@@ -415,24 +350,23 @@ class DexYCB(torch.utils.data.Dataset):
         size: int = 256,
         sdf_points: int = 2048,
         sdf_cache: str | Path | None = None,
-        sdf_cache_points: int = 100_000,
+        sdf_pool: int = public.SDF_POOL,
         mano_path: str | Path | None = None,
-        categories=None,
+        categories: str | list[str] | tuple[str, ...] | None = None,
         seed: int = 0,
         index_cache: str | Path | None = None,
     ) -> None:
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise FileNotFoundError(f"DexYCB root folder not found: {self.root}")
+        self.root = public.require_dir(root, "DexYCB root folder")
         if (setup, split) not in SETUPS:
             setups = sorted({s for s, _ in SETUPS})
             raise ValueError(f"unknown DexYCB setup/split {setup!r}/{split!r}; setups {setups}, splits train/val/test")
         self.setup, self.split = setup, split
-        self.size, self.sdf_points, self.sdf_cache_points, self.seed = int(size), int(sdf_points), int(sdf_cache_points), int(seed)
-        self._categories = _resolve_categories(categories)
-        self.sdf_cache = Path(sdf_cache) if sdf_cache is not None else None
+        self.size, self.sdf_points, self.sdf_pool, self.seed = int(size), int(sdf_points), int(sdf_pool), int(seed)
+        self._categories = public.resolve_categories(categories)
         self._index_cache = (
-            Path(index_cache) if index_cache is not None else _writable_dir(self.root / ".chord_index_cache", "chord_dexycb_index_")
+            Path(index_cache)
+            if index_cache is not None
+            else public.writable_dir(self.root / ".chord_index_cache", prefix="chord_dexycb_index_")
         )
 
         subject_ind, serial_ind, sequence_pos = SETUPS[(setup, split)]
@@ -465,22 +399,17 @@ class DexYCB(torch.utils.data.Dataset):
         #: (N,) index of each sample in the toolkit's ``DexYCBDataset(setup, split)``.
         self.toolkit_ids = index[:, 3].astype(np.int64)
 
-        mano_path = mano_path if mano_path is not None else (os.environ.get("CHORD_MANO_PATH") or None)
-        self.hand = None
-        if mano_path is not None:
-            from chord.hand import load_hand_model
-
-            self.hand = load_hand_model("mano", path=mano_path, use_pca=True, num_pca_comps=45, flat_hand_mean=False)
-        else:
-            warnings.warn(
-                "DexYCB: MANO is not configured (mano_path=None and $CHORD_MANO_PATH unset): DexYCB stores "
-                "PCA hand poses, so samples carry the raw 'hand_pose_pca' (48,) but no decoded 'hand_pose', "
-                f"and no hand mesh keys ({', '.join(HAND_KEYS)})",
-                UserWarning,
-                stacklevel=2,
-            )
-        self._meshes: dict[str, trimesh.Trimesh] = {}
-        self._sdf: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.hand = public.resolve_mano(
+            mano_path,
+            "DexYCB",
+            "DexYCB stores PCA hand poses, so they carry the raw 'hand_pose_pca' (48,), hand_shape and "
+            "hand_transl but no decoded 'hand_pose'",
+            use_pca=True,
+            num_pca_comps=45,
+            flat_hand_mean=False,
+        )
+        self._meshes = public.LruCache()
+        self._sdf = public.InstanceSdf(self.root, sdf_points, sdf_pool, sdf_cache, seed)
 
     # ------------------------------------------------------------------ index construction
     def _list_sequences(self, subject: str) -> list[str]:
@@ -520,11 +449,11 @@ class DexYCB(torch.utils.data.Dataset):
     def _make_sequence(self, subject: str, name: str, meta: dict, meta_path: Path, betas_cache: dict) -> _Sequence | None:
         """The sequence's record, or None when it is skipped (left hand, category filtered out)."""
         ycb_name = YCB_CLASSES[meta["ycb_ids"][meta["ycb_grasp_ind"]]]
-        category = YCB_TO_CATEGORY.get(ycb_name, OTHER_CATEGORY)
+        category = public.ycb_category(ycb_name)
         side = meta["mano_sides"][0]
         if side not in ("right", "left"):
             raise ValueError(f"{meta_path}: mano_sides[0] is {side!r}, expected 'right' or 'left'")
-        if side != "right" or (self._categories is not None and category not in self._categories):
+        if side != "right" or category not in self._categories:
             return None
         calib = meta["mano_calib"][0]
         if calib not in betas_cache:
@@ -564,7 +493,7 @@ class DexYCB(torch.utils.data.Dataset):
         return len(self._index)
 
     def _mesh_path(self, ycb_name: str) -> Path:
-        return self.root / "models" / ycb_name / "textured_simple.obj"
+        return public.ycb_model_path(self.root, ycb_name)
 
     def sample_id(self, i: int) -> str:
         """``<subject>/<sequence>/<serial>/<frame:06d>`` of sample ``i``."""
@@ -576,39 +505,17 @@ class DexYCB(torch.utils.data.Dataset):
         """The YCB model ``instance_id`` (e.g. ``"025_mug"``) in its model frame (metres), the frame of ``T_cam_obj``."""
         if instance_id not in YCB_CLASSES.values():
             raise ValueError(f"unknown DexYCB object {instance_id!r}; expected one of {sorted(YCB_CLASSES.values())}")
-        if instance_id not in self._meshes:
-            path = self._mesh_path(instance_id)
-            if not path.is_file():
-                raise FileNotFoundError(f"DexYCB object model not found: {path}")
-            vertices, faces = read_obj(path)
-            if len(vertices) == 0 or len(faces) == 0:
-                raise ValueError(f"{path}: no triangles in the object model")
-            extent = float(np.ptp(vertices, axis=0).max())
-            if extent > _MAX_MODEL_EXTENT_M:
-                raise ValueError(f"{path}: model is {extent:.1f} units across; DexYCB models are in metres (millimetres?)")
-            self._meshes[instance_id] = trimesh.Trimesh(vertices, faces, process=False)
-        return self._meshes[instance_id]
-
-    def _sdf_samples(self, instance_id: str) -> tuple[np.ndarray, np.ndarray]:
-        if instance_id not in self._sdf:
-            from chord.objects.sdf import cached_sdf_samples
-
-            if self.sdf_cache is None:
-                self.sdf_cache = _writable_dir(self.root / ".chord_sdf_cache", "chord_sdf_")
-            samples = cached_sdf_samples(self.instance_mesh(instance_id), self.sdf_cache, n_points=self.sdf_cache_points)
-            self._sdf[instance_id] = (samples.points, samples.sdf)
-        return self._sdf[instance_id]
+        path = self._mesh_path(instance_id)
+        return self._meshes.get(instance_id, lambda: public.read_mesh(path, max_extent=public.YCB_MAX_EXTENT_M))
 
     def __getitem__(self, i: int) -> dict:
         """The sample dict of :mod:`chord.data.sample` for index ``i`` (plus ``hand_pose_pca``)."""
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for a DexYCB split of {len(self)} samples")
-        i = i % len(self)
+        i = public.check_index(i, len(self), "DexYCB")
         s, c, f = (int(v) for v in self._index[i])
         seq, serial = self._sequences[s], self.serials[c]
         d = self.root / seq.subject / seq.name / serial
         label = read_label(d / f"labels_{f:06d}.npz", len(seq.ycb_ids))
-        image = _read_image(d / f"color_{f:06d}.jpg")
+        image = public.read_rgb(d / f"color_{f:06d}.jpg", (IMAGE_WIDTH, IMAGE_HEIGHT))
         T_cam_obj = np.eye(4)
         T_cam_obj[:3, :4] = label["pose_y"][seq.grasp_ind]
         pose_pca, transl = label["pose_m"][:48], label["pose_m"][48:51]
@@ -616,19 +523,11 @@ class DexYCB(torch.utils.data.Dataset):
 
         hand = {}
         if self.hand is not None:
-            as64 = lambda a: torch.as_tensor(a, dtype=torch.float64)[None]  # noqa: E731
-            with torch.no_grad():
-                out = self.hand(as64(pose_pca), as64(seq.betas), as64(transl))
+            out = public.pose_hand(self.hand, pose_pca, seq.betas, transl)
             hand = dict(
-                hand_pose=out.pose[0].numpy(),
-                hand_verts_cam=out.vertices[0].numpy(),
-                hand_faces=self.hand.faces.numpy(),
+                hand_pose=out.pose[0].numpy(), hand_verts_cam=out.vertices[0].numpy(), hand_faces=self.hand.faces.numpy()
             )
-        sdf = {}
-        if self.sdf_points > 0:
-            points, values = self._sdf_samples(seq.ycb_name)
-            pts, vals = subsample_sdf(points, values, self.sdf_points, np.random.default_rng((self.seed, i)))
-            sdf = dict(sdf_points=pts, sdf_values=vals)
+        pts, vals = self._sdf.subset(i, seq.ycb_name, mesh)
         sample = build_sample(
             image,
             self._K[serial],
@@ -641,9 +540,10 @@ class DexYCB(torch.utils.data.Dataset):
             sample_id=self.sample_id(i),
             hand_shape=seq.betas,
             hand_transl=transl,
+            sdf_points=pts,
+            sdf_values=vals,
             size=self.size,
             **hand,
-            **sdf,
         )
         sample["hand_pose_pca"] = torch.as_tensor(pose_pca, dtype=torch.float32)
         return sample

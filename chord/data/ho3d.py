@@ -57,7 +57,7 @@ Traps handled (verified in ``shreyashampali/ho3d``):
 * Frames whose annotation is ``None`` (``vis_HO3D.py`` checks ``anno['objRot'] is None``)
   or lacks a key raise ``ValueError`` naming the meta file rather than giving a wrong sample.
 
-Categories (:data:`YCB_TO_CATEGORY`, the CHORD paper's supplementary table): bottle =
+Categories (:data:`chord.data.public.YCB_TO_CATEGORY`, the CHORD paper's supplementary table): bottle =
 002_master_chef_can, 005_tomato_soup_can, 006_mustard_bottle, 007_tuna_fish_can,
 021_bleach_cleanser; box = 003_cracker_box, 004_sugar_box, 008_pudding_box,
 009_gelatin_box, 010_potted_meat_can, 036_wood_block, 061_foam_brick; mug = 025_mug.
@@ -83,46 +83,19 @@ one warning at construction says so.
 
 from __future__ import annotations
 
-import os
-import tempfile
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import torch
 import trimesh
-from PIL import Image, UnidentifiedImageError
 
-from chord.data.sample import HAND_KEYS, build_sample, subsample_sdf
+from chord.data import public
+from chord.data.sample import build_sample
 from chord.geometry import axis_angle_to_matrix
 from chord.geometry.camera import project
 from chord.hand.joints import MANO_TIPS_TO_OPENPOSE
-from chord.hand.transform import transform_hand_params
-from chord.io.mesh import read_obj
 from chord.io.safe_pickle import load_pickle
-from chord.objects.categories import CATEGORIES
-from chord.objects.sdf import cached_sdf_samples
-
-#: The OpenGL -> OpenCV camera change (the toolkit's ``coordChangeMat``), as a 4x4 ``T_cv_gl``.
-T_CV_GL = np.diag([1.0, -1.0, -1.0, 1.0])
-
-#: YCB object -> chord category (CHORD paper, supplementary, "Object Category of YCB Objects").
-YCB_TO_CATEGORY: dict[str, str] = {
-    "002_master_chef_can": "bottle",
-    "005_tomato_soup_can": "bottle",
-    "006_mustard_bottle": "bottle",
-    "007_tuna_fish_can": "bottle",
-    "021_bleach_cleanser": "bottle",
-    "003_cracker_box": "box",
-    "004_sugar_box": "box",
-    "008_pudding_box": "box",
-    "009_gelatin_box": "box",
-    "010_potted_meat_can": "box",
-    "036_wood_block": "box",
-    "061_foam_brick": "box",
-    "025_mug": "mug",
-}
 
 #: Split sizes of the official release (``utils/vis_utils.py: db_size``).
 OFFICIAL_SIZES = {("v2", "train"): 66034, ("v2", "evaluation"): 11524, ("v3", "train"): 78297, ("v3", "evaluation"): 20137}
@@ -133,64 +106,22 @@ TRAIN_KEYS = ("camMat", "objName", "objRot", "objTrans", "handJoints3D", "handPo
 EVAL_KEYS = ("camMat", "objName", "objRot", "objTrans", "handJoints3D", "handBoundingBox")
 
 
-def ho3d_category(obj_name: str) -> str:
-    """chord category of a YCB object name (``"other"`` outside :data:`YCB_TO_CATEGORY`)."""
-    return YCB_TO_CATEGORY.get(obj_name, "other")
-
-
-def ho3d_intrinsics(cam_mat: np.ndarray) -> np.ndarray:
-    """chord intrinsics (pixel centres at integer + 0.5) from HO-3D's ``camMat`` (integer-centred).
-
-    Args:
-        cam_mat: (3,3) ``camMat``.
-    Returns:
-        (3,3) float64, ``cx`` and ``cy`` shifted by +0.5.
-    """
-    K = np.array(cam_mat, dtype=np.float64).reshape(3, 3)
-    K[0, 2] += 0.5
-    K[1, 2] += 0.5
-    return K
-
-
-def gl_to_cv_points(points_gl: np.ndarray) -> np.ndarray:
-    """(N,3) points from HO-3D's OpenGL camera frame to the OpenCV camera frame (y, z negated)."""
-    return np.asarray(points_gl, dtype=np.float64) * np.array([1.0, -1.0, -1.0])
-
-
 def ho3d_T_cam_obj(obj_rot: np.ndarray, obj_trans: np.ndarray) -> np.ndarray:
     """(4,4) OpenCV ``T_cam_obj`` from HO-3D's ``objRot`` (axis-angle) and ``objTrans`` (m, OpenGL)."""
     R = axis_angle_to_matrix(torch.as_tensor(np.asarray(obj_rot, dtype=np.float64).reshape(3)))
     T_gl_obj = np.eye(4)
     T_gl_obj[:3, :3] = R.numpy()
     T_gl_obj[:3, 3] = np.asarray(obj_trans, dtype=np.float64).reshape(3)
-    return T_CV_GL @ T_gl_obj
+    return public.T_CV_GL @ T_gl_obj
 
 
 def ho3d_joints_cam(hand_joints_3d: np.ndarray) -> np.ndarray:
     """(21,3) OpenPose-order OpenCV keypoints from HO-3D's (21,3) MANO+tips OpenGL ``handJoints3D``."""
-    return gl_to_cv_points(np.asarray(hand_joints_3d, dtype=np.float64).reshape(21, 3))[list(MANO_TIPS_TO_OPENPOSE)]
+    return public.gl_to_cv_points(np.asarray(hand_joints_3d, dtype=np.float64).reshape(21, 3))[list(MANO_TIPS_TO_OPENPOSE)]
 
 
-def _resolve_categories(categories) -> set[str] | None:
-    """None -> chord's six categories; "all" -> no filter (None returned); else validated names."""
-    if categories is None:
-        return set(CATEGORIES)
-    if isinstance(categories, str):
-        if categories == "all":
-            return None
-        categories = [categories]
-    names = set(categories)
-    unknown = names - set(CATEGORIES) - {"other"}
-    if unknown:
-        raise ValueError(f"unknown categories {sorted(unknown)}; choose from {sorted(CATEGORIES)}, 'other' or 'all'")
-    return names
-
-
-def _array(meta: dict, key: str, size: int, path: Path) -> np.ndarray:
-    a = np.asarray(meta[key], dtype=np.float64)
-    if a.size != size or not np.isfinite(a).all():
-        raise ValueError(f"{path}: {key} must hold {size} finite values, got shape {a.shape}")
-    return a.reshape(-1)
+def _array(meta: dict, key: str, shape: tuple[int, ...], path: Path) -> np.ndarray:
+    return public.as_array(meta[key], shape, path, key)
 
 
 class HO3D(torch.utils.data.Dataset):
@@ -204,7 +135,8 @@ class HO3D(torch.utils.data.Dataset):
         sdf_cache: folder of the per-instance SDF caches (default ``root/.chord_sdf_cache``, or
             a temporary folder if that is not writable).
         mano_path: ``MANO_RIGHT.pkl`` (default: ``$CHORD_MANO_PATH``); without it no hand vertices.
-        categories: None (chord's categories), ``"all"`` (also ``"other"``), or a list of names.
+        categories: None (chord's categories), ``"all"`` (also ``"other"``), a name or a list of
+            names (see :func:`chord.data.public.resolve_categories`).
         version: ``"v3"`` or ``"v2"`` (the RGB file extension).
         models_root: folder where the YCB ``models/`` folder branches off (default ``root``).
         sdf_pool: SDF samples cached per instance (drawn from by each item).
@@ -224,7 +156,7 @@ class HO3D(torch.utils.data.Dataset):
         categories: str | Iterable[str] | None = None,
         version: str = "v3",
         models_root: str | Path | None = None,
-        sdf_pool: int = 100_000,
+        sdf_pool: int = public.SDF_POOL,
         seed: int = 0,
         check_files: bool = True,
     ) -> None:
@@ -232,16 +164,13 @@ class HO3D(torch.utils.data.Dataset):
             raise ValueError(f"unknown HO-3D version {version!r}; choose 'v2' or 'v3'")
         if split not in SPLITS:
             raise ValueError(f"unknown HO-3D split {split!r}; choose one of {SPLITS}")
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise FileNotFoundError(f"{self.root}: HO-3D root folder not found")
+        self.root = public.require_dir(root, "HO-3D root folder")
         self.split, self.version, self.size = split, version, int(size)
         self.sdf_points, self.sdf_pool, self.seed = int(sdf_points), int(sdf_pool), int(seed)
         self.models_root = Path(models_root) if models_root is not None else self.root
-        self._keep = _resolve_categories(categories)
-        self._meshes: dict[str, trimesh.Trimesh] = {}
-        self._sdf: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self._sdf_cache = Path(sdf_cache) if sdf_cache is not None else None
+        self._keep = public.resolve_categories(categories)
+        self._meshes = public.LruCache()
+        self._sdf = public.InstanceSdf(self.root, sdf_points, sdf_pool, sdf_cache, seed)
 
         self.sequence_objects: dict[str, str] = {}  # sequence -> objName (from its first listed frame)
         self.frames: list[tuple[str, str]] = []
@@ -250,7 +179,7 @@ class HO3D(torch.utils.data.Dataset):
                 meta_path = self._path(seq, "meta", fid)
                 self.sequence_objects[seq] = self._object_name(load_pickle(meta_path), meta_path)
             obj = self.sequence_objects[seq]
-            if self._keep is None or ho3d_category(obj) in self._keep:
+            if public.ycb_category(obj) in self._keep:
                 self.frames.append((seq, fid))
         if check_files:
             for seq, fid in self.frames:
@@ -262,24 +191,14 @@ class HO3D(torch.utils.data.Dataset):
                 raise FileNotFoundError(f"{self.mesh_path(obj)}: YCB model of {obj} not found")
 
         self.hand = None
-        if split == "train":
-            mano_path = mano_path if mano_path is not None else os.environ.get("CHORD_MANO_PATH")
-            if mano_path:
-                from chord.hand import load_hand_model
-
-                self.hand = load_hand_model("mano", path=mano_path, use_pca=False, flat_hand_mean=True)
-            else:
-                warnings.warn(
-                    "HO3D: MANO is not configured (mano_path=None and CHORD_MANO_PATH unset): samples keep "
-                    f"joints_cam and the MANO parameters but leave out {', '.join(HAND_KEYS)}",
-                    stacklevel=2,
-                )
+        if split == "train":  # the evaluation split has no hand pose to pose MANO with
+            self.hand = public.resolve_mano(
+                mano_path, "HO3D", "they keep joints_cam and the MANO parameters", use_pca=False, flat_hand_mean=True
+            )
 
     # ------------------------------------------------------------------ files
     def _read_split_file(self) -> list[tuple[str, str]]:
-        path = self.root / f"{self.split}.txt"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: HO-3D split file not found")
+        path = public.require_file(self.root / f"{self.split}.txt", "HO-3D split file")
         frames = []
         for n, line in enumerate(path.read_text().splitlines(), start=1):
             line = line.strip()
@@ -297,7 +216,7 @@ class HO3D(torch.utils.data.Dataset):
 
     def mesh_path(self, obj_name: str) -> Path:
         """The YCB model file ``models_root/models/<obj_name>/textured_simple.obj``."""
-        return self.models_root / "models" / obj_name / "textured_simple.obj"
+        return public.ycb_model_path(self.models_root, obj_name)
 
     @staticmethod
     def _object_name(meta, path: Path) -> str:
@@ -322,74 +241,31 @@ class HO3D(torch.utils.data.Dataset):
             raise ValueError(f"{path}: objName {obj!r} differs from {self.sequence_objects[seq]!r} of sequence {seq}")
         return meta, path
 
-    def _image(self, seq: str, fid: str) -> np.ndarray:
-        path = self._path(seq, "rgb", fid)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: image not found")
-        try:
-            with Image.open(path) as im:
-                return np.asarray(im.convert("RGB"))
-        except (UnidentifiedImageError, OSError) as e:
-            raise ValueError(f"{path}: not a readable image ({e})") from None
-
     # ------------------------------------------------------------------ objects
     def instance_mesh(self, instance_id: str) -> trimesh.Trimesh:
         """The YCB mesh ``instance_id`` (an ``objName``) in its model frame, metres (T_cam_obj's source)."""
-        if instance_id not in self._meshes:
-            path = self.mesh_path(instance_id)
-            if not path.is_file():
-                raise FileNotFoundError(f"{path}: YCB model of {instance_id} not found")
-            try:
-                vertices, faces = read_obj(path)
-            except (ValueError, IndexError) as e:
-                raise ValueError(f"{path}: not a readable OBJ mesh ({e})") from None
-            if len(vertices) == 0 or len(faces) == 0 or faces.min() < 0 or faces.max() >= len(vertices):
-                raise ValueError(f"{path}: no valid triangle mesh ({len(vertices)} vertices, {len(faces)} faces)")
-            self._meshes[instance_id] = trimesh.Trimesh(vertices, faces, process=False)
-        return self._meshes[instance_id]
-
-    def _cache_dir(self) -> Path:
-        if self._sdf_cache is None:
-            candidate = self.root / ".chord_sdf_cache"
-            try:
-                candidate.mkdir(exist_ok=True)
-                writable = os.access(candidate, os.W_OK)
-            except OSError:
-                writable = False
-            self._sdf_cache = candidate if writable else Path(tempfile.gettempdir()) / "chord_sdf_cache"
-        self._sdf_cache.mkdir(parents=True, exist_ok=True)
-        return self._sdf_cache
-
-    def _instance_sdf(self, instance_id: str) -> tuple[np.ndarray, np.ndarray]:
-        if instance_id not in self._sdf:
-            s = cached_sdf_samples(self.instance_mesh(instance_id), self._cache_dir(), n_points=self.sdf_pool)
-            self._sdf[instance_id] = (s.points, s.sdf)
-        return self._sdf[instance_id]
+        path = self.mesh_path(instance_id)
+        return self._meshes.get(instance_id, lambda: public.read_mesh(path, max_extent=public.YCB_MAX_EXTENT_M))
 
     # ------------------------------------------------------------------ dataset
     def __len__(self) -> int:
         return len(self.frames)
 
     def __getitem__(self, i: int) -> dict:
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} HO-3D frames")
-        i = i % len(self)
+        i = public.check_index(i, len(self), "HO-3D")
         seq, fid = self.frames[i]
         meta, path = self._meta(seq, fid)
         obj = self.sequence_objects[seq]
-        K = ho3d_intrinsics(_array(meta, "camMat", 9, path).reshape(3, 3))
-        T_cam_obj = ho3d_T_cam_obj(_array(meta, "objRot", 3, path), _array(meta, "objTrans", 3, path))
+        K = public.chord_intrinsics(_array(meta, "camMat", (3, 3), path))
+        T_cam_obj = ho3d_T_cam_obj(_array(meta, "objRot", (3,), path), _array(meta, "objTrans", (3,), path))
         mesh = self.instance_mesh(obj)
-        image = self._image(seq, fid)
-        sdf_points = sdf_values = None
-        if self.sdf_points > 0:
-            pts, sdf = self._instance_sdf(obj)
-            sdf_points, sdf_values = subsample_sdf(pts, sdf, self.sdf_points, np.random.default_rng((self.seed, i)))
+        image = public.read_rgb(self._path(seq, "rgb", fid))
+        sdf_points, sdf_values = self._sdf.subset(i, obj, mesh)
         common = dict(
             obj_vertices=mesh.vertices,
             obj_faces=mesh.faces,
             T_cam_obj=T_cam_obj,
-            category=ho3d_category(obj),
+            category=public.ycb_category(obj),
             instance_id=obj,
             sample_id=f"{self.version}/{self.split}/{seq}/{fid}",
             sdf_points=sdf_points,
@@ -401,25 +277,16 @@ class HO3D(torch.utils.data.Dataset):
         return self._train_sample(image, K, meta, path, common)
 
     def _train_sample(self, image: np.ndarray, K: np.ndarray, meta: dict, path: Path, common: dict) -> dict:
-        joints_gl = _array(meta, "handJoints3D", 63, path).reshape(21, 3)
-        pose = _array(meta, "handPose", 48, path).reshape(16, 3).copy()
-        transl_gl = _array(meta, "handTrans", 3, path)
-        shape = _array(meta, "handBeta", 10, path)
-        shape_t = torch.as_tensor(shape)[None]
-        if self.hand is not None:
-            wrist_rest = self.hand.rest_joints(shape_t)[:, 0]
-        else:  # the posed wrist is j0 + transl (the root rotates about j0)
-            wrist_rest = torch.as_tensor(joints_gl[0] - transl_gl)[None]
-        root, transl = transform_hand_params(
-            torch.as_tensor(T_CV_GL)[None], torch.as_tensor(pose[0])[None], torch.as_tensor(transl_gl)[None], wrist_rest
-        )
-        pose[0] = root[0].numpy()
-        transl_cv = transl[0].numpy()
+        joints_gl = _array(meta, "handJoints3D", (21, 3), path)
+        transl_gl = _array(meta, "handTrans", (3,), path)
+        shape = _array(meta, "handBeta", (10,), path)
+        wrist_rest = public.rest_wrist(self.hand, shape, joints_gl[0], transl_gl)
+        pose_gl = _array(meta, "handPose", (16, 3), path)
+        pose, transl_cv = public.hand_to_camera(public.T_CV_GL, pose_gl, transl_gl, wrist_rest)
         hand_verts = hand_faces = None
         if self.hand is not None:
-            with torch.no_grad():
-                out = self.hand(torch.as_tensor(pose)[None], shape_t, torch.as_tensor(transl_cv)[None])
-            hand_verts, hand_faces = out.vertices[0].numpy(), self.hand.faces.numpy()
+            hand_verts = public.pose_hand(self.hand, pose, shape, transl_cv).vertices[0].numpy()
+            hand_faces = self.hand.faces.numpy()
         return build_sample(
             image,
             K,
@@ -433,10 +300,10 @@ class HO3D(torch.utils.data.Dataset):
         )
 
     def _evaluation_sample(self, image: np.ndarray, K: np.ndarray, meta: dict, path: Path, common: dict) -> dict:
-        root_cv = gl_to_cv_points(_array(meta, "handJoints3D", 3, path)[None])[0]
+        root_cv = public.gl_to_cv_points(_array(meta, "handJoints3D", (3,), path)[None])[0]
         if root_cv[2] <= 0:
             raise ValueError(f"{path}: root joint {root_cv.tolist()} is not in front of the camera")
-        x0, y0, x1, y1 = _array(meta, "handBoundingBox", 4, path) + 0.5  # to chord's pixel convention
+        x0, y0, x1, y1 = _array(meta, "handBoundingBox", (4,), path) + 0.5  # to chord's pixel convention
         if x1 <= x0 or y1 <= y0:
             raise ValueError(f"{path}: handBoundingBox {[x0 - 0.5, y0 - 0.5, x1 - 0.5, y1 - 0.5]} is empty")
         # the box corners at the root's depth stand in for the hand when cropping

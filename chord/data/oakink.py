@@ -81,22 +81,18 @@ camera-frame pose and the shape, but leave out ``hand_transl`` and the hand-vert
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import torch
 import trimesh
-from PIL import Image
 from torch.utils.data import Dataset
 
-from chord.data.sample import HAND_KEYS, build_sample, subsample_sdf
+from chord.data import public
+from chord.data.sample import build_sample
 from chord.geometry import matrix_to_axis_angle, quaternion_to_matrix
 from chord.io.safe_pickle import load_pickle
-from chord.objects.sdf import SdfSamples, cached_sdf_samples
 
 CAMERA_NAMES = ("north_east_color", "south_east_color", "north_west_color", "south_west_color")
 SPLIT_MODES = {"default": "split0", "subject": "split1", "object": "split2", "handobject": "split0_ho"}
@@ -122,8 +118,6 @@ CHORD_FROM_OAKINK = {
     "cameras": "camera",
     "trigger_sprayer": "trigger_sprayer",
 }
-CHORD_CATEGORIES = ("mug", "bottle", "box", "knife", "camera", "trigger_sprayer")
-MAX_METRES = 10.0  # camera-space coordinates beyond this are not metres
 
 
 def split_file(root: str | Path, split: str = "train", mode_split: str = "default") -> Path:
@@ -170,48 +164,26 @@ def category_table(root: str | Path) -> dict[str, str]:
 def chord_category(obj_id: str, table: dict[str, str] | None = None) -> str:
     """chord category of an OakInk object id (``"other"`` outside chord's six)."""
     name = (OAKINK_CATEGORY_CODES if table is None else table).get(obj_id[1:3])
-    return CHORD_FROM_OAKINK.get(name, "other")
+    return CHORD_FROM_OAKINK.get(name, public.OTHER_CATEGORY)
 
 
 def load_mesh(path: Path) -> trimesh.Trimesh:
     """An OakInk object mesh centred on its bounding box, as the toolkit's ``load_object`` does (metres)."""
-    try:
-        mesh = trimesh.load(path, process=False, force="mesh", skip_materials=True)
-    except Exception as e:  # trimesh raises many kinds on bad files
-        raise ValueError(f"{path}: not a readable mesh ({e})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise ValueError(f"{path}: not a triangle mesh")
-    V = np.asarray(mesh.vertices, dtype=np.float64)
-    if not np.isfinite(V).all() or np.ptp(V, axis=0).max() > MAX_METRES:
-        raise ValueError(f"{path}: vertex coordinates are not finite metres (extent {np.ptp(V, axis=0).max():.3g})")
-    return trimesh.Trimesh(V - (V.min(0) + V.max(0)) / 2, np.asarray(mesh.faces), process=False)
-
-
-def _array(value, path: Path, shape: tuple[int, ...], what: str) -> np.ndarray:
-    if isinstance(value, torch.Tensor):
-        value = value.detach().cpu().numpy()
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{path}: {what} is not numeric") from None
-    if a.size != int(np.prod(shape)):
-        raise ValueError(f"{path}: {what} has shape {a.shape}, expected {shape}")
-    a = a.reshape(shape)
-    if not np.isfinite(a).all():
-        raise ValueError(f"{path}: {what} has non-finite values")
-    return a
+    mesh = public.read_mesh(path, max_extent=public.MAX_METRES)
+    V = mesh.vertices
+    return trimesh.Trimesh(V - (V.min(0) + V.max(0)) / 2, mesh.faces, process=False)
 
 
 def _metres(a: np.ndarray, path: Path, what: str) -> np.ndarray:
     m = float(np.abs(a).max())
-    if m > MAX_METRES:
+    if m > public.MAX_METRES:
         raise ValueError(f"{path}: {what} has coordinates up to {m:.4g}; expected metres (millimetres?)")
     return a
 
 
 def read_array(path: Path, shape: tuple[int, ...]) -> np.ndarray:
     """A pickled array of ``shape`` (numpy or torch), as float64."""
-    return _array(load_pickle(path), path, shape, "the array")
+    return public.as_array(load_pickle(path), shape, path, "the array")
 
 
 def camera_frame_pose(quats_wxyz: np.ndarray, R_cam_world: np.ndarray) -> np.ndarray:
@@ -233,8 +205,9 @@ class OakInkImage(Dataset):
             a temporary folder if that is not writable).
         mano_path: ``MANO_RIGHT.pkl`` (default: ``$CHORD_MANO_PATH``); without it the samples
             leave out ``hand_transl`` and the hand-vertex keys.
-        categories: ``None`` (chord's six, see the module docstring), ``"all"`` (every object,
-            category ``"other"`` outside the six) or an iterable of chord category names.
+        categories: see :func:`chord.data.public.resolve_categories`: ``None`` (chord's six,
+            see the module docstring), ``"all"`` (every object, category ``"other"`` outside
+            the six), a name or an iterable of names.
         mode_split: ``"default"``, ``"subject"``, ``"object"`` or ``"handobject"``.
         seed: seed of the per-item SDF subsampling, ``default_rng((seed, i))``.
         sdf_pool: SDF samples drawn (and cached) per instance.
@@ -252,14 +225,13 @@ class OakInkImage(Dataset):
         categories: str | Iterable[str] | None = None,
         mode_split: str = "default",
         seed: int = 0,
-        sdf_pool: int = 100_000,
+        sdf_pool: int = public.SDF_POOL,
     ):
         self.root = Path(root)
-        if not (self.root / "image" / "anno").is_dir():
-            raise FileNotFoundError(f"{self.root / 'image' / 'anno'}: no such directory (OakInk root expected)")
+        public.require_dir(self.root / "image" / "anno", "OakInk annotation folder (root/image/anno)")
         self.split, self.mode_split = split, mode_split
         self.size, self.sdf_points, self.seed, self.sdf_pool = int(size), int(sdf_points), int(seed), int(sdf_pool)
-        keep = self._categories(categories)
+        keep = public.resolve_categories(categories)
         path = split_file(self.root, split, mode_split)
         self.items: list[tuple[str, int, int, int]] = []
         self.categories: list[str] = []
@@ -270,42 +242,19 @@ class OakInkImage(Dataset):
                 self.items.append(item)
                 self.categories.append(category)
         self._mesh_paths = {oid: self._mesh_path(oid) for oid in sorted({object_id(it) for it in self.items})}
-        self._meshes: dict[str, trimesh.Trimesh] = {}
-        self._sdf: dict[str, SdfSamples] = {}
-        self.sdf_cache = self._sdf_dir(sdf_cache) if self.sdf_points > 0 else None
-
-        mano = mano_path if mano_path is not None else os.environ.get("CHORD_MANO_PATH")
-        self.hand = None
-        if mano:
-            from chord.hand import load_hand_model
-
-            self.hand = load_hand_model("mano", path=mano, use_pca=False, flat_hand_mean=True)
-        else:
-            warnings.warn(
-                "OakInkImage: MANO is not configured (pass mano_path= or set CHORD_MANO_PATH); samples leave out "
-                f"hand_transl and {', '.join(HAND_KEYS)}",
-                UserWarning,
-                stacklevel=2,
-            )
-
-    @staticmethod
-    def _categories(categories) -> set[str]:
-        if categories is None:
-            return set(CHORD_CATEGORIES)
-        if isinstance(categories, str):
-            if categories != "all":
-                raise ValueError(f"categories must be None, 'all' or a list of names, got {categories!r}")
-            return {*CHORD_CATEGORIES, "other"}
-        keep = set(categories)
-        unknown = keep - {*CHORD_CATEGORIES, "other"}
-        if unknown:
-            raise ValueError(f"unknown categories {sorted(unknown)}; choose from {CHORD_CATEGORIES + ('other',)}")
-        return keep
+        self._meshes = public.LruCache()
+        self._sdf = public.InstanceSdf(self.root, sdf_points, sdf_pool, sdf_cache, seed)
+        self.hand = public.resolve_mano(
+            mano_path,
+            "OakInkImage",
+            "they keep joints_cam, hand_pose and hand_shape but leave out hand_transl (it needs MANO's rest wrist)",
+            use_pca=False,
+            flat_hand_mean=True,
+        )
 
     @staticmethod
     def _read_split(path: Path) -> list[tuple[str, int, int, int]]:
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such split file")
+        public.require_file(path, "OakInk split file")
         try:
             raw = json.loads(path.read_text())
         except (OSError, ValueError) as e:
@@ -328,30 +277,13 @@ class OakInkImage(Dataset):
                 return base.with_suffix(ext)
         raise FileNotFoundError(f"{base.with_suffix('.obj')}: no such object mesh (nor .ply)")
 
-    def _sdf_dir(self, sdf_cache) -> Path:
-        if sdf_cache is not None:
-            Path(sdf_cache).mkdir(parents=True, exist_ok=True)
-            return Path(sdf_cache)
-        default = self.root / ".chord_sdf_cache"
-        try:
-            default.mkdir(exist_ok=True)
-            if os.access(default, os.W_OK):
-                return default
-        except OSError:
-            pass
-        fallback = Path(tempfile.gettempdir()) / "chord_sdf_cache"
-        fallback.mkdir(exist_ok=True)
-        return fallback
-
     def __len__(self) -> int:
         return len(self.items)
 
     def instance_mesh(self, instance_id: str) -> trimesh.Trimesh:
         """The object mesh, bbox-centred: the frame ``T_cam_obj`` maps from (metres)."""
-        if instance_id not in self._meshes:
-            path = self._mesh_paths.get(instance_id) or self._mesh_path(instance_id)
-            self._meshes[instance_id] = load_mesh(path)
-        return self._meshes[instance_id]
+        path = self._mesh_paths.get(instance_id) or self._mesh_path(instance_id)
+        return self._meshes.get(instance_id, lambda: load_mesh(path))
 
     def image_path(self, i: int) -> Path:
         """The full image of item ``i``."""
@@ -369,9 +301,7 @@ class OakInkImage(Dataset):
         anno = self.root / "image" / "anno"
         info = info_string(self.items[i])
         file = {k: anno / k / f"{info}.pkl" for k in ("cam_intr", "hand_j", "hand_v", "obj_transf", "general_info")}
-        K = read_array(file["cam_intr"], (3, 3))
-        K[0, 2] += 0.5  # integer pixel centres -> chord's centres at integer + 0.5
-        K[1, 2] += 0.5
+        K = public.chord_intrinsics(read_array(file["cam_intr"], (3, 3)))  # integer pixel centres -> chord's
         joints = _metres(read_array(file["hand_j"], (21, 3)), file["hand_j"], "hand_j")
         T_cam_obj = read_array(file["obj_transf"], (4, 4))
         _metres(T_cam_obj[:3, 3], file["obj_transf"], "the translation")
@@ -382,51 +312,33 @@ class OakInkImage(Dataset):
         except (KeyError, TypeError, IndexError) as e:
             raise ValueError(f"{file['general_info']}: missing key {e} (expected hand_anno.hand_pose/hand_shape, cam_extr)") from None
         path = file["general_info"]
-        quats = _array(quats, path, (16, 4), "hand_anno.hand_pose")
+        quats = public.as_array(quats, (16, 4), path, "hand_anno.hand_pose")
         if (np.linalg.norm(quats, axis=1) < 1e-6).any():
             raise ValueError(f"{path}: hand_anno.hand_pose has zero quaternions")
-        T_cam_world = _array(extr, path, (4, 4), "cam_extr")
+        T_cam_world = public.as_array(extr, (4, 4), path, "cam_extr")
         out = {
             "K": K,
             "joints_cam": joints,
             "T_cam_obj": T_cam_obj,
             "T_cam_world": T_cam_world,
             "hand_pose": camera_frame_pose(quats, T_cam_world[:3, :3]),
-            "hand_shape": _array(shape, path, (10,), "hand_anno.hand_shape"),
+            "hand_shape": public.as_array(shape, (10,), path, "hand_anno.hand_shape"),
         }
         if self.hand is not None:
             V = self.hand.num_vertices
             out["hand_verts_cam"] = _metres(read_array(file["hand_v"], (V, 3)), file["hand_v"], "hand_v")
-            shape_t = torch.as_tensor(out["hand_shape"], dtype=torch.float64)[None]
-            wrist_rest = self.hand.rest_joints(shape_t)[0, 0].detach().numpy()
-            out["hand_transl"] = joints[0] - wrist_rest  # the root rotates about the rest wrist
+            # the root rotates about MANO's rest wrist j0, so the wrist lands at j0 + transl
+            out["hand_transl"] = joints[0] - public.rest_wrist(self.hand, out["hand_shape"])
         return out
 
-    def _image(self, i: int) -> np.ndarray:
-        path = self.image_path(i)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such image")
-        try:
-            with Image.open(path) as im:
-                return np.asarray(im.convert("RGB"))
-        except OSError as e:
-            raise ValueError(f"{path}: not a readable image ({e})") from None
-
-    def _sdf_samples(self, i: int, obj_id: str, mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
-        if obj_id not in self._sdf:
-            self._sdf[obj_id] = cached_sdf_samples(mesh, self.sdf_cache, n_points=self.sdf_pool, seed=0)
-        s = self._sdf[obj_id]
-        return subsample_sdf(s.points, s.sdf, self.sdf_points, np.random.default_rng((self.seed, i)))
-
     def __getitem__(self, i: int) -> dict:
-        if not 0 <= i < len(self.items):
-            raise IndexError(f"index {i} out of range for {len(self.items)} OakInk samples")
+        i = public.check_index(i, len(self.items), "OakInk")
         ann = self.annotation(i)
         obj_id = object_id(self.items[i])
         mesh = self.instance_mesh(obj_id)
-        pts, sdf = self._sdf_samples(i, obj_id, mesh) if self.sdf_points > 0 else (None, None)
+        pts, sdf = self._sdf.subset(i, obj_id, mesh)
         return build_sample(
-            self._image(i),
+            public.read_rgb(self.image_path(i)),
             ann["K"],
             joints_cam=ann["joints_cam"],
             obj_vertices=mesh.vertices,

@@ -94,31 +94,21 @@ split takes a while; ``__getitem__`` reads the meta again and keeps nothing larg
 
 from __future__ import annotations
 
-import os
-import tempfile
-import warnings
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 import trimesh
-from PIL import Image, UnidentifiedImageError
+from torch.utils.data import Dataset
 
-from chord.data.sample import build_sample, subsample_sdf
-from chord.hand.transform import transform_hand_params
-from chord.io.mesh import read_obj
+from chord.data import public
+from chord.data.sample import build_sample
 from chord.io.safe_pickle import load_pickle
-from chord.objects.categories import category_names
-from chord.objects.sdf import SdfSamples, cached_sdf_samples
 
 #: Intrinsics of every ObMan render (256x256), OpenCV convention (both toolkits' ``cam_intr``).
 OBMAN_K = np.array([[480.0, 0.0, 128.0], [0.0, 480.0, 128.0], [0.0, 0.0, 1.0]])
 #: Side of the square renders the intrinsics hold for.
 OBMAN_IMAGE_SIZE = 256
-#: ObMan's OpenGL camera -> OpenCV camera (the toolkits' ``cam_extr``).
-T_CV_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 #: ShapeNet synset -> chord category; ObMan's other synsets are "other".
 SYNSET_TO_CATEGORY: dict[str, str] = {
     "02876657": "bottle",  # bottle
@@ -143,7 +133,7 @@ SPLITS = ("train", "val", "test")
 SHAPENET_MESH = "models/model_normalized.obj"
 _REQUIRED = ("coords_3d", "verts_3d", "side", "hand_pose", "hand_trans", "affine_transform", "obj_scale", "class_id", "sample_id")
 _SCALE_RTOL = 1e-3
-_CACHE_SIZE = 8
+_CACHE_SIZE = 8  # ShapeNet instances (meshes, SDF samples) kept in memory
 
 
 @dataclass(frozen=True)
@@ -162,17 +152,7 @@ class _Instance:
 
 
 def _meta_array(meta: dict, key: str, shape: tuple[int, ...], path: Path) -> np.ndarray:
-    try:
-        a = np.asarray(meta[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{path}: meta key {key!r} is not numeric") from None
-    if a.size == int(np.prod(shape)) and len(shape) == 1:
-        a = a.reshape(shape)
-    if a.shape != shape:
-        raise ValueError(f"{path}: meta key {key!r} has shape {a.shape}, expected {shape}")
-    if not np.isfinite(a).all():
-        raise ValueError(f"{path}: meta key {key!r} has NaN or infinite values")
-    return a
+    return public.as_array(meta[key], shape, path, f"meta key {key!r}")
 
 
 def _read_meta(path: Path) -> dict:
@@ -216,23 +196,7 @@ def split_affine(affine: np.ndarray, obj_scale: float, path: Path) -> np.ndarray
     return T
 
 
-def _category_filter(categories) -> set[str] | None:
-    """None -> chord's categories; "all" -> everything (None returned); else the named set."""
-    known = set(category_names())
-    if categories is None:
-        return known
-    if isinstance(categories, str):
-        if categories == "all":
-            return None
-        categories = [categories]
-    wanted = set(categories)
-    unknown = wanted - known - {"other"}
-    if unknown:
-        raise ValueError(f"unknown categories {sorted(unknown)}; choose from {sorted(known)}, 'other' or 'all'")
-    return wanted
-
-
-class ObMan(torch.utils.data.Dataset):
+class ObMan(Dataset):
     """ObMan samples in chord's sample structure (see :mod:`chord.data.sample`).
 
     Args:
@@ -246,10 +210,10 @@ class ObMan(torch.utils.data.Dataset):
             ``root/.chord_sdf_cache``, or a temporary folder when that is not writable).
         mano_path: ``MANO_RIGHT.pkl`` (default ``$CHORD_MANO_PATH``); None: no hand mesh.
         categories: None (samples of chord's categories, :data:`SYNSET_TO_CATEGORY`),
-            ``"all"`` (unmapped objects get category ``"other"``) or names to keep.
+            ``"all"`` (unmapped objects get category ``"other"``) or names to keep (see
+            :func:`chord.data.public.resolve_categories`).
         seed: SDF subsampling uses ``np.random.default_rng((seed, index))``.
-        sdf_sample_args: keyword arguments of :func:`chord.objects.sdf.sample_sdf` for
-            the cached per-instance samples (e.g. ``{"n_points": 100_000}``).
+        sdf_pool: SDF samples drawn (and cached) per object instance.
     Raises:
         FileNotFoundError naming the missing root, meta folder, image or mesh;
         ValueError naming a meta pickle that is corrupt, incomplete or inconsistent.
@@ -267,48 +231,35 @@ class ObMan(torch.utils.data.Dataset):
         mano_path: str | Path | None = None,
         categories: str | list[str] | tuple[str, ...] | None = None,
         seed: int = 0,
-        sdf_sample_args: dict | None = None,
+        sdf_pool: int = public.SDF_POOL,
     ) -> None:
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise FileNotFoundError(f"{self.root}: ObMan root folder not found")
+        self.root = public.require_dir(root, "ObMan root folder")
         if split not in SPLITS:
             raise ValueError(f"unknown ObMan split {split!r}; choose one of {SPLITS}")
         self.split = split
         self.size = int(size)
         self.sdf_points = int(sdf_points)
         self.seed = int(seed)
-        self.sdf_sample_args = dict(sdf_sample_args or {})
-        self.shapenet_root = None if shapenet_root is None else Path(shapenet_root)
-        if self.shapenet_root is not None and not self.shapenet_root.is_dir():
-            raise FileNotFoundError(f"{self.shapenet_root}: ShapeNetCore.v2 folder not found")
-        self._sdf_cache_arg = sdf_cache
-        self._sdf_cache_dir: Path | None = None
-        self._hand = self._load_hand(mano_path)
-        self._wanted = _category_filter(categories)
+        self.sdf_pool = int(sdf_pool)
+        self.shapenet_root = None
+        if shapenet_root is not None:
+            self.shapenet_root = public.require_dir(shapenet_root, "ShapeNetCore.v2 folder")
+        self._hand = public.resolve_mano(
+            mano_path,
+            "ObMan",
+            "they keep joints_cam and the MANO parameters (the hand faces come from MANO_RIGHT.pkl), and "
+            "hand_transl uses the annotated wrist instead of MANO's rest wrist",
+            use_pca=False,
+            flat_hand_mean=True,
+        )
+        self._wanted = public.resolve_categories(categories)
         self._entries: list[_Entry] = []
         self._instances: dict[str, _Instance] = {}
         self._build_index()
-        self._meshes: OrderedDict[str, trimesh.Trimesh] = OrderedDict()
-        self._sdf: OrderedDict[str, SdfSamples] = OrderedDict()
+        self._meshes = public.LruCache(_CACHE_SIZE)
+        self._sdf = public.InstanceSdf(self.root, sdf_points, sdf_pool, sdf_cache, seed, capacity=_CACHE_SIZE)
 
     # ------------------------------------------------------------------ construction
-    @staticmethod
-    def _load_hand(mano_path):
-        path = mano_path if mano_path is not None else os.environ.get("CHORD_MANO_PATH") or None
-        if path is None:
-            warnings.warn(
-                "ObMan: MANO is not configured (mano_path=None and $CHORD_MANO_PATH unset): samples leave out "
-                "hand_verts_cam, hand_depth, hand_normal, hand_mask and visible (the hand faces come from "
-                "MANO_RIGHT.pkl), and hand_transl uses the annotated wrist instead of MANO's rest wrist",
-                UserWarning,
-                stacklevel=3,
-            )
-            return None
-        from chord.hand import load_hand_model
-
-        return load_hand_model("mano", path=path, use_pca=False, flat_hand_mean=True)
-
     def _mesh_path(self, meta: dict, path: Path) -> Path:
         if self.shapenet_root is not None:
             return self.shapenet_root / str(meta["class_id"]) / str(meta["sample_id"]) / SHAPENET_MESH
@@ -329,8 +280,8 @@ class ObMan(torch.utils.data.Dataset):
                 raise ValueError(f"{path}: ObMan meta files are named by an 8-digit index")
             meta = _read_meta(path)
             synset = str(meta["class_id"])
-            category = SYNSET_TO_CATEGORY.get(synset, "other")
-            if self._wanted is not None and category not in self._wanted:
+            category = SYNSET_TO_CATEGORY.get(synset, public.OTHER_CATEGORY)
+            if category not in self._wanted:
                 continue
             image = split_dir / "rgb" / f"{path.stem}.jpg"
             if not image.is_file():
@@ -366,59 +317,15 @@ class ObMan(torch.utils.data.Dataset):
         ShapeNet's ``model_normalized.obj`` scaled by the instance's ``obj_scale``, vertices
         otherwise as stored (not recentred), ``process=False``.
         """
-        if instance_id in self._meshes:
-            self._meshes.move_to_end(instance_id)
-            return self._meshes[instance_id]
         if instance_id not in self._instances:
             raise KeyError(f"unknown ObMan instance {instance_id!r}")
         inst = self._instances[instance_id]
-        try:
-            V, F = read_obj(inst.mesh)
-        except (OSError, ValueError, IndexError) as e:
-            raise ValueError(f"{inst.mesh}: unreadable OBJ mesh ({e})") from None
-        if len(V) == 0 or len(F) == 0 or F.min() < 0 or F.max() >= len(V):
-            raise ValueError(f"{inst.mesh}: OBJ mesh has no valid triangles")
-        mesh = trimesh.Trimesh(V * inst.scale, F, process=False)
-        self._meshes[instance_id] = mesh
-        if len(self._meshes) > _CACHE_SIZE:
-            self._meshes.popitem(last=False)
-        return mesh
 
-    def _sdf_dir(self) -> Path:
-        if self._sdf_cache_dir is None:
-            if self._sdf_cache_arg is not None:
-                d = Path(self._sdf_cache_arg)
-                d.mkdir(parents=True, exist_ok=True)
-            else:
-                d = self.root / ".chord_sdf_cache"
-                try:
-                    d.mkdir(exist_ok=True)
-                    if not os.access(d, os.W_OK):
-                        raise PermissionError(d)
-                except OSError:
-                    d = Path(tempfile.mkdtemp(prefix="chord_sdf_obman_"))
-            self._sdf_cache_dir = d
-        return self._sdf_cache_dir
+        def load() -> trimesh.Trimesh:
+            mesh = public.read_mesh(inst.mesh, max_extent=None)  # ShapeNet's normalised units: obj_scale makes metres
+            return trimesh.Trimesh(mesh.vertices * inst.scale, mesh.faces, process=False)
 
-    def _instance_sdf(self, instance_id: str) -> SdfSamples:
-        if instance_id not in self._sdf:
-            self._sdf[instance_id] = cached_sdf_samples(self.instance_mesh(instance_id), self._sdf_dir(), **self.sdf_sample_args)
-            if len(self._sdf) > _CACHE_SIZE:
-                self._sdf.popitem(last=False)
-        return self._sdf[instance_id]
-
-    def _read_image(self, path: Path) -> np.ndarray:
-        try:
-            with Image.open(path) as im:
-                image = np.asarray(im.convert("RGB"))
-        except (OSError, UnidentifiedImageError) as e:
-            raise ValueError(f"{path}: unreadable image ({e})") from None
-        if image.shape[:2] != (OBMAN_IMAGE_SIZE, OBMAN_IMAGE_SIZE):
-            raise ValueError(
-                f"{path}: image is {image.shape[1]}x{image.shape[0]}, ObMan renders are "
-                f"{OBMAN_IMAGE_SIZE}x{OBMAN_IMAGE_SIZE} (the fixed intrinsics hold only for those)"
-            )
-        return image
+        return self._meshes.get(instance_id, load)
 
     def annotation(self, index: int) -> dict:
         """The annotations of sample ``index`` in the OpenCV camera frame, metres (numpy).
@@ -429,49 +336,33 @@ class ObMan(torch.utils.data.Dataset):
         """
         e = self._entries[index]
         meta = _read_meta(e.meta)
-        R3 = T_CV_GL[:3, :3]
-        joints = _meta_array(meta, "coords_3d", (21, 3), e.meta) @ R3.T
-        verts = _meta_array(meta, "verts_3d", (778, 3), e.meta) @ R3.T
+        joints = public.gl_to_cv_points(_meta_array(meta, "coords_3d", (21, 3), e.meta))
+        verts = public.gl_to_cv_points(_meta_array(meta, "verts_3d", (778, 3), e.meta))
         T_gl_obj = split_affine(_meta_array(meta, "affine_transform", (4, 4), e.meta), float(meta["obj_scale"]), e.meta)
-        T_cam_obj = T_CV_GL @ T_gl_obj
-        pose = _meta_array(meta, "hand_pose", (48,), e.meta).reshape(16, 3)
+        T_cam_obj = public.T_CV_GL @ T_gl_obj
         transl_obj = _meta_array(meta, "hand_trans", (3,), e.meta)
         shape = np.zeros(10)
-        if self._hand is not None:
-            wrist_rest = self._hand.rest_joints(torch.zeros(1, 10, dtype=torch.float64))[0, 0].numpy()
-        else:  # the posed wrist keypoint, moved into the grasp (object) frame, minus transl
-            T_obj_cam = np.linalg.inv(T_cam_obj)
-            wrist_rest = T_obj_cam[:3, :3] @ joints[0] + T_obj_cam[:3, 3] - transl_obj
-        root, transl = transform_hand_params(
-            torch.from_numpy(T_cam_obj)[None],
-            torch.from_numpy(pose[0])[None],
-            torch.from_numpy(transl_obj)[None],
-            torch.from_numpy(np.asarray(wrist_rest, dtype=np.float64))[None],
-        )
-        pose = pose.copy()
-        pose[0] = root[0].numpy()
+        T_obj_cam = np.linalg.inv(T_cam_obj)
+        wrist_obj = T_obj_cam[:3, :3] @ joints[0] + T_obj_cam[:3, 3]  # the annotated wrist, in the grasp frame
+        wrist_rest = public.rest_wrist(self._hand, shape, wrist_obj, transl_obj)
+        pose_obj = _meta_array(meta, "hand_pose", (16, 3), e.meta)  # root rotation in the grasp frame
+        pose, transl = public.hand_to_camera(T_cam_obj, pose_obj, transl_obj, wrist_rest)
         return {
             "joints_cam": joints,
             "verts_cam": verts,
             "T_cam_obj": T_cam_obj,
             "hand_pose": pose,
             "hand_shape": shape,
-            "hand_transl": transl[0].numpy(),
+            "hand_transl": transl,
         }
 
     def __getitem__(self, index: int) -> dict:
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for {len(self)} ObMan samples")
-        index = index % len(self)
+        index = public.check_index(index, len(self), "ObMan")
         e = self._entries[index]
         ann = self.annotation(index)
-        image = self._read_image(e.image)
+        image = public.read_rgb(e.image, (OBMAN_IMAGE_SIZE,) * 2, "ObMan's fixed intrinsics hold only for that size")
         mesh = self.instance_mesh(e.instance_id)
-        sdf_pts = sdf_val = None
-        if self.sdf_points > 0:
-            samples = self._instance_sdf(e.instance_id)
-            rng = np.random.default_rng((self.seed, index))
-            sdf_pts, sdf_val = subsample_sdf(samples.points, samples.sdf, self.sdf_points, rng)
+        sdf_pts, sdf_val = self._sdf.subset(index, e.instance_id, mesh)
         hand_verts = hand_faces = None
         if self._hand is not None:
             hand_verts, hand_faces = ann["verts_cam"], self._hand.faces.numpy()

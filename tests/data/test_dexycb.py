@@ -11,6 +11,7 @@ Most sequences are fillers (left hand, banana) that the loader must skip without
 from __future__ import annotations
 
 import contextlib
+import io
 import re
 import shutil
 import warnings
@@ -284,7 +285,7 @@ def test_keys_shapes_dtypes_and_no_mano_warning(tree):
     root, _ = tree
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ds = DexYCB(root, "val", size=48, sdf_points=32, sdf_cache_points=400, sdf_cache=root.parent / "sdf_a")
+        ds = DexYCB(root, "val", size=48, sdf_points=32, sdf_pool=400, sdf_cache=root.parent / "sdf_a")
     mano_warnings = [w for w in caught if "MANO is not configured" in str(w.message)]
     assert len(mano_warnings) == 1 and "hand_pose_pca" in str(mano_warnings[0].message)
     assert "hand_verts_cam" in str(mano_warnings[0].message)
@@ -410,8 +411,22 @@ def test_categories_filter_and_other(tree):
     assert len(make(root, "val", categories=["mug"])) == 8
     assert len(make(root, "val", categories=["bottle"])) == 0
     assert len(make(root, "test", categories="bottle")) == 8
-    with pytest.raises(ValueError, match="unknown category"):
+    with pytest.raises(ValueError, match="unknown categories"):
         make(root, "val", categories=["spoon"])
+
+
+def test_categories_argument_is_the_shared_one(tree):
+    """Names are matched as chord.objects.categories does (case, '-'), "other" alone keeps the rest,
+    and an unknown name is refused with the names and the choices in the message."""
+    root, _ = tree
+    mug = ids_of(make(root, "val", categories=["mug"]))
+    assert ids_of(make(root, "val", categories="MUG")) == mug and len(mug) == 8
+    assert ids_of(make(root, "val", categories=("Mug", "box"))) == mug  # the val split has no box frame
+    every = ids_of(make(root, "val", categories="all"))
+    assert every[:8] == mug and ids_of(make(root, "val", categories=["other"])) == every[8:]  # the banana
+    with pytest.raises(ValueError, match=r"unknown categories \['spoon', 'bowl'\];.*'trigger_sprayer', 'other'"):
+        make(root, "val", categories=["mug", "spoon", "bowl"])
+    assert len(make(root, "val", categories=[])) == 0
 
 
 def test_sequence_pose_npz_quaternions_are_xyzw_and_world_frame(tree):
@@ -439,7 +454,7 @@ def test_pose_npz_absent_entries(tmp_path):
 
 def test_sdf_samples_are_deterministic_and_exact(tree):
     root, _ = tree
-    kw = dict(sdf_points=64, sdf_cache_points=600, sdf_cache=root.parent / "sdf_b")
+    kw = dict(sdf_points=64, sdf_pool=600, sdf_cache=root.parent / "sdf_b")
     a, b = make(root, "train", **kw), make(root, "train", **kw)
     s, t = a[1], b[1]
     np.testing.assert_array_equal(s["sdf_points_obj"].numpy(), t["sdf_points_obj"].numpy())
@@ -524,6 +539,13 @@ def test_missing_or_corrupt_image_is_named(tree):
         ds[0]
     with replaced(path, b"not a jpeg"), pytest.raises(ValueError, match=re.escape(str(path))):
         ds[0]
+    buf = io.BytesIO()
+    Image.fromarray(np.full((240, 320, 3), 90, np.uint8)).save(buf, format="JPEG")  # K holds for 640x480 only
+    with replaced(path, buf.getvalue()), pytest.raises(ValueError, match=re.escape(str(path)) + ".*320x240, expected 640x480"):
+        ds[0]
+    assert ds[-8]["sample_id"] == ds[0]["sample_id"]  # negative indices count from the end
+    with pytest.raises(IndexError, match="index 8 out of range for 8 DexYCB samples"):
+        ds[8]
 
 
 @pytest.mark.parametrize("kind", ["garbage", "shape", "key"])

@@ -21,7 +21,8 @@ import trimesh
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from chord.data.ho3d import HO3D, YCB_TO_CATEGORY, ho3d_category
+from chord.data.ho3d import HO3D
+from chord.data.public import YCB_TO_CATEGORY, ycb_category
 from chord.data.sample import HAND_KEYS
 from chord.geometry.camera import project, unproject_depth
 from chord.hand import load_hand_model
@@ -181,7 +182,7 @@ def test_category_mapping_follows_the_paper():
     assert {k for k, v in YCB_TO_CATEGORY.items() if v == "box"} == {
         "003_cracker_box", "004_sugar_box", "008_pudding_box", "009_gelatin_box", "010_potted_meat_can", "036_wood_block", "061_foam_brick"
     }
-    assert ho3d_category("025_mug") == "mug" and ho3d_category("011_banana") == "other"
+    assert ycb_category("025_mug") == "mug" and ycb_category("011_banana") == "other"
 
 
 def test_lengths_splits_and_categories(tree):
@@ -212,6 +213,7 @@ def test_sample_keys_shapes_and_dtypes_without_mano(tree, monkeypatch, tmp_path)
     with pytest.warns(UserWarning, match="MANO is not configured") as record:
         ds = HO3D(root, size=64, sdf_points=50, sdf_pool=400, sdf_cache=tmp_path)
     assert len([w for w in record if "MANO" in str(w.message)]) == 1
+    assert str(record[0].message).startswith("HO3D: MANO is not configured") and record[0].filename == __file__
     assert all(k in str(record[0].message) for k in HAND_KEYS)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -355,7 +357,10 @@ def test_default_sdf_cache_under_root(tree):
 
 def test_evaluation_split_gives_object_only_samples(tree):
     root, truth = tree
-    ds = HO3D(root, "evaluation", size=128, sdf_points=16, sdf_pool=200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no MANO warning: this split has no hand pose
+        ds = HO3D(root, "evaluation", size=128, sdf_points=16, sdf_pool=200, mano_path=None)
+    assert ds.hand is None
     s = ds[0]
     gt = truth[("evaluation", "MPM10", "0000")]
     assert "joints_cam" not in s and not any(k in s for k in HAND_KEYS)
@@ -492,6 +497,12 @@ def test_missing_and_corrupt_files_are_named(tmp_path):
     assert len(quiet(root, categories=["bottle"], sdf_points=0)) == 2  # not needed there
     (root / "models" / "003_cracker_box" / "textured_simple.obj").write_text("# empty\n")
     with pytest.raises(ValueError, match=r"003_cracker_box/textured_simple\.obj"):
+        quiet(root, sdf_points=0)[2]
+    # a model in millimetres (YCB models are metres)
+    big = box_mesh("003_cracker_box")
+    big.apply_scale(1000.0)
+    write_ycb_obj(root / "models" / "003_cracker_box" / "textured_simple.obj", big)
+    with pytest.raises(ValueError, match=r"003_cracker_box/textured_simple\.obj: 200 units across.*millimetres"):
         quiet(root, sdf_points=0)[2]
     # malformed split line
     (root / "train.txt").write_text("SM1/0000\nSM1-0001\n")

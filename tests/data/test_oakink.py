@@ -246,6 +246,8 @@ def test_sample_keys_shapes_dtypes_and_no_mano_warning(oak):
     mano_warnings = [w for w in rec if "MANO is not configured" in str(w.message)]
     assert len(mano_warnings) == 1
     assert all(k in str(mano_warnings[0].message) for k in ("hand_transl", *HAND_KEYS))
+    assert str(mano_warnings[0].message).startswith("OakInkImage: MANO is not configured")
+    assert mano_warnings[0].filename == __file__  # points at the caller, not at the loader
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no further warning per sample
         s = ds[1]
@@ -372,6 +374,32 @@ def test_trap_general_info_holds_torch_tensors_read_safely(oak_copy):
         pickle.dump({"hand_anno": {"hand_pose": os.getcwd}}, f)
     with pytest.raises(UnsafePickleError, match="general_info.*os|posix"):
         ds[0]
+
+
+def test_annotations_of_another_layout_are_rejected(oak_copy):
+    """Flat or length-1-padded arrays are read (both hand_pose encodings occur); a transposed one is refused."""
+    root, truth = oak_copy
+    ds = _ds(root, "train")
+    info = info_string(ds.items[0])
+    hand_j = root / "image" / "anno" / "hand_j" / f"{info}.pkl"
+    _dump(hand_j, truth[info]["joints"].reshape(1, 63).astype(np.float32))
+    np.testing.assert_allclose(ds.annotation(0)["joints_cam"], truth[info]["joints"], atol=1e-6)
+    _dump(hand_j, truth[info]["joints"].T.copy().astype(np.float32))  # (3,21): same size, other layout
+    with pytest.raises(ValueError, match=rf"hand_j/{info}\.pkl: the array has shape \(3, 21\), expected \(21, 3\)"):
+        ds.annotation(0)
+    _dump(hand_j, np.full((21, 3), np.nan, np.float32))
+    with pytest.raises(ValueError, match=rf"hand_j/{info}\.pkl: the array has NaN"):
+        ds.annotation(0)
+
+
+def test_negative_and_out_of_range_indices(oak):
+    root, _ = oak
+    ds = _ds(root, "test")
+    assert len(ds) == 1 and ds[-1]["sample_id"] == info_string(ds.items[0])
+    with pytest.raises(IndexError, match="index 1 out of range for 1 OakInk samples"):
+        ds[1]
+    with pytest.raises(IndexError, match="index -2 out of range"):
+        ds[-2]
 
 
 def test_trap_millimetre_annotations_are_rejected(oak_copy):

@@ -240,9 +240,13 @@ def test_keys_shapes_dtypes_and_no_mano_warning(tree, tmp_path):
     with pytest.warns(UserWarning, match="MANO is not configured") as record:
         ds = ObMan(
             root, "train", shapenet_root=shapenet, size=64, sdf_points=50, sdf_cache=tmp_path,
-            sdf_sample_args={"n_points": 500},
+            sdf_pool=500,
         )
     assert sum("MANO is not configured" in str(w.message) for w in record) == 1
+    mano = next(w for w in record if "MANO is not configured" in str(w.message))
+    message = str(mano.message)
+    assert message.startswith("ObMan: MANO is not configured") and all(k in message for k in HAND_KEYS)
+    assert "annotated wrist" in message and mano.filename == __file__  # points at the caller
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no further warning per item
         s = ds[0]
@@ -404,7 +408,7 @@ def test_left_hand_is_rejected(tree, tmp_path):
 # ---------------------------------------------------------------------- SDF
 def test_sdf_samples_are_deterministic_and_exact(tree, tmp_path):
     root, shapenet, truth = tree
-    kw = dict(sdf_points=300, sdf_cache=tmp_path / "cache", sdf_sample_args={"n_points": 2000, "seed": 1}, size=32)
+    kw = dict(sdf_points=300, sdf_cache=tmp_path / "cache", sdf_pool=2000, size=32)
     ds = open_ds(tree, **kw)
     a, b, c = ds[0], ds[0], ds[1]
     assert torch.equal(a["sdf_points_obj"], b["sdf_points_obj"]) and not torch.equal(a["sdf"], c["sdf"][:300])
@@ -422,9 +426,40 @@ def test_sdf_samples_are_deterministic_and_exact(tree, tmp_path):
 def test_default_sdf_cache_lives_under_the_root(tree, tmp_path):
     root, shapenet, _ = copy_tree(tree, tmp_path)
     assert not (root / ".chord_sdf_cache").exists()
-    ds = open_ds((root, shapenet, None), sdf_points=10, sdf_sample_args={"n_points": 200}, size=32)
+    ds = open_ds((root, shapenet, None), sdf_points=10, sdf_pool=200, size=32)
     ds[0]
-    assert len(list((root / ".chord_sdf_cache").glob("sdf_*.npz"))) == 1
+    files = list((root / ".chord_sdf_cache").glob("sdf_*.npz"))
+    assert len(files) == 1
+    with np.load(files[0]) as z:
+        assert z["points"].shape == (200, 3) and z["sdf"].shape == (200,)  # the pool is sdf_pool samples
+
+
+def test_sdf_cache_falls_back_to_the_temporary_folder(tree, tmp_path, monkeypatch):
+    """A root where .chord_sdf_cache cannot be made (here a file is in the way) caches under <tmp>/chord_sdf_cache."""
+    import tempfile
+
+    root, shapenet, _ = copy_tree(tree, tmp_path)
+    (root / ".chord_sdf_cache").write_text("not a folder")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    a = open_ds((root, shapenet, None), sdf_points=10, sdf_pool=200, size=32)[0]
+    assert len(list((tmp_path / "tmp" / "chord_sdf_cache").glob("sdf_*.npz"))) == 1
+    b = open_ds((root, shapenet, None), sdf_points=10, sdf_pool=200, size=32)[0]  # read back from that cache
+    assert torch.equal(a["sdf_points_obj"], b["sdf_points_obj"]) and torch.equal(a["sdf"], b["sdf"])
+
+
+def test_instance_cache_keeps_the_most_recently_used():
+    from chord.data.public import LruCache
+
+    made = []
+    cache = LruCache(2)
+    get = lambda k: cache.get(k, lambda: made.append(k) or k.upper())  # noqa: E731
+    assert [get("a"), get("b"), get("a"), get("c")] == ["A", "B", "A", "C"]  # "c" pushes out "b", not "a"
+    assert "a" in cache and "b" not in cache and len(cache) == 2
+    get("b")
+    assert made == ["a", "b", "c", "b"]
+    with pytest.raises(ValueError, match="capacity"):
+        LruCache(0)
 
 
 # ---------------------------------------------------------------------- bad input
