@@ -213,7 +213,11 @@ def cmd_data_generate(args) -> int:
         sdf_points=args.sdf_points,
         grasp_preset=args.grasp_preset,
         supersample=args.supersample,
+        renderer=args.renderer,
+        blender_samples=args.blender_samples,
     )
+    if args.blender_python is not None:
+        os.environ["CHORD_BLENDER_PYTHON"] = str(args.blender_python)  # inherited by the workers
     generate(args.out, config, workers=args.workers, progress=not args.no_progress)
     return 0
 
@@ -333,6 +337,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grasp-preset", choices=("default", "fast"), default="default",
                    help="grasp optimisation length: 'default' (full) or 'fast' (smoke tests) (default: default)")
     p.add_argument("--supersample", type=int, default=2, help="RGB anti-aliasing samples per pixel side (default: 2)")
+    p.add_argument("--renderer", choices=("fast", "blender"), default="fast",
+                   help="RGB renderer: 'fast' (ray-cast deferred shading, ~0.15 s/image) or 'blender' (Cycles path "
+                   "tracing in a separate Python with bpy, ~1.5 s/image; see scripts/setup_blender.sh) (default: fast)")
+    p.add_argument("--blender-samples", type=int, default=16, help="Cycles samples per pixel with --renderer blender "
+                   "(default: 16)")
+    p.add_argument("--blender-python", type=Path, default=None,
+                   help="Python interpreter with bpy for --renderer blender (default: $CHORD_BLENDER_PYTHON)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
     p.set_defaults(func=cmd_data_generate)
     p = data_sub.add_parser("check", help="validate a dataset: files, shapes, masks vs depth, checksums, splits")

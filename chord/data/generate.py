@@ -38,6 +38,8 @@ GRASP_PRESETS = {
     "fast": {"approach_iters": 10, "close_iters": 30, "settle_iters": 5},
 }
 
+RENDERERS = ("fast", "blender")
+
 _INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT = 1, 2, 3, 4, 5
 
 
@@ -56,6 +58,10 @@ class GenerateConfig:
         grasp_tries: grasp seeds tried per grasp until one is plausible (else the one
             with the least penetration is kept; its quality is stored).
         supersample: RGB supersampling per side (anti-aliasing); maps use pixel centres.
+        renderer: ``"fast"`` (the ray-cast deferred shader, ``chord.render.rgb``) or
+            ``"blender"`` (Cycles path tracing in a separate Python with bpy,
+            ``chord.render.blender``; set ``$CHORD_BLENDER_PYTHON``).
+        blender_samples: Cycles samples per pixel (renderer ``"blender"``).
         hand: hand backend (``"open"``).
         view: camera ranges and the visibility rule (:class:`ViewSettings`).
     """
@@ -71,6 +77,8 @@ class GenerateConfig:
     grasp_preset: str = "default"
     grasp_tries: int = 3
     supersample: int = 2
+    renderer: str = "fast"
+    blender_samples: int = 16
     hand: str = "open"
     view: ViewSettings = field(default_factory=ViewSettings)
 
@@ -81,6 +89,8 @@ class GenerateConfig:
         for name in ("instances", "grasps", "views", "res", "sdf_points", "grasp_tries", "supersample"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.renderer not in RENDERERS:
+            raise ValueError(f"unknown renderer {self.renderer!r}; choose one of {RENDERERS}")
         if self.grasp_preset not in GRASP_PRESETS:
             raise ValueError(f"unknown grasp preset {self.grasp_preset!r}; choose one of {sorted(GRASP_PRESETS)}")
         fr = self.split_fractions
@@ -295,7 +305,14 @@ def render_view(
     # grasp being rigid, to the hand) across the views
     T_obj_cam = np.linalg.inv(view.T_cam_obj)
     meshes = [RenderMesh(obj_cam, obj_faces, T_obj_cam), RenderMesh(hand_cam, hand_faces, T_obj_cam)]
-    rgb = render_rgb(meshes, view.K, res, res, look, supersample=config.supersample)
+    if config.renderer == "blender":
+        from chord.render.blender import render_rgb_blender
+
+        # one Cycles thread per worker process when several run at once
+        threads = 0 if mp.current_process().name == "MainProcess" else 1
+        rgb = render_rgb_blender(meshes, view.K, res, res, look, samples=config.blender_samples, threads=threads)
+    else:
+        rgb = render_rgb(meshes, view.K, res, res, look, supersample=config.supersample)
     arrays = {
         "rgb": np.clip(np.round(rgb * 255), 0, 255).astype(np.uint8),
         "obj_depth": o.depth,
@@ -408,6 +425,10 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
         ValueError: ``root`` holds a dataset made with a different config.
     """
     root = Path(root)
+    if config.renderer == "blender":
+        from chord.render.blender import blender_python
+
+        blender_python()  # fail now, in one line, if no Blender Python is configured
     root.mkdir(parents=True, exist_ok=True)
     stale = fmt.remove_stale_temporaries(root)
     manifest_path = root / "manifest.json"

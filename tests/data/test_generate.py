@@ -114,3 +114,20 @@ def test_check_finds_corrupt_missing_and_changed_files(tiny_dataset, tmp_path):
     assert f"{samples[1]}: missing file" in text
     assert f"{samples[2]}: obj_mask disagrees with obj_depth > 0" in text
     assert f"{samples[2]}: checksum mismatch" in text
+
+
+def test_blender_renderer_needs_its_python_and_makes_a_valid_dataset(tiny_config, tmp_path, monkeypatch, bpy_python):
+    cfg = GenerateConfig(**{**tiny_config.to_dict(), "view": tiny_config.view, "categories": ("box",),
+                            "instances": 1, "views": 1, "res": 48, "renderer": "blender", "blender_samples": 4})
+    monkeypatch.setenv("CHORD_BLENDER_PYTHON", str(tmp_path / "no-python"))
+    with pytest.raises(FileNotFoundError, match="setup_blender.sh"):
+        generate(tmp_path / "refused", cfg, progress=False, log=lambda *_: None)
+    assert not (tmp_path / "refused").exists()  # refused before anything was written
+    monkeypatch.setenv("CHORD_BLENDER_PYTHON", str(bpy_python))
+    generate(tmp_path / "cycles", cfg, progress=False, log=lambda *_: None)
+    assert check_dataset(tmp_path / "cycles").ok
+    (path,) = (tmp_path / "cycles" / "samples").glob("*.npz")
+    d = fmt.read_npz(path)
+    rgb = d["rgb"].astype(float)
+    # the object and hand pixels differ from the background the look put behind them
+    assert rgb.std() > 5 and d["visible"].any()
