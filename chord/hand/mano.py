@@ -2,7 +2,8 @@
 
 The official file is a Python 2 pickle whose values are numpy arrays, chumpy objects
 (``chumpy.ch.Ch``, ``chumpy.reordering.Select``) and a scipy ``csc_matrix``. It is read
-by :class:`AllowListUnpickler`, which resolves only these globals:
+by chord's allow-list unpickler (``chord.io.safe_pickle``) with :data:`MANO_GLOBALS`,
+which resolves only these globals:
 
     numpy.core.multiarray._reconstruct, numpy.ndarray, numpy.dtype, builtins.set,
     chumpy.ch.Ch, chumpy.reordering.Select, scipy.sparse.csc.csc_matrix
@@ -24,7 +25,6 @@ MANO's own.
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -32,12 +32,11 @@ import torch
 
 from chord.geometry.mesh import close_holes
 from chord.hand.model import HandModel
+from chord.io.safe_pickle import NUMPY_GLOBALS, UnsafePickleError, load_pickle
+
+__all__ = ["MANO_GLOBALS", "UnsafePickleError", "load_mano", "safe_load_pickle"]
 
 MANO_TIP_VERTEX_IDS = (745, 317, 444, 556, 673)
-
-
-class UnsafePickleError(pickle.UnpicklingError):
-    """The pickle references a global outside the MANO allow-list."""
 
 
 class ChumpyStandIn:
@@ -58,19 +57,8 @@ class CscStandIn:
         self.state = state
 
 
-def _safe_reconstruct(subtype, shape, dtype_code):
-    if subtype is not np.ndarray:
-        raise UnsafePickleError("numpy _reconstruct called with a type other than numpy.ndarray")
-    return np.ndarray.__new__(np.ndarray, shape, dtype_code)
-
-
-_ALLOWED = {
-    ("numpy.core.multiarray", "_reconstruct"): _safe_reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _safe_reconstruct,
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
-    ("builtins", "set"): set,
-    ("__builtin__", "set"): set,
+MANO_GLOBALS = {
+    **NUMPY_GLOBALS,
     ("chumpy.ch", "Ch"): ChumpyStandIn,
     ("chumpy.reordering", "Select"): SelectStandIn,
     ("scipy.sparse.csc", "csc_matrix"): CscStandIn,
@@ -79,32 +67,14 @@ _ALLOWED = {
 }
 
 
-class AllowListUnpickler(pickle.Unpickler):
-    """Unpickler that resolves only the globals the official MANO file uses."""
-
-    def find_class(self, module: str, name: str):
-        """Return the allowed stand-in for ``module.name``; refuse anything else."""
-        try:
-            return _ALLOWED[(module, name)]
-        except KeyError:
-            raise UnsafePickleError(
-                f"refusing to unpickle: it references {module}.{name}, which is not in the MANO allow-list"
-            ) from None
-
-    def persistent_load(self, pid):
-        """Persistent ids never appear in MANO files: refuse them."""
-        raise UnsafePickleError("refusing to unpickle: persistent ids are not allowed")
-
-
 def safe_load_pickle(path: str | Path) -> dict:
-    """Read a MANO-style pickle through :class:`AllowListUnpickler` (latin1 for Python 2 strings).
+    """Read a MANO-style pickle through the allow-list unpickler (latin1 for Python 2 strings).
 
     Raises:
         UnsafePickleError: the file references a global outside the allow-list.
         FileNotFoundError: no such file.
     """
-    with open(path, "rb") as f:
-        data = AllowListUnpickler(f, encoding="latin1").load()
+    data = load_pickle(path, MANO_GLOBALS, "MANO allow-list")
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a dict at the top of the MANO pickle, got {type(data).__name__}")
     return data
