@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from chord.data import comic_format as fmt
-from chord.data.generate import GenerateConfig, build_instance, generate, make_grasp, render_view
+from chord.data.generate import GenerateConfig, GraspScene, build_instance, generate, make_grasp, render_view
 
 _STATE: dict = {}
 
@@ -36,7 +36,7 @@ def _init(config_dict, grasps):
     torch.set_num_threads(1)
     _STATE["config"] = GenerateConfig.from_dict(config_dict)
     _STATE["grasps"] = grasps
-    _STATE["meshes"] = {}
+    _STATE["scenes"] = {}
 
 
 def _warm(_):
@@ -48,12 +48,12 @@ def _render(job):
     category, index, v, out = job
     cfg = _STATE["config"]
     key = (category, index)
-    if key not in _STATE["meshes"]:
-        inst = build_instance(cfg, category, index)
-        _STATE["meshes"][key] = (inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64))
-    V, F = _STATE["meshes"][key]
     t0 = time.perf_counter()
-    arrays, strings = render_view(cfg, V, F, _STATE["grasps"][key], category, index, 0, v)
+    if key not in _STATE["scenes"]:  # once per grasp and worker (timed: part of making samples)
+        inst = build_instance(cfg, category, index)
+        V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
+        _STATE["scenes"][key] = GraspScene(cfg, V, F, _STATE["grasps"][key])
+    arrays, strings = render_view(cfg, _STATE["scenes"][key], category, index, 0, v)
     t1 = time.perf_counter()
     fmt.write_npz(Path(out) / f"{strings['sample_id']}.npz", arrays, strings)
     t2 = time.perf_counter()
@@ -94,7 +94,7 @@ def main() -> None:
     n = len(jobs)
     print(f"render stage: {n} samples at {args.res}x{args.res}, {args.workers} workers: "
           f"{wall:.1f} s wall -> {n / wall:.2f} samples/s (target >= 4)")
-    print(f"  per sample in one worker: maps + views + RGB {render.mean() * 1000:.0f} ms (median "
+    print(f"  per sample in one worker: views + maps + RGB {render.mean() * 1000:.0f} ms (median "
           f"{np.median(render) * 1000:.0f}), write npz {write.mean() * 1000:.0f} ms; file {size:.2f} MB")
     if args.end_to_end:
         e2e = GenerateConfig(categories=cats, instances=2, grasps=1, views=8, res=args.res, sdf_points=100_000)

@@ -251,40 +251,51 @@ def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g:
     return fmt.read_npz(path, fmt.GRASP_ARRAYS)
 
 
-def render_view(
-    config: GenerateConfig,
-    obj_vertices: np.ndarray,
-    obj_faces: np.ndarray,
-    grasp: dict,
-    category: str,
-    index: int,
-    g: int,
-    v: int,
-) -> tuple[dict, dict]:
-    """Render one sample; returns (arrays, strings) as stored in ``samples/<id>.npz``."""
+class GraspScene:
+    """One grasp ready to be viewed: the hand posed in the object frame and the ray-casting
+    scenes of hand and object, built once for all the grasp's views.
+
+    Args:
+        config: the dataset config (hand backend).
+        obj_vertices, obj_faces: the instance mesh, canonical frame.
+        grasp: the grasp's arrays (``pose``, ``shape``, ``transl``, object frame).
+    """
+
+    def __init__(self, config: GenerateConfig, obj_vertices: np.ndarray, obj_faces: np.ndarray, grasp: dict):
+        from chord.render.maps import MeshRenderer
+
+        hand, _, self.hand_faces = _hand(config)
+        self.obj_vertices, self.obj_faces = obj_vertices, obj_faces
+        self.pose = torch.as_tensor(grasp["pose"], dtype=torch.float64)[None]
+        self.shape = torch.as_tensor(grasp["shape"], dtype=torch.float64)[None]
+        self.transl = torch.as_tensor(grasp["transl"], dtype=torch.float64)[None]
+        with torch.no_grad():
+            out = hand.articulate(self.pose, self.shape, self.transl)
+            self.wrist_rest = hand.rest_joints(self.shape)[:, 0]
+        self.hand_vertices = out.vertices[0].numpy()
+        self.joints = out.joints[0].numpy()
+        self.renderers = {
+            "object": MeshRenderer(obj_vertices, obj_faces),
+            "hand": MeshRenderer(self.hand_vertices, self.hand_faces),
+        }
+
+
+def render_view(config: GenerateConfig, scene: GraspScene, category: str, index: int, g: int, v: int) -> tuple[dict, dict]:
+    """Render view ``v`` of grasp ``g`` of an instance; returns (arrays, strings) as stored in
+    ``samples/<id>.npz``."""
     from chord.hand.transform import transform_hand_params
     from chord.render.appearance import sample_look
-    from chord.render.maps import render_scene_maps
+    from chord.render.maps import combine_maps
     from chord.render.rgb import RenderMesh, render_rgb
 
-    hand, _, hand_faces = _hand(config)
-    pose = torch.as_tensor(grasp["pose"], dtype=torch.float64)[None]
-    shape = torch.as_tensor(grasp["shape"], dtype=torch.float64)[None]
-    transl = torch.as_tensor(grasp["transl"], dtype=torch.float64)[None]
-    with torch.no_grad():
-        out = hand.articulate(pose, shape, transl)
-        wrist_rest = hand.rest_joints(shape)[:, 0]
-    hand_obj = out.vertices[0].numpy()
     keys = (_category_key(category), index, g, v)
     rng = np.random.default_rng(derive_seed(config.seed, _VIEW, *keys))
     res = config.res
     for _ in range(config.view.max_tries):
-        view: View | None = propose_view(hand_obj, obj_vertices, res, rng, config.view)
+        view: View | None = propose_view(scene.hand_vertices, scene.obj_vertices, res, rng, config.view)
         if view is None:
             continue
-        R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
-        obj_cam, hand_cam = obj_vertices @ R.T + t, hand_obj @ R.T + t
-        maps = render_scene_maps({"object": (obj_cam, obj_faces), "hand": (hand_cam, hand_faces)}, view.K, res, res)
+        maps = combine_maps({n: r.render(view.T_cam_obj, view.K, res, res) for n, r in scene.renderers.items()})
         o, h = maps.layers["object"], maps.layers["hand"]
         if visibility_ok(o.mask, h.mask, maps.visible, config.view):
             break
@@ -293,18 +304,20 @@ def render_view(
             f"no view of {fmt.grasp_id(fmt.instance_id(category, index), g)} passed the visibility rule "
             f"in {config.view.max_tries} tries"
         )
+    R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
+    obj_cam, hand_cam = scene.obj_vertices @ R.T + t, scene.hand_vertices @ R.T + t
     T = torch.as_tensor(view.T_cam_obj)[None]
-    root_cam, transl_cam = transform_hand_params(T, pose[:, 0], transl, wrist_rest)
-    pose_cam = pose.clone()
+    root_cam, transl_cam = transform_hand_params(T, scene.pose[:, 0], scene.transl, scene.wrist_rest)
+    pose_cam = scene.pose.clone()
     pose_cam[:, 0] = root_cam
-    joints_cam = out.joints[0].numpy() @ R.T + t
+    joints_cam = scene.joints @ R.T + t
     look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))
     centre = 0.5 * (obj_cam.mean(0) + hand_cam.mean(0))
     look = sample_look(look_rng, res, res, mesh_names=("object", "hand"), centre=centre)
     # solid textures are evaluated in the object frame: they stick to the object (and, the
     # grasp being rigid, to the hand) across the views
     T_obj_cam = np.linalg.inv(view.T_cam_obj)
-    meshes = [RenderMesh(obj_cam, obj_faces, T_obj_cam), RenderMesh(hand_cam, hand_faces, T_obj_cam)]
+    meshes = [RenderMesh(obj_cam, scene.obj_faces, T_obj_cam), RenderMesh(hand_cam, scene.hand_faces, T_obj_cam)]
     if config.renderer == "blender":
         from chord.render.blender import render_rgb_blender
 
@@ -326,7 +339,7 @@ def render_view(
         "K_full": view.K_full,
         "crop_box": view.crop_box,
         "hand_pose": pose_cam[0].numpy(),
-        "hand_shape": grasp["shape"].astype(np.float64),
+        "hand_shape": scene.shape[0].numpy(),
         "hand_transl": transl_cam[0].numpy(),
         "joints_cam": joints_cam,
         "hand_verts_cam": hand_cam.astype(np.float32),
@@ -360,8 +373,9 @@ def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: i
     inst = build_instance(config, category, index)
     grasp = make_grasp(root, config, category, index, g, instance=inst)
     V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
+    scene = GraspScene(config, V, F, grasp)
     for v in missing:
-        arrays, strings = render_view(config, V, F, grasp, category, index, g, v)
+        arrays, strings = render_view(config, scene, category, index, g, v)
         fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)
     return config.views
 

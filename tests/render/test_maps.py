@@ -113,3 +113,26 @@ def test_mesh_behind_the_camera_renders_nothing():
     V, F = _sphere([0.0, 0.0, -0.5], 0.1)
     maps = render_surface_maps(V, F, K, H, W)
     assert not maps.mask.any()
+
+
+def test_batched_views_in_the_world_frame_match_camera_frame_renders():
+    from chord.render.maps import render_views
+    from chord.viz.raster import look_at
+
+    obj = _box([0.0, 0.0, 0.0], [0.1, 0.06, 0.04], angle=0.3)
+    hand = _sphere([0.05, 0.0, 0.02], 0.03)
+    eyes = [[0.0, 0.1, 0.5], [0.4, -0.2, 0.1], [-0.3, 0.3, -0.3]]
+    T = np.stack([look_at(np.array(e), np.zeros(3), np.array([0.0, 1.0, 0.1])) for e in eyes])
+    batch = render_views({"object": obj, "hand": hand}, T, K, H, W)
+    assert len(batch) == 3
+    for Tb, maps in zip(T, batch, strict=True):
+        cam = {n: (v @ Tb[:3, :3].T + Tb[:3, 3], f) for n, (v, f) in (("object", obj), ("hand", hand))}
+        ref = render_scene_maps(cam, K, H, W)
+        for name in ("object", "hand"):
+            a, b = maps.layers[name], ref.layers[name]
+            assert (a.mask != b.mask).sum() <= 2
+            both = a.mask & b.mask
+            assert both.sum() > 100
+            assert np.abs(a.depth[both] - b.depth[both]).max() < 1e-6
+            assert np.abs(a.normal[both] - b.normal[both]).max() < 1e-4
+        assert (maps.visible != ref.visible).sum() <= 4
