@@ -30,6 +30,10 @@ instance_id    str             object instance
 sample_id      str             this sample
 ============== =============== =====================================================
 
+Loaders may add keys of their own, documented in their modules: ``grasp_id`` (chord's
+data), ``hand_pose_pca`` (DexYCB's raw 48 PCA pose values, always present), ``hand_root_cam``
+and ``hand_box`` (HO3D's evaluation split, which has no joints).
+
 The object frame is the dataset's object-model frame: for chord's own data the category's
 canonical frame (``chord.objects.categories``); for the public datasets the frame of
 their object meshes. A loader without hand vertices (a public dataset whose hand is MANO,
