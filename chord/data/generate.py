@@ -30,6 +30,7 @@ import torch
 
 from chord.data import comic_format as fmt
 from chord.data.views import View, ViewSettings, propose_view, visibility_ok
+from chord.io.atomic import atomic_path
 from chord.objects.categories import category_names, get_category
 
 GRASP_PRESETS = {
@@ -471,9 +472,8 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     }
     fmt.write_json(manifest_path, manifest)
     start = time.time()
-    cfg = config_dict
     inst_jobs = [
-        ("instance", str(root), cfg, (c, i))
+        ("instance", str(root), config_dict, (c, i))
         for c in config.categories
         for i in range(config.instances)
         if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()
@@ -481,7 +481,7 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
         _run(inst_jobs, workers, bar)
     todo = [
-        ("grasp", str(root), cfg, (c, i, g))
+        ("grasp", str(root), config_dict, (c, i, g))
         for c in config.categories
         for i in range(config.instances)
         for g in range(config.grasps)
@@ -493,8 +493,6 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     elapsed = time.time() - start
     all_files = [p for kind in ("instances", "grasps", "samples") for p in files[kind]]
     sums = "".join(f"{fmt.sha256_file(root / p)}  {p}\n" for p in all_files)
-    from chord.io.atomic import atomic_path
-
     with atomic_path(root / "SHA256SUMS") as tmp:
         tmp.write_text(sums)
     manifest.update(
