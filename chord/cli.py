@@ -253,6 +253,60 @@ def cmd_data_show(args) -> int:
     return 0
 
 
+def _parse_settings(pairs: list[str], config_cls) -> dict:
+    """``["key=value", ...]`` -> typed overrides of a config dataclass (one-line errors)."""
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    out = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in fields:
+            raise CLIError(f"--set {pair!r}: expected KEY=VALUE with KEY one of {sorted(fields)}")
+        default = fields[key].default
+        try:
+            if isinstance(default, bool):
+                value = raw.strip().lower() in ("1", "true", "yes", "on")
+            elif isinstance(default, (int, float)):
+                value = type(default)(raw)
+            elif isinstance(default, tuple):
+                value = tuple(type(default[0])(x) for x in raw.split(",")) if default else tuple(raw.split(","))
+            else:
+                value = raw
+        except ValueError:
+            raise CLIError(f"--set {pair!r}: {raw!r} is not a valid {type(default).__name__}") from None
+        out[key] = value
+    return out
+
+
+def cmd_prior_build(args) -> int:
+    """``chord prior build``: a category prior from a dataset's training instances."""
+    from chord.prior import build_prior, config_class, load_shapes
+
+    overrides = _parse_settings(args.set or [], config_class(args.method))
+    shapes = load_shapes(args.data, args.category, split="train")
+    print(f"chord prior build: {args.method} prior of {len(shapes)} {shapes.category} training instances from {args.data}")
+    prior = build_prior(args.method, shapes, out=args.out, seed=args.seed, progress=not args.no_progress,
+                        checkpoint_dir=args.checkpoint_dir, **overrides)
+    print(f"wrote {args.out}: {len(prior.vertices)} vertices, {prior.metadata['seconds']:.1f} s")
+    return 0
+
+
+def cmd_prior_show(args) -> int:
+    """``chord prior show``: render prior files side by side."""
+    from chord.prior import load_prior
+    from chord.viz.contact_sheet import prior_sheet, save_image_atomic
+
+    priors = [load_prior(p) for p in args.priors]
+    rows: dict[str, list] = {}
+    for path, prior in zip(args.priors, priors, strict=True):
+        rows.setdefault(prior.category, []).append((f"{prior.method} ({path.name})", prior.vertices, prior.faces))
+    save_image_atomic(prior_sheet(list(rows.items()), tile=args.tile), args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -359,6 +413,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tile", type=int, default=128, help="tile size in pixels (default: 128)")
     p.add_argument("--out", type=Path, default=None, help="output PNG (default: DIR/contact_sheet.png)")
     p.set_defaults(func=cmd_data_show)
+
+    prior = sub.add_parser("prior", help="categorical object priors: voxel mean, DeepSDF latent mean, DIT template")
+    prior_sub = prior.add_subparsers(dest="prior_command", metavar="PRIOR_COMMAND")
+    p = prior_sub.add_parser(
+        "build",
+        help="build a category prior from a dataset's training instances",
+        description="Build a categorical object prior (CHORD Sec. 3.4) from the TRAIN split instances of one category "
+        "of a chord dataset: 'voxel' (mean truncated SDF grid), 'deepsdf' (auto-decoder, decoder at the mean code) or "
+        "'dit' (Deep Implicit Templates: the template's zero level set). Method settings: --set KEY=VALUE (the fields "
+        "of VoxelConfig / DeepSDFConfig / DITConfig in chord/prior/).",
+    )
+    p.add_argument("--category", required=True, help=f"one of: {cats}")
+    p.add_argument("--method", required=True, choices=("voxel", "deepsdf", "dit"), help="how the prior is made")
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
+    p.add_argument("--out", type=Path, required=True, help="output prior file (e.g. mug_dit.prior)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the build (default: 0)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a method setting, e.g. --set epochs=500 --set device=cuda (repeatable)")
+    p.add_argument("--checkpoint-dir", type=Path, default=None,
+                   help="learned methods: save checkpoints here and resume from them (default: none)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_prior_build)
+    p = prior_sub.add_parser("show", help="render prior files side by side (one row per category)")
+    p.add_argument("priors", type=Path, nargs="+", help="prior files")
+    p.add_argument("--out", type=Path, default=Path("priors.png"), help="output PNG (default: priors.png)")
+    p.add_argument("--tile", type=int, default=200, help="tile size in pixels (default: 200)")
+    p.set_defaults(func=cmd_prior_show)
     return parser
 
 
@@ -368,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects", "data"):
+        if args.command in ("hand", "objects", "data", "prior"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

@@ -153,3 +153,26 @@ def grasp_contact_sheet(items, hand_faces: np.ndarray, tile: int = 220) -> Image
             labels.append(f"#{inst.seed} {grasp.template}" if k == 0 else
                           f"PD {q.penetration_depth_mm:.1f}mm IV {q.intersection_volume_cm3:.1f} n{q.n_contact_fingers}")
     return grid_image(tiles, labels, columns=min(6, len(tiles)))
+
+
+def prior_sheet(rows: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]], tile: int = 200) -> Image.Image:
+    """Priors side by side: one row per category, one tile per method.
+
+    Args:
+        rows: ``[(category, [(label, vertices (V,3), faces (F,3)), ...]), ...]``, canonical frame;
+            a tile whose mesh is empty (no vertices) is left blank.
+    """
+    tiles, labels = [], []
+    columns = max(len(items) for _, items in rows)
+    for category, items in rows:
+        direction = CATEGORY_VIEWS.get(category, OBJECT_VIEW[0])
+        for label, v, f in items:
+            if len(v) and len(f):
+                tiles.append(render_meshes([(v, f, OBJECT_COLOR)], direction, tile=tile))
+            else:
+                tiles.append(np.full((tile, tile, 3), 255, np.uint8))
+            labels.append(f"{category}: {label}")
+        for _ in range(columns - len(items)):
+            tiles.append(np.full((tile, tile, 3), 255, np.uint8))
+            labels.append("")
+    return grid_image(tiles, labels, columns)

@@ -1,0 +1,92 @@
+"""Object priors benchmark: voxel mean vs DeepSDF latent mean vs Deep Implicit Templates.
+
+Usage: .venv/bin/python benchmarks/priors.py --data DIR [--categories mug,bottle]
+       [--methods voxel,deepsdf,dit] [--out DIR] [--fit-iterations 300] [--set KEY=VALUE ...]
+
+For each category and method: the prior is built from the dataset's TRAIN instances
+(``chord.prior.build_prior``; default configs, CPU), then measured on the TEST instances
+(never seen in training) with chord's protocol (30k surface points, canonical frame, mm^2):
+
+* CD prior: mean Chamfer distance from the prior to each test instance;
+* CD fit (learned methods): a latent code is optimised against each test instance's SDF
+  samples with the network frozen (``fit_instance``), and its surface compared;
+* training time (s).
+
+Writes the priors (``<out>/<category>_<method>.prior``), a table (``results.json``) and
+the figure ``<out>/priors.png``: one row per category, the three priors side by side and
+two test instances for reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chord.metrics.chamfer import chamfer_mm2
+from chord.prior import build_prior, load_shapes
+from chord.viz.contact_sheet import prior_sheet, save_image_atomic
+
+
+def fit_cd(method: str, path: Path, test, iterations: int, resolution: int) -> list[float]:
+    """CD (mm^2) of each test instance's latent fit (network frozen) to the instance."""
+    if method == "deepsdf":
+        from chord.prior.deepsdf import fit_instance
+    else:
+        from chord.prior.dit import fit_instance
+    payload = torch.load(path, weights_only=True)["payload"]
+    out = []
+    for i, mesh in enumerate(test.meshes):
+        fit = fit_instance(payload, test.sdf_points[i], test.sdf[i], iterations=iterations, seed=i)
+        out.append(chamfer_mm2(fit.mesh(resolution=resolution), mesh))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, required=True, help="a chord dataset (chord data generate)")
+    ap.add_argument("--categories", default="mug,bottle")
+    ap.add_argument("--methods", default="voxel,deepsdf,dit")
+    ap.add_argument("--out", type=Path, default=Path("prior_bench"))
+    ap.add_argument("--fit-iterations", type=int, default=300)
+    ap.add_argument("--fit-resolution", type=int, default=96, help="marching cubes of the fits (default: 96)")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    methods = args.methods.split(",")
+    results, rows = [], []
+    print(f"{'category':<16}{'method':<9}{'train n':>8}{'test n':>7}{'CD prior mm2':>14}{'CD fit mm2':>12}{'train s':>9}")
+    for cat in args.categories.split(","):
+        train, test = load_shapes(args.data, cat, "train"), load_shapes(args.data, cat, "test")
+        items = []
+        for method in methods:
+            path = args.out / f"{cat}_{method}.prior"
+            t = time.time()
+            prior = build_prior(method, train, out=path, progress=False)
+            seconds = time.time() - t
+            cd_prior = [chamfer_mm2(prior.mesh, m) for m in test.meshes]
+            cd_fit = fit_cd(method, path, test, args.fit_iterations, args.fit_resolution) if method != "voxel" else []
+            rec = {"category": cat, "method": method, "train_instances": len(train), "test_instances": len(test),
+                   "cd_prior_mm2": float(np.mean(cd_prior)), "cd_prior_each": cd_prior,
+                   "cd_fit_mm2": float(np.mean(cd_fit)) if cd_fit else None, "cd_fit_each": cd_fit,
+                   "train_seconds": round(seconds, 1), "prior_vertices": len(prior.vertices)}
+            results.append(rec)
+            fit_txt = f"{rec['cd_fit_mm2']:12.1f}" if cd_fit else f"{'-':>12}"
+            print(f"{cat:<16}{method:<9}{len(train):>8}{len(test):>7}{rec['cd_prior_mm2']:14.1f}{fit_txt}{seconds:9.1f}",
+                  flush=True)
+            items.append((method, prior.vertices, prior.faces))
+        for i, m in enumerate(test.meshes[:2]):
+            items.append((f"test {test.instance_ids[i]}", m.vertices, m.faces))
+        rows.append((cat, items))
+    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    save_image_atomic(prior_sheet(rows), args.out / "priors.png")
+    print(f"wrote {args.out}/results.json and {args.out}/priors.png")
+
+
+if __name__ == "__main__":
+    main()

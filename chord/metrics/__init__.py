@@ -1,0 +1,1 @@
+"""Evaluation metrics (the protocol of ../shared/DESIGN.md section 4.5)."""

@@ -1,0 +1,123 @@
+"""The prior file and the :class:`Prior` object every method produces.
+
+A prior file is a ``torch.save`` of plain containers (tensors, numbers, strings, lists,
+dicts), read back with ``torch.load(..., weights_only=True)``::
+
+    {"format": "chord-prior", "version": 1, "method": "voxel" | "deepsdf" | "dit",
+     "category": str, "vertices": (V,3) float64, "faces": (F,3) int64,
+     "metadata": {...},        # training instances, config, seed, seconds, scale, ...
+     "payload": {...}}         # what the method needs to evaluate its SDF
+
+The mesh is the prior's surface in the category's canonical frame (metres); CHORD anchors
+its latent codes on its vertices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from chord.io.atomic import atomic_path
+
+PRIOR_FORMAT = "chord-prior"
+PRIOR_VERSION = 1
+METHODS = ("voxel", "deepsdf", "dit")
+
+
+@dataclass
+class Prior:
+    """A categorical object prior.
+
+    Attributes:
+        method: ``"voxel"``, ``"deepsdf"`` or ``"dit"``; category: its category.
+        vertices: (V,3) float64 prior mesh vertices, canonical frame, metres; faces (F,3).
+        metadata: method, category, training instances, config, seed, timings, ...
+        sdf_fn: callable (N,3) torch points (m) -> (N,) signed distances (m), differentiable.
+    """
+
+    method: str
+    category: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    metadata: dict
+    sdf_fn: Callable[[torch.Tensor], torch.Tensor] = field(repr=False)
+
+    @property
+    def mesh(self) -> trimesh.Trimesh:
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    def sdf(self, points) -> np.ndarray:
+        """Signed distances (N,) in metres at (N,3) canonical-frame points (numpy or torch)."""
+        with torch.no_grad():
+            p = torch.as_tensor(np.asarray(points), dtype=torch.float32)
+            return self.sdf_fn(p).double().numpy()
+
+
+def save_prior(path: str | Path, method: str, category: str, mesh: trimesh.Trimesh, metadata: dict, payload: dict) -> Path:
+    """Write a prior file atomically (see the module docstring)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown prior method {method!r}; choose one of {METHODS}")
+    data = {
+        "format": PRIOR_FORMAT,
+        "version": PRIOR_VERSION,
+        "method": method,
+        "category": category,
+        "vertices": torch.as_tensor(np.asarray(mesh.vertices, dtype=np.float64)),
+        "faces": torch.as_tensor(np.asarray(mesh.faces, dtype=np.int64)),
+        "metadata": metadata,
+        "payload": payload,
+    }
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        torch.save(data, tmp)
+    return path
+
+
+def _sdf_builder(method: str):
+    if method == "voxel":
+        from chord.prior.voxel import sdf_from_payload
+    elif method == "deepsdf":
+        from chord.prior.deepsdf import sdf_from_payload
+    else:
+        from chord.prior.dit import sdf_from_payload
+    return sdf_from_payload
+
+
+def load_prior(path: str | Path) -> Prior:
+    """Read a prior file.
+
+    Raises:
+        FileNotFoundError: no such file. ValueError: not a prior file, or a format version
+            this chord cannot read (the message names the file and both versions).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such prior file")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several kinds for a bad file
+        raise ValueError(f"{path}: not a readable chord prior file ({type(e).__name__}: {e})") from None
+    if not isinstance(data, dict) or data.get("format") != PRIOR_FORMAT:
+        raise ValueError(f"{path}: not a chord prior file (format {data.get('format') if isinstance(data, dict) else None!r})")
+    version = data.get("version")
+    if not isinstance(version, int) or not 1 <= version <= PRIOR_VERSION:
+        raise ValueError(
+            f"{path}: prior format version {version!r} is unknown or newer than this chord reads (1..{PRIOR_VERSION}); "
+            "upgrade chord or rebuild the prior"
+        )
+    method = data.get("method")
+    if method not in METHODS:
+        raise ValueError(f"{path}: unknown prior method {method!r}")
+    return Prior(
+        method=method,
+        category=data["category"],
+        vertices=data["vertices"].numpy(),
+        faces=data["faces"].numpy(),
+        metadata=data["metadata"],
+        sdf_fn=_sdf_builder(method)(data["payload"]),
+    )

@@ -1,0 +1,68 @@
+"""The voxel-mean prior: the mean of the training instances' truncated SDF grids.
+
+Every instance's truncated signed distance (TSDF) is sampled on one grid covering the
+normalised unit ball of the category (side ``2 * scale``) in the canonical frame; the
+prior's SDF is the voxel-wise mean, its surface the zero level (marching cubes). The
+distance is measured to dense surface samples (``surface_samples`` per instance, so a few
+tenths of a millimetre off the exact distance, far below a voxel) and signed by the
+generalised winding number; truncation keeps far-away voxels from outvoting the shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from chord.objects.sdf import MeshSDF, sample_surface_points
+from chord.objects.sdf_grid import SdfGrid
+from chord.prior.data import ShapeSet
+from chord.recon.marching import grid_points, mesh_from_grid
+
+
+@dataclass(frozen=True)
+class VoxelConfig:
+    """Grid resolution (per side), truncation (in voxels) and surface samples per instance."""
+
+    resolution: int = 64
+    truncation_voxels: float = 4.0
+    surface_samples: int = 200_000
+
+
+def tsdf_on_points(mesh, points: np.ndarray, truncation: float, surface_samples: int, seed: int = 0) -> np.ndarray:
+    """Truncated signed distances (N,) of a mesh at (N,3) points, metres, negative inside."""
+    surface = sample_surface_points(np.asarray(mesh.vertices), np.asarray(mesh.faces), surface_samples, np.random.default_rng(seed))
+    dist, _ = cKDTree(surface).query(points, distance_upper_bound=truncation)
+    dist = np.minimum(dist, truncation)  # inf beyond the bound
+    inside = MeshSDF(mesh).inside(points)
+    return np.where(inside, -dist, dist)
+
+
+def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), seed: int = 0, progress: bool = True):
+    """Build the voxel-mean prior of ``shapes``.
+
+    Returns:
+        (mesh, payload, metadata): the prior surface (canonical frame, metres), the payload
+        for :func:`sdf_from_payload`, and method-specific metadata.
+    """
+    from tqdm import tqdm
+
+    r = shapes.scale
+    lo = np.full(3, -r)
+    pts, spacing = grid_points(lo, -lo, config.resolution)
+    trunc = config.truncation_voxels * spacing
+    total = np.zeros(len(pts))
+    for i, mesh in enumerate(tqdm(shapes.meshes, desc="voxel grids", disable=not progress, unit="shape")):
+        total += tsdf_on_points(mesh, pts, trunc, config.surface_samples, seed + i)
+    mean = (total / len(shapes)).reshape((config.resolution,) * 3)
+    mesh = mesh_from_grid(mean, lo, spacing)
+    payload = {"values": torch.from_numpy(mean.astype(np.float32)), "origin": torch.from_numpy(lo), "spacing": spacing}
+    return mesh, payload, {"config": asdict(config), "truncation_m": trunc}
+
+
+def sdf_from_payload(payload: dict):
+    """The prior's SDF: trilinear lookup in the mean grid (torch (N,3) m -> (N,) m)."""
+    grid = SdfGrid(payload["values"].float(), payload["origin"].float(), float(payload["spacing"]))
+    return grid

@@ -1,0 +1,1 @@
+"""From signed distances to meshes: grid evaluation and marching cubes."""
