@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from chord.data.generate import GenerateConfig, generate
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -23,3 +25,22 @@ def bpy_python() -> Path:
         return blender.blender_python(candidate)
     except (FileNotFoundError, ValueError) as e:
         pytest.skip(f"Blender Python unusable: {e}")
+
+
+# A tiny generated dataset: two cheap categories, 3 instances each (train, val and test).
+TINY = dict(
+    categories=("box", "bottle"), instances=3, grasps=1, views=2, res=64, sdf_points=1000, grasp_preset="fast", seed=5
+)
+
+
+@pytest.fixture(scope="session")
+def tiny_config() -> GenerateConfig:
+    return GenerateConfig(**TINY)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory, tiny_config):
+    """A complete dataset made in-process with one worker."""
+    root = tmp_path_factory.mktemp("comic") / "tiny"
+    generate(root, tiny_config, workers=1, progress=False, log=lambda *_: None)
+    return root

@@ -1,0 +1,35 @@
+"""`chord prior build / show` from the command line."""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image
+
+from chord.cli import main
+from chord.prior import load_prior
+
+
+def test_build_from_a_dataset_train_split_and_show(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "box.prior"
+    assert main(["prior", "build", "--category", "box", "--method", "voxel", "--data", str(tiny_dataset),
+                 "--out", str(out), "--set", "resolution=24", "--no-progress"]) == 0
+    prior = load_prior(out)
+    import json
+
+    splits = json.loads((tiny_dataset / "manifest.json").read_text())["splits"]
+    assert prior.metadata["training_instances"] == [i for i in splits["train"] if i.startswith("box")]
+    assert not set(prior.metadata["training_instances"]) & set(splits["test"])
+    png = tmp_path / "p.png"
+    assert main(["prior", "show", str(out), str(out), "--out", str(png), "--tile", "64"]) == 0
+    assert np.asarray(Image.open(png)).shape[1] == 4 + 2 * (64 + 4)
+
+
+def test_bad_settings_and_categories_are_one_line_errors(tiny_dataset, tmp_path, capsys):
+    args = ["prior", "build", "--method", "voxel", "--data", str(tiny_dataset), "--out", str(tmp_path / "x.prior")]
+    assert main(args + ["--category", "box", "--set", "resolutoin=3"]) == 2
+    assert "expected KEY=VALUE with KEY one of ['resolution'" in capsys.readouterr().err
+    assert main(args + ["--category", "box", "--set", "resolution=abc"]) == 2
+    assert "'abc' is not a valid int" in capsys.readouterr().err
+    assert main(args + ["--category", "mug"]) == 2
+    assert "no mug instances in the train split" in capsys.readouterr().err
+    assert not (tmp_path / "x.prior").exists()
