@@ -1,0 +1,688 @@
+"""The Deep Implicit Templates prior (Zheng et al., CVPR 2021), CHORD Sec. 3.4 (3).
+
+DIT decomposes the signed distance of instance ``i`` into a code-conditioned warp and one
+instance-independent template::
+
+    sdf_i(x) = T(W(x, c_i))
+
+* ``c_i``: a learned latent code per training instance (auto-decoder, DeepSDF style).
+* ``W`` (the Spatial Warping LSTM): an ``LSTMCell`` fed ``[c, p_k]`` for ``warp_steps``
+  steps; from its hidden state a linear layer predicts a per-axis scale and a translation
+  ``a = (s, t)`` and moves the point, ``p_{k+1} = (1 + s) * p_k + t``; ``W(x, c)`` is the last
+  point. The output layer starts at ~zero (identity warp), the forget-gate biases at 1.
+* ``T``: an MLP ``3 -> width x layers -> 1`` (ReLU, final tanh), optionally weight-normed.
+
+Everything inside the networks is in the normalised frame of :class:`chord.prior.data.ShapeSet`
+(canonical frame / ``scale``, every shape in the unit sphere); the public functions take and
+return METRES in the canonical frame.
+
+Losses (DIT's ``train_deep_implicit_templates.py``), per batch of shapes x samples:
+
+* reconstruction: SDF targets and predictions clamped to ``+-clamp``; with ``curriculum``
+  DIT's progressive reconstruction: the points after every ``warp_steps // 4`` steps are
+  decoded by ``T`` and scored by the soft L1 ``max(|p - g| - eps_k, 0) * (1 + lam_k sign(g)
+  sign(g - p))`` with ``eps = (0.025, 0.01, 0.0025, 0)`` and ``lam = (0, 0.1, 0.2, 0.5)``
+  (coarse levels get a wider tolerance), averaged over the 4 levels; without it the plain
+  clamped L1 of the final warp.
+* point-wise warp regulariser: ``Huber_{0.25}(|W_k(x, c) - x|)`` averaged over the samples
+  (DeepSDF samples: 92% near the surface) and over the 4 levels, weight
+  ``pointwise_weight * max(1, 10 (1 - epoch / ramp_epochs))``.
+* point-pair regulariser (DIT's ``LipschitzLoss``): for pairs of samples of one shape,
+  ``relu(|d_a - d_b| / (|x_a - x_b| + 1e-3) - k)`` with the displacements ``d = W(x, c) - x``
+  of the final warp and ``k = 0.5``, weight ``pointpair_weight * min(1, epoch / ramp_epochs)``.
+  DIT pairs the first 1/8 of a shape's 5000 shuffled samples with the rest (625 x 4375 pairs)
+  and divides the sum by the sample count: 2e-5 x 546.9 = 0.0109 x the mean over pairs. We
+  pair ``pair_anchors`` samples with the rest and use that mean with ``pointpair_weight``
+  (default 0.0109, DIT's effective weight).
+* code regulariser: ``code_reg * min(1, epoch / ramp_epochs) * mean_i |c_i|`` (DIT's sum of
+  per-sample code norms over the sample count); codes start at ``N(0, code_init_std^2 /
+  latent)`` and are renormalised to ``|c| <= code_bound`` when looked up.
+
+Adam with three parameter groups (warper, template, codes), each learning rate halved every
+``lr_step_epochs``. Each epoch visits every shape once, in shuffled batches of
+``shapes_per_batch`` shapes, each with ``samples_per_shape`` samples, half with ``sdf >= 0``
+and half with ``sdf < 0`` (DeepSDF's balanced subsampling).
+
+The prior is the template's zero level set (marching cubes of ``T`` over the normalised cube
+``[-1, 1]^3``, scaled to metres); :func:`sdf_from_payload` returns ``T`` in metres.
+:func:`fit_instance` follows DIT's ``reconstruct``: a new code from ``N(0, 0.01^2)``, Adam
+(learning rate divided by 10 half-way), clamped L1 + ``1e-4 * mean(c^2)``, with ``W`` and
+``T`` frozen.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from torch import nn
+
+from chord.io.atomic import atomic_path
+from chord.prior.data import ShapeSet
+from chord.recon.marching import extract_mesh
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_NAME = "dit_checkpoint.pt"
+CURRICULUM_EPS = (2.5e-2, 1e-2, 2.5e-3, 0.0)  # DIT soft-L1 tolerances, coarse -> fine level
+CURRICULUM_LAMBDA = (0.0, 0.1, 0.2, 0.5)  # DIT soft-L1 sign weights
+POINTWISE_HUBER_DELTA = 0.25  # normalised units
+POINTPAIR_EPS = 1e-3  # DIT's LipschitzLoss denominator offset
+
+
+@dataclass(frozen=True)
+class DITConfig:
+    """Deep Implicit Templates settings (CPU defaults: 16 shapes in a few minutes on 2 cores).
+
+    The defaults train 16 mugs (100k samples each) in ~2.5 min on one CPU thread: smaller
+    networks than DIT's, 512 samples per shape, 400 optimiser steps, and learning rates 2-4x
+    DIT's so that so few steps converge; the warm-up ramps are shortened to match (DIT's 100
+    epochs are ~5000 steps on ShapeNet).
+
+    DIT's own settings (``examples/*_dit/specs.json``), for a GPU::
+
+        latent=256, warp_hidden=512, warp_steps=8, width=256, layers=5, weight_norm=True,
+        dropout=0.05, epochs=2001, samples_per_shape=5000, shapes_per_batch=24,
+        lr_warper=5e-4, lr_template=1e-3, lr_codes=1e-3, lr_step_epochs=500, ramp_epochs=100,
+        pair_anchors=625, fit_iterations=800, fit_samples=8000, device="cuda"
+
+    Attributes (lengths in normalised units unless said otherwise):
+        latent: code length. warp_hidden: LSTM hidden size. warp_steps: LSTM steps (a
+            multiple of 4 with ``curriculum``). width, layers: template MLP.
+        weight_norm, dropout: template MLP regularisation (dropout only while training).
+        epochs: training epochs (one visit of every shape each). samples_per_shape,
+            shapes_per_batch: SDF samples per shape per epoch, shapes per optimiser step.
+        lr_warper, lr_template, lr_codes: initial Adam learning rates; halved every
+            ``lr_step_epochs`` epochs.
+        clamp: SDF clamping distance. curriculum: DIT's progressive reconstruction.
+        code_reg, code_bound, code_init_std: code regularisation, norm bound, init scale.
+        pointwise_weight, pointpair_weight, pointpair_k, pair_anchors: warp regularisers.
+        ramp_epochs: the regularisers' warm-up length (DIT: 100).
+        checkpoint_every, log_every: epochs between checkpoints / log lines.
+        mesh_resolution: marching-cubes grid of the template mesh.
+        fit_iterations, fit_samples, fit_lr: :func:`fit_instance` defaults.
+        device: ``"cpu"`` or ``"cuda"``.
+    """
+
+    latent: int = 64
+    warp_hidden: int = 64
+    warp_steps: int = 8
+    width: int = 128
+    layers: int = 5
+    weight_norm: bool = True
+    dropout: float = 0.0
+    epochs: int = 400
+    samples_per_shape: int = 512
+    shapes_per_batch: int = 16
+    lr_warper: float = 2e-3
+    lr_template: float = 2e-3
+    lr_codes: float = 4e-3
+    lr_step_epochs: int = 150
+    clamp: float = 0.1
+    curriculum: bool = True
+    code_reg: float = 1e-4
+    code_bound: float = 1.0
+    code_init_std: float = 1.0
+    pointwise_weight: float = 0.005
+    pointpair_weight: float = 0.0109
+    pointpair_k: float = 0.5
+    pair_anchors: int = 64
+    ramp_epochs: int = 30
+    checkpoint_every: int = 50
+    log_every: int = 25
+    mesh_resolution: int = 96
+    fit_iterations: int = 300
+    fit_samples: int = 4096
+    fit_lr: float = 5e-3
+    device: str = "cpu"
+
+    def __post_init__(self):
+        positive = ("latent", "warp_hidden", "warp_steps", "width", "layers", "samples_per_shape", "shapes_per_batch",
+                    "lr_step_epochs", "checkpoint_every", "log_every", "fit_iterations", "fit_samples")
+        for name in positive:
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"DITConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.epochs < 0:
+            raise ValueError(f"DITConfig.epochs must be >= 0, got {self.epochs}")
+        if self.curriculum and self.warp_steps % 4:
+            raise ValueError(f"DITConfig.warp_steps must be a multiple of 4 with curriculum=True, got {self.warp_steps}")
+        if not 0 < self.pair_anchors < self.samples_per_shape:
+            raise ValueError(f"DITConfig.pair_anchors must lie in [1, samples_per_shape), got {self.pair_anchors}")
+        if not self.clamp > 0 or self.mesh_resolution < 8:
+            raise ValueError("DITConfig.clamp must be > 0 and mesh_resolution >= 8")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"DITConfig.dropout must lie in [0, 1), got {self.dropout}")
+
+
+# fields that do not change the training trajectory: a checkpoint may be resumed with others
+_RESUME_FREE = {"epochs", "checkpoint_every", "log_every", "mesh_resolution", "fit_iterations", "fit_samples", "fit_lr",
+                "device"}
+
+
+def config_from_dict(d: dict) -> DITConfig:
+    """A :class:`DITConfig` from ``asdict`` output (unknown keys are an error)."""
+    known = {f.name for f in fields(DITConfig)}
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"unknown DIT config fields {sorted(unknown)}")
+    return DITConfig(**d)
+
+
+# --------------------------------------------------------------------------- networks
+
+
+def _clamp_grad(g: torch.Tensor) -> torch.Tensor:
+    return g.clamp(-10.0, 10.0)
+
+
+class Warper(nn.Module):
+    """DIT's Spatial Warping LSTM (normalised units).
+
+    ``forward(codes (N,L), points (N,3)) -> [p_1, ..., p_S]``, each (N,3): the point after each
+    of the ``steps`` steps; ``p_S`` is ``W(x, c)``.
+    """
+
+    def __init__(self, latent: int, hidden: int, steps: int):
+        super().__init__()
+        self.steps = steps
+        self.lstm = nn.LSTMCell(latent + 3, hidden)
+        for name, p in self.lstm.named_parameters():
+            if "weight_ih" in name:
+                nn.init.kaiming_normal_(p)
+            elif "weight_hh" in name:
+                nn.init.orthogonal_(p)
+            else:  # biases: zero, forget gate (second quarter) one
+                nn.init.zeros_(p)
+                with torch.no_grad():
+                    p[hidden : 2 * hidden] = 1.0
+        self.out = nn.Linear(hidden, 6)  # (scale - 1, translation) per axis
+        nn.init.uniform_(self.out.weight, -1e-5, 1e-5)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, codes: torch.Tensor, points: torch.Tensor) -> list[torch.Tensor]:
+        # nn.LSTMCell's update (gates i, f, g, o) written out so that the code's share of the
+        # input projection, the same at every step, is computed once.
+        lstm = self.lstm
+        latent = codes.shape[1]
+        w_code, w_xyz = lstm.weight_ih[:, :latent], lstm.weight_ih[:, latent:]
+        code_term = torch.addmm(lstm.bias_ih + lstm.bias_hh, codes, w_code.t())
+        h = c = None
+        xyz = points
+        out = []
+        for _ in range(self.steps):
+            gates = torch.addmm(code_term, xyz, w_xyz.t())
+            if h is not None:
+                gates = torch.addmm(gates, h, lstm.weight_hh.t())
+            i, f, g, o = gates.chunk(4, 1)
+            i, f, g, o = torch.sigmoid(i), torch.sigmoid(f), torch.tanh(g), torch.sigmoid(o)
+            c = i * g if c is None else torch.addcmul(i * g, f, c)
+            h = o * torch.tanh(c)
+            if h.requires_grad:
+                h.register_hook(_clamp_grad)  # DIT clamps the hidden state's gradient to [-10, 10]
+            a = self.out(h)
+            xyz = torch.addcmul(a[:, 3:], 1.0 + a[:, :3], xyz)
+            out.append(xyz)
+        return out
+
+    def reference_forward(self, codes: torch.Tensor, points: torch.Tensor) -> list[torch.Tensor]:
+        """The same warp through ``nn.LSTMCell`` (slower; for checking :meth:`forward`)."""
+        state = None
+        xyz = points
+        out = []
+        for _ in range(self.steps):
+            state = self.lstm(torch.cat([codes, xyz], 1), state)
+            a = self.out(state[0])
+            xyz = torch.addcmul(a[:, 3:], 1.0 + a[:, :3], xyz)
+            out.append(xyz)
+        return out
+
+
+class Template(nn.Module):
+    """The template SDF ``T``: ``(N,3)`` normalised points -> ``(N,)`` normalised distances."""
+
+    def __init__(self, width: int, layers: int, weight_norm: bool, dropout: float):
+        super().__init__()
+        dims = [3] + [width] * layers + [1]
+        lins = []
+        for i in range(len(dims) - 1):
+            lin = nn.Linear(dims[i], dims[i + 1])
+            if weight_norm and i < len(dims) - 2:
+                lin = nn.utils.parametrizations.weight_norm(lin)
+            lins.append(lin)
+        # the last bias starts at 0 (PyTorch's default draws it from +-1/sqrt(width), which for a
+        # narrow net can put T beyond the clamp everywhere, where the clamped loss has no gradient)
+        nn.init.zeros_(lins[-1].bias)
+        self.lins = nn.ModuleList(lins)
+        self.dropout = dropout
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for i, lin in enumerate(self.lins):
+            x = lin(x)
+            if i < len(self.lins) - 1:
+                x = torch.relu(x)
+                if self.dropout > 0:
+                    x = nn.functional.dropout(x, self.dropout, self.training)
+        return torch.tanh(x)[:, 0]
+
+
+class DITNetwork(nn.Module):
+    """Warper + template; ``forward(codes (N,L), x (N,3)) -> (N,)`` = ``T(W(x, c))`` (normalised)."""
+
+    def __init__(self, cfg: DITConfig):
+        super().__init__()
+        self.warper = Warper(cfg.latent, cfg.warp_hidden, cfg.warp_steps)
+        self.template = Template(cfg.width, cfg.layers, cfg.weight_norm, cfg.dropout)
+
+    def forward(self, codes: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return self.template(self.warper(codes, x)[-1])
+
+
+# --------------------------------------------------------------------------- losses
+
+
+def soft_l1(pred: torch.Tensor, target: torch.Tensor, eps: float, lam: float) -> torch.Tensor:
+    """DIT's soft L1 (per element): ``max(|p - g| - eps, 0) * (1 + lam sign(g) sign(g - p))``."""
+    err = torch.clamp((pred - target).abs() - eps, min=0.0)
+    return err * (1.0 + lam * torch.sign(target) * torch.sign(target - pred))
+
+
+def huber(x: torch.Tensor, delta: float) -> torch.Tensor:
+    """Huber penalty (per element): ``x^2 / 2`` below ``delta``, ``delta (|x| - delta / 2)`` above."""
+    n = x.abs()
+    return torch.where(n < delta, 0.5 * n**2, delta * n - 0.5 * delta**2)
+
+
+def pointpair_loss(x: torch.Tensor, d: torch.Tensor, anchors: int, k: float) -> torch.Tensor:
+    """DIT's point-pair (Lipschitz) regulariser, mean over pairs.
+
+    Args:
+        x: (S,M,3) sample points of S shapes; d: (S,M,3) their warp displacements.
+        anchors: the first ``anchors`` samples of each shape are paired with the other M - anchors.
+        k: allowed ratio ``|d_a - d_b| / |x_a - x_b|`` before a penalty.
+    """
+    xa, xb = x[:, :anchors, None], x[:, None, anchors:]
+    da, db = d[:, :anchors, None], d[:, None, anchors:]
+    ratio = (da - db).norm(dim=-1) / ((xa - xb).norm(dim=-1) + POINTPAIR_EPS)
+    return torch.relu(ratio - k).mean()
+
+
+def _curriculum_levels(cfg: DITConfig) -> list[int]:
+    """Indices into the warper's per-step outputs scored by the losses."""
+    if not cfg.curriculum:
+        return [cfg.warp_steps - 1]
+    q = cfg.warp_steps // 4
+    return [q * (j + 1) - 1 for j in range(4)]
+
+
+def dit_losses(net: DITNetwork, codes: torch.Tensor, x: torch.Tensor, sdf: torch.Tensor, cfg: DITConfig,
+               epoch: int, shapes: int) -> dict[str, torch.Tensor]:
+    """The DIT training losses of one batch (normalised units).
+
+    Args:
+        codes: (N,L) the code of each sample; x: (N,3) samples; sdf: (N,) targets, with
+            N = shapes x samples_per_shape, shape-major.
+        epoch: 1-based epoch (for the warm-up ramps).
+    Returns:
+        ``{"total", "sdf", "pointwise", "pointpair", "code"}`` scalars.
+    """
+    steps = net.warper(codes, x)
+    levels = _curriculum_levels(cfg)
+    target = sdf.clamp(-cfg.clamp, cfg.clamp)
+    rec = []
+    for j, s in enumerate(levels):
+        pred = net.template(steps[s]).clamp(-cfg.clamp, cfg.clamp)
+        if cfg.curriculum:
+            rec.append(soft_l1(pred, target, CURRICULUM_EPS[j], CURRICULUM_LAMBDA[j]).mean())
+        else:
+            rec.append((pred - target).abs().mean())
+    l_sdf = sum(rec) / len(rec)
+    l_pw = sum(huber((steps[s] - x).norm(dim=1), POINTWISE_HUBER_DELTA).mean() for s in levels) / len(levels)
+    l_pp = pointpair_loss(x.view(shapes, -1, 3), (steps[-1] - x).view(shapes, -1, 3), cfg.pair_anchors, cfg.pointpair_k)
+    l_code = codes.norm(dim=1).mean()
+    ramp = min(1.0, epoch / cfg.ramp_epochs) if cfg.ramp_epochs > 0 else 1.0
+    pw_boost = max(1.0, 10.0 * (1.0 - epoch / cfg.ramp_epochs)) if cfg.ramp_epochs > 0 else 1.0
+    total = (l_sdf + cfg.pointwise_weight * pw_boost * l_pw + cfg.pointpair_weight * ramp * l_pp
+             + cfg.code_reg * ramp * l_code)
+    return {"total": total, "sdf": l_sdf, "pointwise": l_pw, "pointpair": l_pp, "code": l_code}
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _balanced_indices(sdf: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` sample indices, half with ``sdf >= 0`` and half ``< 0`` (with replacement), shuffled."""
+    pos, neg = np.flatnonzero(sdf >= 0), np.flatnonzero(sdf < 0)
+    if len(pos) == 0 or len(neg) == 0:
+        idx = rng.integers(0, len(sdf), n)
+    else:
+        half = n // 2
+        idx = np.concatenate([pos[rng.integers(0, len(pos), half)], neg[rng.integers(0, len(neg), n - half)]])
+    return idx[rng.permutation(n)]
+
+
+def _lr(initial: float, cfg: DITConfig, epoch: int) -> float:
+    return initial * 0.5 ** ((epoch - 1) // cfg.lr_step_epochs)  # DIT: Step schedule, factor 0.5
+
+
+def _optimiser(net: DITNetwork, codes: nn.Embedding, cfg: DITConfig) -> torch.optim.Adam:
+    return torch.optim.Adam([
+        {"params": net.warper.parameters(), "lr": cfg.lr_warper},
+        {"params": net.template.parameters(), "lr": cfg.lr_template},
+        {"params": codes.parameters(), "lr": cfg.lr_codes},
+    ])
+
+
+def _check_shapes(shapes: ShapeSet) -> None:
+    if len(shapes) == 0:
+        raise ValueError("DIT needs at least one training shape")
+    for iid, p, s in zip(shapes.instance_ids, shapes.sdf_points, shapes.sdf, strict=True):
+        if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2 or s.shape != (len(p),):
+            raise ValueError(f"{iid}: DIT needs (N,3) SDF points with (N,) values, N >= 2 (got {p.shape}, {s.shape})")
+        if not (np.isfinite(p).all() and np.isfinite(s).all()):
+            raise ValueError(f"{iid}: SDF samples contain NaN or infinite values")
+
+
+def _load_checkpoint(path: Path, cfg: DITConfig, shapes: ShapeSet, net, codes, opt) -> tuple[int, list]:
+    """Restore training state from ``path``; returns (its epoch, its loss history).
+
+    Raises:
+        ValueError: unreadable, another config (training fields), other shapes, or an epoch
+            beyond ``cfg.epochs``; the message names the file.
+    """
+    try:
+        ck = torch.load(path, map_location=cfg.device, weights_only=True)
+    except Exception as e:  # torch raises several kinds for a bad file
+        raise ValueError(f"{path}: not a readable DIT checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ck, dict) or ck.get("format") != "chord-dit-checkpoint":
+        raise ValueError(f"{path}: not a DIT checkpoint")
+    saved = {k: v for k, v in ck["config"].items() if k not in _RESUME_FREE}
+    now = {k: v for k, v in asdict(cfg).items() if k not in _RESUME_FREE}
+    if saved != now:
+        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+        raise ValueError(f"{path}: checkpoint was written with another DIT config (differs in {diff}); "
+                         "use the same config or another checkpoint_dir")
+    if ck["instance_ids"] != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
+        raise ValueError(f"{path}: checkpoint was trained on other shapes (instances or scale differ)")
+    if int(ck["epoch"]) > cfg.epochs:
+        raise ValueError(f"{path}: checkpoint is at epoch {ck['epoch']}, beyond the {cfg.epochs} epochs asked for")
+    net.load_state_dict(ck["network"])
+    codes.load_state_dict(ck["codes"])
+    opt.load_state_dict(ck["optimizer"])
+    return int(ck["epoch"]), list(ck.get("history", []))
+
+
+def _save_checkpoint(path: Path, cfg: DITConfig, shapes: ShapeSet, net, codes, opt, epoch: int, history: list) -> None:
+    data = {"format": "chord-dit-checkpoint", "epoch": epoch, "config": asdict(cfg),
+            "instance_ids": list(shapes.instance_ids), "scale": float(shapes.scale),
+            "network": net.state_dict(), "codes": codes.state_dict(), "optimizer": opt.state_dict(),
+            "history": history}
+    with atomic_path(path) as tmp:
+        torch.save(data, tmp)
+
+
+def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True,
+          checkpoint_dir: str | Path | None = None) -> tuple[DITNetwork, torch.Tensor, list[dict]]:
+    """Train DIT on ``shapes`` (auto-decoder: the codes are learned with the networks).
+
+    Deterministic on CPU for a given ``seed``: epoch ``e`` draws its batches from
+    ``numpy.random.default_rng([seed, e])`` and seeds torch with ``(seed, e)`` (inside a forked
+    RNG, so the caller's torch RNG is untouched), hence a resumed run repeats the same epochs.
+
+    Returns:
+        (network on the CPU in eval mode, codes (n_shapes, latent) float32, loss history: one
+        dict per logged epoch).
+    """
+    from tqdm import tqdm
+
+    _check_shapes(shapes)
+    device = torch.device(cfg.device)
+    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
+    pts = [torch.from_numpy(np.asarray(p, np.float32) / shapes.scale) for p in shapes.sdf_points]
+    vals = [np.asarray(s, np.float32) / shapes.scale for s in shapes.sdf]
+    n = len(shapes)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        net = DITNetwork(cfg).to(device)
+        codes = nn.Embedding(n, cfg.latent, max_norm=cfg.code_bound).to(device)
+        nn.init.normal_(codes.weight, 0.0, cfg.code_init_std / math.sqrt(cfg.latent))
+        opt = _optimiser(net, codes, cfg)
+        start, history = 0, []
+        if ckpt is not None and ckpt.is_file():
+            start, history = _load_checkpoint(ckpt, cfg, shapes, net, codes, opt)
+            log.info("DIT: resuming from %s at epoch %d", ckpt, start)
+        per_batch = min(cfg.shapes_per_batch, n)
+        bar = tqdm(range(start + 1, cfg.epochs + 1), desc="DIT", unit="epoch", disable=not progress,
+                   initial=start, total=cfg.epochs, dynamic_ncols=True)
+        for epoch in bar:
+            net.train()
+            rng = np.random.default_rng([seed, epoch])
+            torch.manual_seed(int(rng.integers(2**62)))
+            for group, lr0 in zip(opt.param_groups, (cfg.lr_warper, cfg.lr_template, cfg.lr_codes), strict=True):
+                group["lr"] = _lr(lr0, cfg, epoch)
+            order = rng.permutation(n)
+            sums: dict[str, float] = {}
+            batches = [order[b : b + per_batch] for b in range(0, n - per_batch + 1, per_batch)]  # drop_last
+            for batch in batches:
+                idx = [_balanced_indices(vals[i], cfg.samples_per_shape, rng) for i in batch]
+                x = torch.cat([pts[i][j] for i, j in zip(batch, idx, strict=True)]).to(device)
+                s = torch.from_numpy(np.concatenate([vals[i][j] for i, j in zip(batch, idx, strict=True)])).to(device)
+                which = torch.from_numpy(np.repeat(batch, cfg.samples_per_shape)).to(device)
+                opt.zero_grad()
+                losses = dit_losses(net, codes(which), x, s, cfg, epoch, len(batch))
+                losses["total"].backward()
+                opt.step()
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach()) / len(batches)
+            bar.set_postfix(loss=f"{sums['total']:.4g}", sdf=f"{sums['sdf']:.4g}")
+            if epoch % cfg.log_every == 0 or epoch == cfg.epochs:
+                history.append({"epoch": epoch, **sums})
+                log.info("DIT epoch %d/%d: loss %.5f (sdf %.5f, pointwise %.5f, pointpair %.4f, |c| %.3f)", epoch,
+                         cfg.epochs, sums["total"], sums["sdf"], sums["pointwise"], sums["pointpair"], sums["code"])
+            if ckpt is not None and (epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs):
+                _save_checkpoint(ckpt, cfg, shapes, net, codes, opt, epoch, history)
+        bar.close()
+        with torch.no_grad():  # the bound the lookups apply, for codes never looked up since the last step
+            w = codes.weight.detach().float().cpu().clone()
+            norm = w.norm(dim=1, keepdim=True)
+            w = torch.where(norm > cfg.code_bound, w * (cfg.code_bound / (norm + 1e-7)), w)
+    return net.cpu().eval(), w, history
+
+
+# --------------------------------------------------------------------------- payload and evaluation
+
+
+def _network_from_payload(payload: dict) -> tuple[DITNetwork, DITConfig, float]:
+    cfg = config_from_dict(dict(payload["config"]))
+    net = DITNetwork(cfg)
+    net.load_state_dict(payload["network"])
+    net.eval()
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net, cfg, float(payload["scale"])
+
+
+def _as_points(points) -> torch.Tensor:
+    p = torch.as_tensor(points, dtype=torch.float32)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be an (N,3) array, got shape {tuple(p.shape)}")
+    return p
+
+
+def sdf_from_payload(payload: dict) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The prior's SDF, the template ``T``: torch (N,3) canonical points (m) -> (N,) distances (m).
+
+    Differentiable in the points. ``T`` is only trained within ``clamp x scale`` of surfaces;
+    farther away its value is a bounded (tanh) proxy with the right sign.
+    """
+    net, _, scale = _network_from_payload(payload)
+
+    def sdf(points: torch.Tensor) -> torch.Tensor:
+        p = _as_points(points)
+        return net.template(p / scale) * scale
+
+    return sdf
+
+
+def warp_points(payload: dict, code: torch.Tensor, points_m) -> torch.Tensor:
+    """``W(x, c)``: (N,3) canonical points (m) warped into the template space (m), for a (L,) code.
+
+    Differentiable in the points and the code.
+    """
+    net, cfg, scale = _network_from_payload(payload)
+    p = _as_points(points_m)
+    c = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    if c.shape[1] != cfg.latent:
+        raise ValueError(f"the code must have {cfg.latent} entries, got {c.shape[1]}")
+    return net.warper(c.expand(len(p), -1), p / scale)[-1] * scale
+
+
+def code_sdf(payload: dict, code: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The SDF of the shape of ``code`` (L,): torch (N,3) points (m) -> (N,) ``T(W(x, c))`` (m)."""
+    net, cfg, scale = _network_from_payload(payload)
+    c = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
+    if c.shape[1] != cfg.latent:
+        raise ValueError(f"the code must have {cfg.latent} entries, got {c.shape[1]}")
+
+    def sdf(points: torch.Tensor) -> torch.Tensor:
+        p = _as_points(points)
+        return net(c.expand(len(p), -1), p / scale) * scale
+
+    return sdf
+
+
+def instance_sdf(payload: dict, i: int) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The learned SDF of training instance ``i`` (its trained code): torch (N,3) m -> (N,) m."""
+    codes = payload["codes"]
+    if not 0 <= i < len(codes):
+        raise ValueError(f"training instance {i} out of range (0..{len(codes) - 1})")
+    return code_sdf(payload, codes[i])
+
+
+def mesh_of(sdf: Callable[[torch.Tensor], torch.Tensor], scale: float, resolution: int) -> trimesh.Trimesh:
+    """Marching cubes of a metric SDF callable over the normalised cube ``[-scale, scale]^3`` (m)."""
+
+    def numpy_sdf(p: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return sdf(torch.from_numpy(p.astype(np.float32))).double().numpy()
+
+    return extract_mesh(numpy_sdf, np.full(3, -scale), np.full(3, scale), resolution)
+
+
+def template_mesh(payload: dict, resolution: int | None = None) -> trimesh.Trimesh:
+    """The prior surface: the template's zero level set (canonical frame, m)."""
+    res = resolution or int(payload["config"]["mesh_resolution"])
+    return mesh_of(sdf_from_payload(payload), float(payload["scale"]), res)
+
+
+def instance_mesh(payload: dict, i: int, resolution: int = 64) -> trimesh.Trimesh:
+    """The zero level set of ``T(W(x, c_i))`` of training instance ``i`` (canonical frame, m)."""
+    return mesh_of(instance_sdf(payload, i), float(payload["scale"]), resolution)
+
+
+def load_payload(path: str | Path) -> dict:
+    """The payload of a DIT prior file (for :func:`warp_points`, :func:`fit_instance`, ...)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such prior file")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable chord prior file ({type(e).__name__}: {e})") from None
+    if not isinstance(data, dict) or data.get("method") != "dit":
+        raise ValueError(f"{path}: not a DIT prior file (method {data.get('method') if isinstance(data, dict) else None!r})")
+    return data["payload"]
+
+
+# --------------------------------------------------------------------------- build
+
+
+def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, progress: bool = True,
+          checkpoint_dir: str | Path | None = None):
+    """Train DIT on ``shapes`` and extract the template surface.
+
+    Returns:
+        (mesh, payload, metadata): the template's zero level set (canonical frame, m); the
+        payload ``{"config": dict, "scale": m per normalised unit, "network": state_dict,
+        "codes": (n, latent) float32, "instance_ids": [...]}``; metadata with the config
+        and the final losses.
+    """
+    net, codes, history = train(shapes, config, seed=seed, progress=progress, checkpoint_dir=checkpoint_dir)
+    payload = {"config": asdict(config), "scale": float(shapes.scale),
+               "network": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+               "codes": codes, "instance_ids": list(shapes.instance_ids)}
+    try:
+        mesh = template_mesh(payload)
+    except ValueError as e:
+        raise ValueError(f"DIT: the template has no surface after {config.epochs} epochs ({e}); train longer") from None
+    extra = {"config": asdict(config), "final_losses": history[-1] if history else {}}
+    return mesh, payload, extra
+
+
+# --------------------------------------------------------------------------- fitting a new instance
+
+
+@dataclass
+class FitResult:
+    """A code fitted to one instance's SDF samples with ``W`` and ``T`` frozen.
+
+    Attributes:
+        code: (L,) the fitted code. loss: the final clamped L1 (normalised units).
+        sdf_fn: torch (N,3) canonical points (m) -> (N,) ``T(W(x, code))`` (m).
+        scale: metres per normalised unit (the mesh cube is ``[-scale, scale]^3``).
+    """
+
+    code: torch.Tensor
+    loss: float
+    sdf_fn: Callable[[torch.Tensor], torch.Tensor]
+    scale: float
+
+    def mesh(self, resolution: int = 64) -> trimesh.Trimesh:
+        """The fitted shape's zero level set (canonical frame, m)."""
+        return mesh_of(self.sdf_fn, self.scale, resolution)
+
+
+def fit_instance(payload: dict, points, sdf, iterations: int | None = None, seed: int = 0, progress: bool = False,
+                 samples: int | None = None, lr: float | None = None) -> FitResult:
+    """Fit a code to an unseen instance's SDF samples (DIT's ``reconstruct``), networks frozen.
+
+    Args:
+        payload: a DIT payload. points: (N,3) canonical-frame samples (m); sdf: (N,) their
+            signed distances (m, negative inside).
+        iterations, samples, lr: Adam steps, samples per step and initial learning rate
+            (divided by 10 half-way); ``None``: the config's ``fit_*`` values.
+        seed: the code's initialisation N(0, 0.01^2) and the sample draws.
+    """
+    from tqdm import tqdm
+
+    net, cfg, scale = _network_from_payload(payload)
+    p = np.asarray(points, np.float32)
+    s = np.asarray(sdf, np.float32)
+    if p.ndim != 2 or p.shape[1] != 3 or s.shape != (len(p),) or len(p) < 2:
+        raise ValueError(f"fit_instance needs (N,3) points and (N,) sdf, N >= 2 (got {p.shape}, {s.shape})")
+    iterations = cfg.fit_iterations if iterations is None else int(iterations)
+    samples = cfg.fit_samples if samples is None else int(samples)
+    lr = cfg.fit_lr if lr is None else float(lr)
+    x_all = torch.from_numpy(p / scale)
+    s_all = torch.from_numpy(np.clip(s / scale, -cfg.clamp, cfg.clamp))
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    code = (torch.randn(1, cfg.latent, generator=gen) * 0.01).requires_grad_(True)
+    opt = torch.optim.Adam([code], lr=lr)
+    loss = torch.tensor(float("nan"))
+    for it in tqdm(range(iterations), desc="DIT fit", unit="it", disable=not progress):
+        for g in opt.param_groups:
+            g["lr"] = lr * (0.1 ** (it // max(1, iterations // 2)))
+        j = torch.from_numpy(rng.integers(0, len(p), samples))
+        pred = net(code.expand(samples, -1), x_all[j]).clamp(-cfg.clamp, cfg.clamp)
+        loss = (pred - s_all[j]).abs().mean()
+        opt.zero_grad()
+        (loss + 1e-4 * code.pow(2).mean()).backward()
+        opt.step()
+    fitted = code.detach()[0].clone()
+    return FitResult(fitted, float(loss.detach()), code_sdf(payload, fitted), scale)
