@@ -12,7 +12,8 @@ For each category and method: the prior is built from the dataset's TRAIN instan
   samples with the network frozen (``fit_instance``), and its surface compared;
 * training time (s).
 
-Writes the priors (``<out>/<category>_<method>.prior``), a table (``results.json``) and
+``--reuse`` loads priors already built in ``--out`` (e.g. by an earlier run of some
+methods) instead of training them again. Writes the priors (``<out>/<category>_<method>.prior``), a table (``results.json``) and
 the figure ``<out>/priors.png``: one row per category, the three priors side by side and
 two test instances for reference.
 """
@@ -28,7 +29,7 @@ import numpy as np
 import torch
 
 from chord.metrics.chamfer import chamfer_mm2
-from chord.prior import build_prior, load_shapes
+from chord.prior import build_prior, load_prior, load_shapes
 from chord.viz.contact_sheet import prior_sheet, save_image_atomic
 
 
@@ -55,6 +56,8 @@ def main() -> None:
     ap.add_argument("--fit-iterations", type=int, default=300)
     ap.add_argument("--fit-resolution", type=int, default=96, help="marching cubes of the fits (default: 96)")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--reuse", action="store_true",
+                    help="load priors already in --out instead of rebuilding them (their training time is read back)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -66,9 +69,13 @@ def main() -> None:
         items = []
         for method in methods:
             path = args.out / f"{cat}_{method}.prior"
-            t = time.time()
-            prior = build_prior(method, train, out=path, progress=False)
-            seconds = time.time() - t
+            if args.reuse and path.is_file():
+                prior = load_prior(path)
+                seconds = prior.metadata["seconds"]
+            else:
+                t = time.time()
+                prior = build_prior(method, train, out=path, progress=False)
+                seconds = time.time() - t
             cd_prior = [chamfer_mm2(prior.mesh, m) for m in test.meshes]
             cd_fit = fit_cd(method, path, test, args.fit_iterations, args.fit_resolution) if method != "voxel" else []
             rec = {"category": cat, "method": method, "train_instances": len(train), "test_instances": len(test),
