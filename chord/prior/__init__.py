@@ -29,9 +29,8 @@ def _module(method: str):
 
 def config_class(method: str):
     """The method's config dataclass (``VoxelConfig``, ``DeepSDFConfig``, ``DITConfig``)."""
-    m = _module(method)
-    return {"voxel": getattr(m, "VoxelConfig", None), "deepsdf": getattr(m, "DeepSDFConfig", None),
-            "dit": getattr(m, "DITConfig", None)}[method]
+    module = _module(method)  # unknown methods: a clear ValueError
+    return getattr(module, {"voxel": "VoxelConfig", "deepsdf": "DeepSDFConfig", "dit": "DITConfig"}[method])
 
 
 def build_prior(
@@ -59,8 +58,7 @@ def build_prior(
     m = _module(method)
     cfg = config_class(method)(**config)
     start = time.time()
-    kwargs = {"checkpoint_dir": checkpoint_dir} if method != "voxel" else {}
-    mesh, payload, extra = m.build(shapes, cfg, seed=seed, progress=progress, **kwargs)
+    mesh, payload, extra = m.build(shapes, cfg, seed=seed, progress=progress, checkpoint_dir=checkpoint_dir)
     metadata = {
         "method": method,
         "category": shapes.category,

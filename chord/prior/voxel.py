@@ -40,8 +40,8 @@ def tsdf_on_points(mesh, points: np.ndarray, truncation: float, surface_samples:
     return np.where(inside, -dist, dist)
 
 
-def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), seed: int = 0, progress: bool = True):
-    """Build the voxel-mean prior of ``shapes``.
+def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), seed: int = 0, progress: bool = True, checkpoint_dir=None):
+    """Build the voxel-mean prior of ``shapes`` (``checkpoint_dir`` is unused: one pass, nothing to resume).
 
     Returns:
         (mesh, payload, metadata): the prior surface (canonical frame, metres), the payload
