@@ -30,7 +30,9 @@ scaled down for the CPU by default (:class:`DeepSDFConfig` gives the GPU-sized s
   non-positive SDF (with replacement), as DeepSDF's loader does.
 * inference on an unseen shape (:func:`fit_instance`): the decoder frozen, one code optimised
   with Adam (lr 5e-3, divided by 10 half-way, 800 iterations, 8000 balanced samples per
-  iteration) against the same clamped L1 plus the code regulariser.
+  iteration) against the same clamped L1 plus the code regulariser. DeepSDF starts from the
+  mean code; we also start from the training codes that fit the samples best and keep the
+  best start (``starts``; see :func:`chord.prior.latent.fit_code`).
 
 Determinism: every random choice of epoch ``e`` comes from generators seeded with
 ``(seed, e)`` (inside :func:`torch.random.fork_rng`, so the caller's global state is left as
@@ -44,18 +46,25 @@ finished run can be continued.
 from __future__ import annotations
 
 import logging
-import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-import numpy as np
 import torch
-import trimesh
 from torch import nn
 
-from chord.io.atomic import atomic_path
 from chord.prior.data import ShapeSet
-from chord.recon.marching import extract_mesh
+from chord.prior.latent import (
+    CodeSDF,
+    FitResult,
+    SampleBank,
+    clamped_l1,
+    epoch_generator,
+    fit_code,
+    load_checkpoint,
+    resolve_device,
+    run_epochs,
+    save_checkpoint,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -64,9 +73,6 @@ CHECKPOINT_FORMAT = "chord-deepsdf-checkpoint"
 # config fields that do not change the optimisation up to a checkpoint's epoch: a checkpoint may be
 # resumed with other values (more epochs continue a run; the schedules do not depend on the total)
 _RESUMABLE_FIELDS = ("epochs", "log_every", "checkpoint_every", "mesh_resolution", "device")
-_CHECKPOINT_KEYS = ("config", "seed", "instance_ids", "scale", "epoch", "decoder", "codes", "optimizer", "losses",
-                    "losses_l1")
-_EVAL_BATCH = 65536
 
 
 @dataclass(frozen=True)
@@ -201,117 +207,23 @@ def config_from_dict(d: dict) -> DeepSDFConfig:
     return DeepSDFConfig(**d)
 
 
-def clamped_l1(pred: torch.Tensor, target: torch.Tensor, clamp: float) -> torch.Tensor:
-    """DeepSDF's loss: mean |clamp(pred, -d, d) - clamp(target, -d, d)| over (N,) values."""
-    return (pred.clamp(-clamp, clamp) - target.clamp(-clamp, clamp)).abs().mean()
-
-
 def step_lr(initial: float, factor: float, interval: int, epoch: int) -> float:
     """DeepSDF's step schedule: ``initial * factor ** (epoch // interval)``."""
     return initial * factor ** (epoch // interval)
 
 
-def _resolve_device(name: str) -> torch.device:
-    device = torch.device(name)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"DeepSDFConfig.device is {name!r} but CUDA is not available")
-    return device
-
-
-def _epoch_seed(seed: int, epoch: int) -> int:
-    return (int(seed) * 1_000_003 + int(epoch) * 7_919) % (2**63 - 1)
-
-
-def _draw_index(pos: torch.Tensor, neg: torch.Tensor, n: int, g: torch.Generator, balanced: bool) -> torch.Tensor:
-    """(n,) sample indices drawn with replacement: half from ``pos`` (the indices of the samples
-    with sdf > 0) and half from ``neg`` (sdf <= 0) when ``balanced`` and both exist, else
-    uniformly from all ``len(pos) + len(neg)`` samples."""
-    if balanced and len(pos) and len(neg):
-        half = n // 2
-        return torch.cat([pos[torch.randint(len(pos), (n - half,), generator=g)],
-                          neg[torch.randint(len(neg), (half,), generator=g)]])
-    return torch.randint(len(pos) + len(neg), (n,), generator=g)
-
-
-def _split_signs(sdf: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.nonzero(sdf > 0).squeeze(1), torch.nonzero(sdf <= 0).squeeze(1)
-
-
-class _Samples:
-    """Per-shape normalised SDF samples (CPU tensors) with the positive/negative split precomputed."""
-
-    def __init__(self, shapes: ShapeSet):
-        self.points, self.sdf, self.pos, self.neg = [], [], [], []
-        for iid, p, s in zip(shapes.instance_ids, shapes.sdf_points, shapes.sdf, strict=True):
-            p, s = np.asarray(p, np.float32), np.asarray(s, np.float32)
-            if p.ndim != 2 or p.shape[1] != 3 or s.shape != (len(p),):
-                raise ValueError(f"instance {iid}: SDF samples must be (N,3) points and (N,) values, got {p.shape} and {s.shape}")
-            if len(p) == 0:
-                raise ValueError(f"instance {iid}: no SDF samples")
-            if not (np.isfinite(p).all() and np.isfinite(s).all()):
-                raise ValueError(f"instance {iid}: SDF samples contain NaN or infinite values")
-            st = torch.from_numpy(s / shapes.scale)
-            self.points.append(torch.from_numpy(p / shapes.scale))
-            self.sdf.append(st)
-            pos, neg = _split_signs(st)
-            self.pos.append(pos)
-            self.neg.append(neg)
-
-    def draw(self, i: int, n: int, g: torch.Generator, balanced: bool) -> tuple[torch.Tensor, torch.Tensor]:
-        """(n,3) normalised points and (n,) normalised SDF of shape ``i``."""
-        idx = _draw_index(self.pos[i], self.neg[i], n, g, balanced)
-        return self.points[i][idx], self.sdf[i][idx]
-
-
-# ----------------------------------------------------------------------------------------- checkpoints
-
-
-def _checkpoint_path(checkpoint_dir: str | Path) -> Path:
-    return Path(checkpoint_dir) / CHECKPOINT_NAME
-
-
-def _save_checkpoint(path: Path, state: dict) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
-
-
-def _load_checkpoint(path: Path, config: DeepSDFConfig, seed: int, shapes: ShapeSet) -> dict:
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable DeepSDF checkpoint ({type(e).__name__}: {e})") from None
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not a chord DeepSDF checkpoint")
-    missing = [k for k in _CHECKPOINT_KEYS if k not in ck]
-    if missing:
-        raise ValueError(f"{path}: DeepSDF checkpoint lacks {missing}")
-    saved = dict(ck["config"])
-    now = asdict(config)
-    diffs = [f"{k}: {saved.get(k)!r} -> {now[k]!r}" for k in now if k not in _RESUMABLE_FIELDS and saved.get(k) != now[k]]
-    if ck["seed"] != seed:
-        diffs.append(f"seed: {ck['seed']} -> {seed}")
-    if list(ck["instance_ids"]) != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
-        diffs.append("training instances or scale")
-    if diffs:
-        raise ValueError(f"{path}: checkpoint of a different training run ({'; '.join(diffs)}); "
-                         "use the same settings or another checkpoint_dir")
-    if int(ck["epoch"]) > config.epochs:
-        raise ValueError(f"{path}: the checkpoint has {ck['epoch']} epochs, more than the {config.epochs} asked")
-    return ck
-
-
 # ----------------------------------------------------------------------------------------- training
 
 
-def _train_epoch(decoder, codes, optimizer, samples: _Samples, config: DeepSDFConfig, epoch: int, seed: int,
-                 device: torch.device) -> tuple[float, float]:
+def _train_epoch(decoder, codes, optimizer, samples: SampleBank, config: DeepSDFConfig, epoch: int, seed: int,
+                 device: torch.device) -> dict[str, float]:
     """One epoch (every shape once, in batches); returns the mean total and clamped-L1 losses."""
-    g = torch.Generator().manual_seed(_epoch_seed(seed, epoch))
-    torch.manual_seed(_epoch_seed(seed, epoch) + 1)  # dropout (inside fork_rng)
+    g = epoch_generator(seed, epoch)
+    torch.manual_seed(int(torch.randint(2**62, (1,), generator=g)))  # dropout (inside fork_rng)
     for group, lr0 in zip(optimizer.param_groups, (config.lr_decoder, config.lr_codes), strict=True):
         group["lr"] = step_lr(lr0, config.lr_factor, config.lr_interval, epoch)
     ramp = min(1.0, epoch / config.code_reg_ramp) if config.code_reg_ramp > 0 else 1.0
-    order = torch.randperm(len(samples.points), generator=g)
+    order = torch.randperm(len(samples), generator=g)
     total, total_l1, n_steps = 0.0, 0.0, 0
     S = config.samples_per_shape
     decoder.train()
@@ -334,7 +246,7 @@ def _train_epoch(decoder, codes, optimizer, samples: _Samples, config: DeepSDFCo
         total += loss.item()
         total_l1 += l1.item()
         n_steps += 1
-    return total / n_steps, total_l1 / n_steps
+    return {"total": total / n_steps, "l1": total_l1 / n_steps}
 
 
 def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int = 0, progress: bool = True,
@@ -347,13 +259,11 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
     Raises:
         ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
     """
-    from tqdm import tqdm
-
     if len(shapes) == 0:
         raise ValueError("DeepSDF needs at least one training shape")
-    device = _resolve_device(config.device)
-    samples = _Samples(shapes)
-    ck_path = _checkpoint_path(checkpoint_dir) if checkpoint_dir is not None else None
+    device = resolve_device(config.device, "DeepSDFConfig")
+    samples = SampleBank.from_shapes(shapes)
+    ck_path = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
     fork_devices = [device.index or 0] if device.type == "cuda" else []
     with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
@@ -362,98 +272,37 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
         codes.requires_grad_(True)
         optimizer = torch.optim.Adam([{"params": list(decoder.parameters()), "lr": config.lr_decoder},
                                       {"params": [codes], "lr": config.lr_codes}])
-        losses, losses_l1, start, resumed = [], [], 0, None
+        history, start = [], 0
         if ck_path is not None and ck_path.is_file():
-            ck = _load_checkpoint(ck_path, config, seed, shapes)
+            ck = load_checkpoint(ck_path, CHECKPOINT_FORMAT, "DeepSDF", config, seed, shapes, _RESUMABLE_FIELDS,
+                                 ("decoder", "codes", "optimizer", "history"))
             decoder.load_state_dict(ck["decoder"])
             with torch.no_grad():
                 codes.copy_(ck["codes"].to(device))
             optimizer.load_state_dict(ck["optimizer"])
-            losses, losses_l1, start = list(ck["losses"]), list(ck["losses_l1"]), int(ck["epoch"])
-            resumed = start
-            msg = f"deepsdf: resuming from {ck_path} at epoch {start}/{config.epochs}"
-            if progress:
-                tqdm.write(msg)
-            else:
-                _log.info(msg)
+            history, start = list(ck["history"]), int(ck["epoch"])
 
         def checkpoint(epoch: int) -> None:
-            _save_checkpoint(ck_path, {
-                "format": CHECKPOINT_FORMAT, "config": asdict(config), "seed": int(seed),
-                "instance_ids": list(shapes.instance_ids), "scale": float(shapes.scale), "epoch": epoch,
+            save_checkpoint(ck_path, CHECKPOINT_FORMAT, config, seed, shapes, epoch, {
                 "decoder": {k: v.detach().cpu() for k, v in decoder.state_dict().items()},
-                "codes": codes.detach().cpu().clone(), "optimizer": optimizer.state_dict(),
-                "losses": list(losses), "losses_l1": list(losses_l1),
-            })
+                "codes": codes.detach().cpu().clone(), "optimizer": optimizer.state_dict(), "history": list(history)})
 
-        bar = tqdm(range(start + 1, config.epochs + 1), desc="deepsdf", unit="epoch", initial=start,
-                   total=config.epochs, disable=not progress)
-        for epoch in bar:
-            loss, l1 = _train_epoch(decoder, codes, optimizer, samples, config, epoch, seed, device)
-            losses.append(loss)
-            losses_l1.append(l1)
-            bar.set_postfix(loss=f"{loss:.5f}")
-            if epoch % config.log_every == 0 or epoch == config.epochs:
-                lrs = [g["lr"] for g in optimizer.param_groups]
-                msg = (f"deepsdf epoch {epoch}/{config.epochs}: loss {loss:.6f} (clamped L1 {l1:.6f}), "
-                       f"mean |z| {float(codes.detach().norm(dim=1).mean()):.4f}, lr {lrs[0]:.2e}/{lrs[1]:.2e}")
-                if progress:
-                    bar.write(msg)
-                else:
-                    _log.info(msg)
-            if ck_path is not None and (epoch % config.checkpoint_every == 0 or epoch == config.epochs):
-                checkpoint(epoch)
-        bar.close()
+        def describe(epoch: int, losses: dict[str, float]) -> str:
+            lrs = [g["lr"] for g in optimizer.param_groups]
+            return (f"deepsdf epoch {epoch}/{config.epochs}: loss {losses['total']:.6f} (clamped L1 {losses['l1']:.6f}), "
+                    f"mean |z| {float(codes.detach().norm(dim=1).mean()):.4f}, lr {lrs[0]:.2e}/{lrs[1]:.2e}")
+
+        run_epochs("deepsdf", start, config.epochs,
+                   lambda e: _train_epoch(decoder, codes, optimizer, samples, config, e, seed, device), describe,
+                   config.log_every, config.checkpoint_every, checkpoint if ck_path is not None else None, history,
+                   progress, _log, ck_path)
     decoder = decoder.cpu().eval()
-    return decoder, codes.detach().cpu().clone(), {"losses": losses, "losses_l1": losses_l1, "resumed_from_epoch": resumed}
+    log = {"losses": [h["total"] for h in history], "losses_l1": [h["l1"] for h in history],
+           "resumed_from_epoch": start or None}
+    return decoder, codes.detach().cpu().clone(), log
 
 
 # ----------------------------------------------------------------------------------------- evaluation
-
-
-class LatentSDF:
-    """The SDF of a decoder at one code: torch (N,3) canonical points (m) -> (N,) signed distances (m).
-
-    Differentiable in the points; evaluated in batches of 65536 on the points' device.
-    Attributes: decoder (eval mode), code (L,), scale (m per normalised unit).
-    """
-
-    def __init__(self, decoder: DeepSDFDecoder, code: torch.Tensor, scale: float):
-        self.decoder = decoder.eval()
-        self.code = code.detach().reshape(-1).float()
-        self.scale = float(scale)
-
-    def normalised(self, x: torch.Tensor) -> torch.Tensor:
-        """(N,3) normalised points -> (N,) normalised signed distances."""
-        if x.ndim != 2 or x.shape[1] != 3:
-            raise ValueError(f"points must be (N,3), got {tuple(x.shape)}")
-        w = next(self.decoder.parameters())
-        if w.device != x.device:
-            self.decoder.to(x.device)
-        code = self.code.to(x.device)
-        out = [self.decoder(code.expand(len(c), -1), c) for c in x.float().split(_EVAL_BATCH)]
-        return torch.cat(out) if out else x.new_zeros(0)
-
-    def __call__(self, points: torch.Tensor) -> torch.Tensor:
-        return self.normalised(points / self.scale) * self.scale
-
-    def mesh(self, resolution: int = 128) -> trimesh.Trimesh:
-        """The zero level set by marching cubes on a ``resolution``^3 grid of the normalised cube
-        [-1,1]^3, scaled to metres (canonical frame).
-
-        Raises:
-            ValueError: the SDF has no zero crossing in the cube.
-        """
-        def fn(p: np.ndarray) -> np.ndarray:
-            with torch.no_grad():
-                return self.normalised(torch.from_numpy(np.asarray(p, np.float32))).double().numpy()
-
-        try:
-            mesh = extract_mesh(fn, -np.ones(3), np.ones(3), resolution)
-        except ValueError as e:
-            raise ValueError(f"the DeepSDF decoder has no surface in the normalised unit cube ({e})") from None
-        mesh.apply_scale(self.scale)
-        return mesh
 
 
 def _payload_parts(payload: dict) -> tuple[DeepSDFConfig, DeepSDFDecoder, torch.Tensor, float]:
@@ -466,10 +315,10 @@ def _payload_parts(payload: dict) -> tuple[DeepSDFConfig, DeepSDFDecoder, torch.
     return config, decoder.eval(), payload["mean_code"].float(), float(payload["scale"])
 
 
-def sdf_from_payload(payload: dict) -> LatentSDF:
+def sdf_from_payload(payload: dict) -> CodeSDF:
     """The prior's SDF (the decoder at the mean training code): torch (N,3) m -> (N,) m, differentiable."""
     _, decoder, mean_code, scale = _payload_parts(payload)
-    return LatentSDF(decoder, mean_code, scale)
+    return CodeSDF(decoder, mean_code, scale, "the DeepSDF decoder")
 
 
 def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int = 0, progress: bool = True,
@@ -484,7 +333,7 @@ def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
     """
     decoder, codes, log = train(shapes, config, seed=seed, progress=progress, checkpoint_dir=checkpoint_dir)
     mean_code = codes.mean(0)
-    mesh = LatentSDF(decoder, mean_code, shapes.scale).mesh(config.mesh_resolution)
+    mesh = CodeSDF(decoder, mean_code, shapes.scale, "the DeepSDF decoder").mesh(config.mesh_resolution)
     payload = {
         "config": asdict(config),
         "decoder": {k: v.detach().cpu() for k, v in decoder.state_dict().items()},
@@ -510,79 +359,31 @@ def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
 # ----------------------------------------------------------------------------------------- inference
 
 
-@dataclass
-class FitResult:
-    """A latent code fitted to one shape with the decoder frozen.
-
-    Attributes:
-        code: (L,) float32 fitted code.
-        sdf_fn: :class:`LatentSDF` at the code: torch (N,3) canonical points (m) -> (N,) m.
-        losses: per-iteration total loss (clamped L1 + code regulariser, normalised units).
-    """
-
-    code: torch.Tensor
-    sdf_fn: LatentSDF = field(repr=False)
-    losses: list[float] = field(default_factory=list, repr=False)
-
-    def mesh(self, resolution: int = 128) -> trimesh.Trimesh:
-        """The fitted surface (canonical frame, metres); see :meth:`LatentSDF.mesh`."""
-        return self.sdf_fn.mesh(resolution)
-
-
 def fit_instance(payload: dict, points, sdf, iterations: int = 800, seed: int = 0, progress: bool = False, *,
-                 samples: int = 8000, lr: float = 5e-3, init: str = "mean", code_reg: float | None = None,
+                 samples: int = 8000, lr: float = 5e-3, starts: int = 4, code_reg: float | None = None,
                  device: str = "cpu") -> FitResult:
-    """DeepSDF inference: optimise one code against an (unseen) shape's SDF samples, decoder frozen.
+    """DeepSDF inference: optimise a code against an (unseen) shape's SDF samples, decoder frozen.
 
-    Adam on the code (``lr``, divided by 10 after half the iterations), each iteration on
-    ``samples`` balanced samples (half positive, half non-positive SDF) drawn with replacement;
-    loss: clamped L1 (the payload's clamp) + ``code_reg * ||z||^2`` (default the payload's).
+    DeepSDF's ``reconstruct``: Adam on the code (``lr``, divided by 10 after half the
+    iterations), each iteration on ``samples`` balanced samples (half positive, half
+    non-positive SDF) drawn with replacement; loss: clamped L1 (the payload's clamp) +
+    ``code_reg * ||z||^2`` (default the payload's). It starts from the mean training code and,
+    with ``starts`` > 1, also from the ``starts - 1`` training codes that fit the samples best,
+    keeping the best (:func:`chord.prior.latent.fit_code`); ``starts=1`` is DeepSDF's own.
 
     Args:
         payload: a DeepSDF prior payload (``Prior`` files hold it; :func:`build` returns it).
         points: (N,3) sample points, canonical frame, metres; sdf: (N,) their signed distances (m).
         iterations: optimiser steps; seed: seeds the sample draws.
-        init: ``"mean"`` (the mean training code) or ``"zero"``.
     Returns:
-        :class:`FitResult`.
+        :class:`chord.prior.latent.FitResult`.
     Raises:
-        ValueError: bad shapes or values of the samples, or an unknown ``init``.
+        ValueError: bad shapes or values of the samples or settings.
     """
-    from tqdm import tqdm
-
     config, decoder, mean_code, scale = _payload_parts(payload)
-    p = np.asarray(points, np.float32)
-    s = np.asarray(sdf, np.float32)
-    if p.ndim != 2 or p.shape[1] != 3 or s.shape != (len(p),) or len(p) == 0:
-        raise ValueError(f"fit_instance needs (N,3) points and (N,) sdf with N > 0, got {p.shape} and {s.shape}")
-    if not (np.isfinite(p).all() and np.isfinite(s).all()):
-        raise ValueError("fit_instance: the SDF samples contain NaN or infinite values")
-    if init not in ("mean", "zero"):
-        raise ValueError(f"fit_instance: init must be 'mean' or 'zero', got {init!r}")
-    if iterations < 0 or samples < 1:
-        raise ValueError(f"fit_instance: iterations must be >= 0 and samples >= 1, got {iterations} and {samples}")
-    dev = _resolve_device(device)
-    reg = config.code_reg if code_reg is None else float(code_reg)
-    x_all = torch.from_numpy(p / scale)
-    s_all = torch.from_numpy(s / scale)
-    decoder = decoder.to(dev).eval()
-    for prm in decoder.parameters():
-        prm.requires_grad_(False)
-    code = (mean_code.clone() if init == "mean" else torch.zeros_like(mean_code)).to(dev).requires_grad_(True)
-    optimizer = torch.optim.Adam([code], lr=lr)
-    pos, neg = _split_signs(s_all)
-    g = torch.Generator().manual_seed(int(seed))
-    half_way = max(1, iterations // 2)
-    losses = []
-    for it in tqdm(range(iterations), desc="deepsdf fit", unit="it", disable=not progress):
-        optimizer.param_groups[0]["lr"] = lr * 0.1 ** (it // half_way)
-        idx = _draw_index(pos, neg, samples, g, True)
-        x, t = x_all[idx].to(dev), s_all[idx].to(dev)
-        loss = clamped_l1(decoder(code.expand(len(x), -1), x), t, config.clamp) + reg * code.pow(2).sum()
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
-    decoder = decoder.cpu()
-    return FitResult(code.detach().cpu().clone(), LatentSDF(decoder, code.detach().cpu(), scale), losses)
-
+    ids = payload.get("instance_ids") or [str(i) for i in range(len(payload["codes"]))]
+    training = {f"train:{iid}": c for iid, c in zip(ids, payload["codes"].float(), strict=True)}
+    return fit_code(decoder, scale, points, sdf, clamp=config.clamp, start_codes={"mean": mean_code},
+                    training_codes=training, starts=starts, iterations=iterations, samples=samples, lr=lr,
+                    code_reg=config.code_reg if code_reg is None else float(code_reg), seed=seed, device=device,
+                    progress=progress, what="deepsdf fit")

@@ -47,7 +47,8 @@ The prior is the template's zero level set (marching cubes of ``T`` over the nor
 ``[-1, 1]^3``, scaled to metres); :func:`sdf_from_payload` returns ``T`` in metres.
 :func:`fit_instance` follows DIT's ``reconstruct``: a new code from ``N(0, 0.01^2)``, Adam
 (learning rate divided by 10 half-way), clamped L1 + ``1e-4 * mean(c^2)``, with ``W`` and
-``T`` frozen.
+``T`` frozen, here on balanced sample draws and also from the best-fitting training codes
+(see :func:`chord.prior.latent.fit_code`).
 """
 
 from __future__ import annotations
@@ -58,18 +59,29 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-import numpy as np
 import torch
 import trimesh
 from torch import nn
 
-from chord.io.atomic import atomic_path
 from chord.prior.data import ShapeSet
-from chord.recon.marching import extract_mesh
+from chord.prior.latent import (
+    CodeSDF,
+    FitResult,
+    SampleBank,
+    batched,
+    epoch_generator,
+    fit_code,
+    level_set_mesh,
+    load_checkpoint,
+    resolve_device,
+    run_epochs,
+    save_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
 CHECKPOINT_NAME = "dit_checkpoint.pt"
+CHECKPOINT_FORMAT = "chord-dit-checkpoint"
 CURRICULUM_EPS = (2.5e-2, 1e-2, 2.5e-3, 0.0)  # DIT soft-L1 tolerances, coarse -> fine level
 CURRICULUM_LAMBDA = (0.0, 0.1, 0.2, 0.5)  # DIT soft-L1 sign weights
 POINTWISE_HUBER_DELTA = 0.25  # normalised units
@@ -355,17 +367,6 @@ def dit_losses(net: DITNetwork, codes: torch.Tensor, x: torch.Tensor, sdf: torch
 # --------------------------------------------------------------------------- training
 
 
-def _balanced_indices(sdf: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` sample indices, half with ``sdf >= 0`` and half ``< 0`` (with replacement), shuffled."""
-    pos, neg = np.flatnonzero(sdf >= 0), np.flatnonzero(sdf < 0)
-    if len(pos) == 0 or len(neg) == 0:
-        idx = rng.integers(0, len(sdf), n)
-    else:
-        half = n // 2
-        idx = np.concatenate([pos[rng.integers(0, len(pos), half)], neg[rng.integers(0, len(neg), n - half)]])
-    return idx[rng.permutation(n)]
-
-
 def _lr(initial: float, cfg: DITConfig, epoch: int) -> float:
     return initial * 0.5 ** ((epoch - 1) // cfg.lr_step_epochs)  # DIT: Step schedule, factor 0.5
 
@@ -378,115 +379,80 @@ def _optimiser(net: DITNetwork, codes: nn.Embedding, cfg: DITConfig) -> torch.op
     ])
 
 
-def _check_shapes(shapes: ShapeSet) -> None:
-    if len(shapes) == 0:
-        raise ValueError("DIT needs at least one training shape")
-    for iid, p, s in zip(shapes.instance_ids, shapes.sdf_points, shapes.sdf, strict=True):
-        if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2 or s.shape != (len(p),):
-            raise ValueError(f"{iid}: DIT needs (N,3) SDF points with (N,) values, N >= 2 (got {p.shape}, {s.shape})")
-        if not (np.isfinite(p).all() and np.isfinite(s).all()):
-            raise ValueError(f"{iid}: SDF samples contain NaN or infinite values")
-
-
-def _load_checkpoint(path: Path, cfg: DITConfig, shapes: ShapeSet, net, codes, opt) -> tuple[int, list]:
-    """Restore training state from ``path``; returns (its epoch, its loss history).
-
-    Raises:
-        ValueError: unreadable, another config (training fields), other shapes, or an epoch
-            beyond ``cfg.epochs``; the message names the file.
-    """
-    try:
-        ck = torch.load(path, map_location=cfg.device, weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable DIT checkpoint ({type(e).__name__}: {e})") from None
-    if not isinstance(ck, dict) or ck.get("format") != "chord-dit-checkpoint":
-        raise ValueError(f"{path}: not a DIT checkpoint")
-    saved = {k: v for k, v in ck["config"].items() if k not in _RESUME_FREE}
-    now = {k: v for k, v in asdict(cfg).items() if k not in _RESUME_FREE}
-    if saved != now:
-        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
-        raise ValueError(f"{path}: checkpoint was written with another DIT config (differs in {diff}); "
-                         "use the same config or another checkpoint_dir")
-    if ck["instance_ids"] != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
-        raise ValueError(f"{path}: checkpoint was trained on other shapes (instances or scale differ)")
-    if int(ck["epoch"]) > cfg.epochs:
-        raise ValueError(f"{path}: checkpoint is at epoch {ck['epoch']}, beyond the {cfg.epochs} epochs asked for")
-    net.load_state_dict(ck["network"])
-    codes.load_state_dict(ck["codes"])
-    opt.load_state_dict(ck["optimizer"])
-    return int(ck["epoch"]), list(ck.get("history", []))
-
-
-def _save_checkpoint(path: Path, cfg: DITConfig, shapes: ShapeSet, net, codes, opt, epoch: int, history: list) -> None:
-    data = {"format": "chord-dit-checkpoint", "epoch": epoch, "config": asdict(cfg),
-            "instance_ids": list(shapes.instance_ids), "scale": float(shapes.scale),
-            "network": net.state_dict(), "codes": codes.state_dict(), "optimizer": opt.state_dict(),
-            "history": history}
-    with atomic_path(path) as tmp:
-        torch.save(data, tmp)
+def _train_epoch(net: DITNetwork, codes: nn.Embedding, opt, samples: SampleBank, cfg: DITConfig, epoch: int,
+                 seed: int, device: torch.device) -> dict[str, float]:
+    """One epoch (every shape once, in shuffled full batches); returns the mean of each loss term."""
+    net.train()
+    g = epoch_generator(seed, epoch)
+    torch.manual_seed(int(torch.randint(2**62, (1,), generator=g)))  # dropout (inside fork_rng)
+    for group, lr0 in zip(opt.param_groups, (cfg.lr_warper, cfg.lr_template, cfg.lr_codes), strict=True):
+        group["lr"] = _lr(lr0, cfg, epoch)
+    n = len(samples)
+    per_batch = min(cfg.shapes_per_batch, n)
+    order = torch.randperm(n, generator=g)
+    batches = [order[b : b + per_batch] for b in range(0, n - per_batch + 1, per_batch)]  # drop_last
+    sums: dict[str, float] = {}
+    for batch in batches:
+        drawn = [samples.draw(int(i), cfg.samples_per_shape, g) for i in batch]
+        x = torch.cat([d[0] for d in drawn]).to(device)
+        s = torch.cat([d[1] for d in drawn]).to(device)
+        which = batch.repeat_interleave(cfg.samples_per_shape).to(device)
+        opt.zero_grad()
+        losses = dit_losses(net, codes(which), x, s, cfg, epoch, len(batch))
+        losses["total"].backward()
+        opt.step()
+        for k, v in losses.items():
+            sums[k] = sums.get(k, 0.0) + float(v.detach()) / len(batches)
+    return sums
 
 
 def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True,
           checkpoint_dir: str | Path | None = None) -> tuple[DITNetwork, torch.Tensor, list[dict]]:
     """Train DIT on ``shapes`` (auto-decoder: the codes are learned with the networks).
 
-    Deterministic on CPU for a given ``seed``: epoch ``e`` draws its batches from
-    ``numpy.random.default_rng([seed, e])`` and seeds torch with ``(seed, e)`` (inside a forked
-    RNG, so the caller's torch RNG is untouched), hence a resumed run repeats the same epochs.
+    Deterministic on CPU for a given ``seed``: epoch ``e`` draws everything from
+    :func:`chord.prior.latent.epoch_generator` ``(seed, e)`` (torch seeded inside a forked RNG,
+    so the caller's torch RNG is untouched), hence a resumed run repeats the same epochs.
 
     Returns:
         (network on the CPU in eval mode, codes (n_shapes, latent) float32, loss history: one
-        dict per logged epoch).
+        dict per epoch).
+    Raises:
+        ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
     """
-    from tqdm import tqdm
-
-    _check_shapes(shapes)
-    device = torch.device(cfg.device)
+    if len(shapes) == 0:
+        raise ValueError("DIT needs at least one training shape")
+    device = resolve_device(cfg.device, "DITConfig")
+    samples = SampleBank.from_shapes(shapes)
     ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    pts = [torch.from_numpy(np.asarray(p, np.float32) / shapes.scale) for p in shapes.sdf_points]
-    vals = [np.asarray(s, np.float32) / shapes.scale for s in shapes.sdf]
-    n = len(shapes)
-    with torch.random.fork_rng(devices=[]):
+    fork_devices = [device.index or 0] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
         net = DITNetwork(cfg).to(device)
-        codes = nn.Embedding(n, cfg.latent, max_norm=cfg.code_bound).to(device)
+        codes = nn.Embedding(len(shapes), cfg.latent, max_norm=cfg.code_bound).to(device)
         nn.init.normal_(codes.weight, 0.0, cfg.code_init_std / math.sqrt(cfg.latent))
         opt = _optimiser(net, codes, cfg)
         start, history = 0, []
         if ckpt is not None and ckpt.is_file():
-            start, history = _load_checkpoint(ckpt, cfg, shapes, net, codes, opt)
-            log.info("DIT: resuming from %s at epoch %d", ckpt, start)
-        per_batch = min(cfg.shapes_per_batch, n)
-        bar = tqdm(range(start + 1, cfg.epochs + 1), desc="DIT", unit="epoch", disable=not progress,
-                   initial=start, total=cfg.epochs, dynamic_ncols=True)
-        for epoch in bar:
-            net.train()
-            rng = np.random.default_rng([seed, epoch])
-            torch.manual_seed(int(rng.integers(2**62)))
-            for group, lr0 in zip(opt.param_groups, (cfg.lr_warper, cfg.lr_template, cfg.lr_codes), strict=True):
-                group["lr"] = _lr(lr0, cfg, epoch)
-            order = rng.permutation(n)
-            sums: dict[str, float] = {}
-            batches = [order[b : b + per_batch] for b in range(0, n - per_batch + 1, per_batch)]  # drop_last
-            for batch in batches:
-                idx = [_balanced_indices(vals[i], cfg.samples_per_shape, rng) for i in batch]
-                x = torch.cat([pts[i][j] for i, j in zip(batch, idx, strict=True)]).to(device)
-                s = torch.from_numpy(np.concatenate([vals[i][j] for i, j in zip(batch, idx, strict=True)])).to(device)
-                which = torch.from_numpy(np.repeat(batch, cfg.samples_per_shape)).to(device)
-                opt.zero_grad()
-                losses = dit_losses(net, codes(which), x, s, cfg, epoch, len(batch))
-                losses["total"].backward()
-                opt.step()
-                for k, v in losses.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach()) / len(batches)
-            bar.set_postfix(loss=f"{sums['total']:.4g}", sdf=f"{sums['sdf']:.4g}")
-            if epoch % cfg.log_every == 0 or epoch == cfg.epochs:
-                history.append({"epoch": epoch, **sums})
-                log.info("DIT epoch %d/%d: loss %.5f (sdf %.5f, pointwise %.5f, pointpair %.4f, |c| %.3f)", epoch,
-                         cfg.epochs, sums["total"], sums["sdf"], sums["pointwise"], sums["pointpair"], sums["code"])
-            if ckpt is not None and (epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs):
-                _save_checkpoint(ckpt, cfg, shapes, net, codes, opt, epoch, history)
-        bar.close()
+            ck = load_checkpoint(ckpt, CHECKPOINT_FORMAT, "DIT", cfg, seed, shapes, _RESUME_FREE,
+                                 ("network", "codes", "optimizer", "history"))
+            net.load_state_dict(ck["network"])
+            codes.load_state_dict(ck["codes"])
+            opt.load_state_dict(ck["optimizer"])
+            start, history = int(ck["epoch"]), list(ck["history"])
+
+        def checkpoint(epoch: int) -> None:
+            save_checkpoint(ckpt, CHECKPOINT_FORMAT, cfg, seed, shapes, epoch, {
+                "network": net.state_dict(), "codes": codes.state_dict(), "optimizer": opt.state_dict(),
+                "history": list(history)})
+
+        def describe(epoch: int, s: dict[str, float]) -> str:
+            return (f"DIT epoch {epoch}/{cfg.epochs}: loss {s['total']:.5f} (sdf {s['sdf']:.5f}, pointwise "
+                    f"{s['pointwise']:.5f}, pointpair {s['pointpair']:.4f}, |c| {s['code']:.3f})")
+
+        run_epochs("DIT", start, cfg.epochs, lambda e: _train_epoch(net, codes, opt, samples, cfg, e, seed, device),
+                   describe, cfg.log_every, cfg.checkpoint_every, checkpoint if ckpt is not None else None, history,
+                   progress, log, ckpt)
         with torch.no_grad():  # the bound the lookups apply, for codes never looked up since the last step
             w = codes.weight.detach().float().cpu().clone()
             norm = w.norm(dim=1, keepdim=True)
@@ -542,21 +508,16 @@ def warp_points(payload: dict, code: torch.Tensor, points_m) -> torch.Tensor:
     return net.warper(c.expand(len(p), -1), p / scale)[-1] * scale
 
 
-def code_sdf(payload: dict, code: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+def code_sdf(payload: dict, code: torch.Tensor) -> CodeSDF:
     """The SDF of the shape of ``code`` (L,): torch (N,3) points (m) -> (N,) ``T(W(x, c))`` (m)."""
     net, cfg, scale = _network_from_payload(payload)
-    c = torch.as_tensor(code, dtype=torch.float32).reshape(1, -1)
-    if c.shape[1] != cfg.latent:
-        raise ValueError(f"the code must have {cfg.latent} entries, got {c.shape[1]}")
-
-    def sdf(points: torch.Tensor) -> torch.Tensor:
-        p = _as_points(points)
-        return net(c.expand(len(p), -1), p / scale) * scale
-
-    return sdf
+    c = torch.as_tensor(code, dtype=torch.float32).reshape(-1)
+    if len(c) != cfg.latent:
+        raise ValueError(f"the code must have {cfg.latent} entries, got {len(c)}")
+    return CodeSDF(net, c, scale, "the DIT shape")
 
 
-def instance_sdf(payload: dict, i: int) -> Callable[[torch.Tensor], torch.Tensor]:
+def instance_sdf(payload: dict, i: int) -> CodeSDF:
     """The learned SDF of training instance ``i`` (its trained code): torch (N,3) m -> (N,) m."""
     codes = payload["codes"]
     if not 0 <= i < len(codes):
@@ -564,25 +525,16 @@ def instance_sdf(payload: dict, i: int) -> Callable[[torch.Tensor], torch.Tensor
     return code_sdf(payload, codes[i])
 
 
-def mesh_of(sdf: Callable[[torch.Tensor], torch.Tensor], scale: float, resolution: int) -> trimesh.Trimesh:
-    """Marching cubes of a metric SDF callable over the normalised cube ``[-scale, scale]^3`` (m)."""
-
-    def numpy_sdf(p: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return sdf(torch.from_numpy(p.astype(np.float32))).double().numpy()
-
-    return extract_mesh(numpy_sdf, np.full(3, -scale), np.full(3, scale), resolution)
-
-
 def template_mesh(payload: dict, resolution: int | None = None) -> trimesh.Trimesh:
     """The prior surface: the template's zero level set (canonical frame, m)."""
-    res = resolution or int(payload["config"]["mesh_resolution"])
-    return mesh_of(sdf_from_payload(payload), float(payload["scale"]), res)
+    net, cfg, scale = _network_from_payload(payload)
+    return level_set_mesh(lambda x: batched(net.template, x), scale, resolution or cfg.mesh_resolution,
+                          "the DIT template")
 
 
 def instance_mesh(payload: dict, i: int, resolution: int = 64) -> trimesh.Trimesh:
     """The zero level set of ``T(W(x, c_i))`` of training instance ``i`` (canonical frame, m)."""
-    return mesh_of(instance_sdf(payload, i), float(payload["scale"]), resolution)
+    return instance_sdf(payload, i).mesh(resolution)
 
 
 def load_payload(path: str | Path) -> dict:
@@ -616,10 +568,7 @@ def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, prog
     payload = {"config": asdict(config), "scale": float(shapes.scale),
                "network": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
                "codes": codes, "instance_ids": list(shapes.instance_ids)}
-    try:
-        mesh = template_mesh(payload)
-    except ValueError as e:
-        raise ValueError(f"DIT: the template has no surface after {config.epochs} epochs ({e}); train longer") from None
+    mesh = template_mesh(payload)
     extra = {"config": asdict(config), "final_losses": history[-1] if history else {}}
     return mesh, payload, extra
 
@@ -627,62 +576,30 @@ def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, prog
 # --------------------------------------------------------------------------- fitting a new instance
 
 
-@dataclass
-class FitResult:
-    """A code fitted to one instance's SDF samples with ``W`` and ``T`` frozen.
-
-    Attributes:
-        code: (L,) the fitted code. loss: the final clamped L1 (normalised units).
-        sdf_fn: torch (N,3) canonical points (m) -> (N,) ``T(W(x, code))`` (m).
-        scale: metres per normalised unit (the mesh cube is ``[-scale, scale]^3``).
-    """
-
-    code: torch.Tensor
-    loss: float
-    sdf_fn: Callable[[torch.Tensor], torch.Tensor]
-    scale: float
-
-    def mesh(self, resolution: int = 64) -> trimesh.Trimesh:
-        """The fitted shape's zero level set (canonical frame, m)."""
-        return mesh_of(self.sdf_fn, self.scale, resolution)
-
-
 def fit_instance(payload: dict, points, sdf, iterations: int | None = None, seed: int = 0, progress: bool = False,
-                 samples: int | None = None, lr: float | None = None) -> FitResult:
+                 samples: int | None = None, lr: float | None = None, starts: int = 4) -> FitResult:
     """Fit a code to an unseen instance's SDF samples (DIT's ``reconstruct``), networks frozen.
+
+    DIT starts from a code drawn from N(0, 0.01^2) and minimises the clamped L1 +
+    ``1e-4 * mean(c^2)`` with Adam (learning rate divided by 10 half-way); with ``starts`` > 1
+    it also starts from the ``starts - 1`` training codes that fit the samples best and keeps
+    the best (:func:`chord.prior.latent.fit_code`); ``starts=1`` is DIT's own.
 
     Args:
         payload: a DIT payload. points: (N,3) canonical-frame samples (m); sdf: (N,) their
             signed distances (m, negative inside).
-        iterations, samples, lr: Adam steps, samples per step and initial learning rate
-            (divided by 10 half-way); ``None``: the config's ``fit_*`` values.
-        seed: the code's initialisation N(0, 0.01^2) and the sample draws.
+        iterations, samples, lr: Adam steps, balanced samples per step and initial learning rate;
+            ``None``: the config's ``fit_*`` values.
+        seed: the random start and the sample draws.
+    Returns:
+        :class:`chord.prior.latent.FitResult`.
     """
-    from tqdm import tqdm
-
     net, cfg, scale = _network_from_payload(payload)
-    p = np.asarray(points, np.float32)
-    s = np.asarray(sdf, np.float32)
-    if p.ndim != 2 or p.shape[1] != 3 or s.shape != (len(p),) or len(p) < 2:
-        raise ValueError(f"fit_instance needs (N,3) points and (N,) sdf, N >= 2 (got {p.shape}, {s.shape})")
-    iterations = cfg.fit_iterations if iterations is None else int(iterations)
-    samples = cfg.fit_samples if samples is None else int(samples)
-    lr = cfg.fit_lr if lr is None else float(lr)
-    x_all = torch.from_numpy(p / scale)
-    s_all = torch.from_numpy(np.clip(s / scale, -cfg.clamp, cfg.clamp))
-    rng = np.random.default_rng(seed)
-    gen = torch.Generator().manual_seed(seed)
-    code = (torch.randn(1, cfg.latent, generator=gen) * 0.01).requires_grad_(True)
-    opt = torch.optim.Adam([code], lr=lr)
-    loss = torch.tensor(float("nan"))
-    for it in tqdm(range(iterations), desc="DIT fit", unit="it", disable=not progress):
-        for g in opt.param_groups:
-            g["lr"] = lr * (0.1 ** (it // max(1, iterations // 2)))
-        j = torch.from_numpy(rng.integers(0, len(p), samples))
-        pred = net(code.expand(samples, -1), x_all[j]).clamp(-cfg.clamp, cfg.clamp)
-        loss = (pred - s_all[j]).abs().mean()
-        opt.zero_grad()
-        (loss + 1e-4 * code.pow(2).mean()).backward()
-        opt.step()
-    fitted = code.detach()[0].clone()
-    return FitResult(fitted, float(loss.detach()), code_sdf(payload, fitted), scale)
+    ids = payload.get("instance_ids") or [str(i) for i in range(len(payload["codes"]))]
+    training = {f"train:{iid}": c for iid, c in zip(ids, payload["codes"].float(), strict=True)}
+    random = torch.randn(cfg.latent, generator=torch.Generator().manual_seed(int(seed))) * 0.01
+    return fit_code(net, scale, points, sdf, clamp=cfg.clamp, start_codes={"random": random}, training_codes=training,
+                    starts=starts, iterations=cfg.fit_iterations if iterations is None else int(iterations),
+                    samples=cfg.fit_samples if samples is None else int(samples),
+                    lr=cfg.fit_lr if lr is None else float(lr), code_reg=1e-4 / cfg.latent, seed=seed,
+                    progress=progress, what="DIT fit")

@@ -93,7 +93,7 @@ def test_bad_configs_and_samples_are_refused(box3):
         DeepSDFConfig(width=64, latent_size=64)
     mesh, s = box3
     bad = shape_set("box", [mesh], [s.points], [s.sdf[:-1]])
-    with pytest.raises(ValueError, match="instance box-00000: SDF samples must be"):
+    with pytest.raises(ValueError, match="box-00000: SDF samples must be"):
         build_prior("deepsdf", bad, progress=False, epochs=1, **TINY)
 
 
@@ -213,16 +213,14 @@ def test_fit_instance_beats_the_mean_code_on_a_training_shape(box3):
             pred = fn(torch.from_numpy(held_out.points[band])).numpy()
         return float(np.mean(np.abs(pred - held_out.sdf[band])))
 
-    fit = fit_instance(payload, s.points, s.sdf, iterations=150, samples=4000, seed=0)
+    fit = fit_instance(payload, s.points, s.sdf, iterations=150, samples=4000, seed=0, starts=1)  # DeepSDF's own
+    assert fit.start == "mean"
     err_mean, err_fit = sdf_error(deepsdf.sdf_from_payload(payload)), sdf_error(fit.sdf_fn)
     assert err_fit < 0.3 * err_mean  # measured 0.10-0.13 over seeds 0-2
     assert fit.code.shape == (8,) and np.mean(fit.losses[-10:]) < np.mean(fit.losses[:10])
     assert chamfer_mm2(fit.mesh(40), mesh, n=5000) < 0.2 * chamfer_mm2(mesh_n, mesh, n=5000)  # measured 0.06-0.075
-    assert fit_instance(payload, s.points, s.sdf, iterations=5, samples=500, init="zero").code.shape == (8,)
-    with pytest.raises(ValueError, match=r"needs \(N,3\) points and \(N,\) sdf"):
+    with pytest.raises(ValueError, match=r"deepsdf fit: SDF samples must be \(N,3\) points and \(N,\) values"):
         fit_instance(payload, s.points[:, :2], s.sdf)
-    with pytest.raises(ValueError, match="init must be 'mean' or 'zero', got 'random'"):
-        fit_instance(payload, s.points, s.sdf, init="random")
 
 
 def test_prior_file_round_trip(box3, tmp_path):

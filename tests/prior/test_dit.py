@@ -182,7 +182,7 @@ def test_fit_instance_recovers_a_shape_with_the_networks_frozen(two_boxes):
         # measured 2.5-8 mm^2 (as the trained codes); the other box is > 1000 mm^2 away
         assert cd_fit < 15.0 and cd_fit < cd_template / 8 and cd_other > 50 * cd_fit
     assert all(torch.equal(before[k], v) for k, v in payload["network"].items())
-    with pytest.raises(ValueError, match=r"\(N,3\) points and \(N,\) sdf"):
+    with pytest.raises(ValueError, match=r"DIT fit: SDF samples must be \(N,3\) points and \(N,\) values"):
         dit.fit_instance(payload, np.zeros((10, 2)), np.zeros(10))
 
 
@@ -227,12 +227,12 @@ def test_checkpoint_resume_continues_the_same_run(small_set, tmp_path, caplog):
     assert _same(straight, resumed)
     assert torch.load(tmp_path / dit.CHECKPOINT_NAME, weights_only=True)["epoch"] == 8
     assert not list(tmp_path.glob(".*"))  # atomic writes leave no temporary files
-    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint was written with another DIT config \(differs in \['width'\]\)"):
+    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a different training run \(width: 32 -> 16\)"):
         _trained(small_set, epochs=8, checkpoint_dir=tmp_path, width=16)
-    with pytest.raises(ValueError, match="dit_checkpoint.pt: checkpoint is at epoch 8, beyond the 6 epochs"):
+    with pytest.raises(ValueError, match="dit_checkpoint.pt: the checkpoint has 8 epochs, more than the 6 asked"):
         _trained(small_set, epochs=6, checkpoint_dir=tmp_path)
     other = _shapes([sample_instance("box", 5).mesh, sample_instance("box", 6).mesh], 3000, ["box-00005", "box-00006"])
-    with pytest.raises(ValueError, match="dit_checkpoint.pt: checkpoint was trained on other shapes"):
+    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a different training run \(training instances or scale\)"):
         _trained(other, epochs=8, checkpoint_dir=tmp_path)
     (tmp_path / dit.CHECKPOINT_NAME).write_bytes(b"junk")
     with pytest.raises(ValueError, match="dit_checkpoint.pt: not a readable DIT checkpoint"):

@@ -1,0 +1,356 @@
+"""What the two auto-decoder priors (DeepSDF, DIT) share.
+
+Both learn one latent code per training shape together with a network ``f(z, x) -> s`` that
+maps a code and a point of the NORMALISED canonical frame (``x = p / scale``, every training
+shape inside the unit sphere, see :class:`chord.prior.data.ShapeSet`) to a normalised signed
+distance. This module holds, once:
+
+* :class:`SampleBank`: per-shape SDF samples in the normalised frame with DeepSDF's balanced
+  draws (half ``sdf > 0``, half ``sdf <= 0``, with replacement, shuffled);
+* :func:`epoch_generator`: the seeded generator of one epoch (runs resumed from a checkpoint
+  repeat the same draws);
+* :func:`save_checkpoint` / :func:`load_checkpoint`: atomic training checkpoints that resume
+  only the same run (config fields that change the trajectory, seed, instances, scale);
+* :func:`run_epochs`: the epoch loop with its progress bar, log lines and checkpoint cadence;
+* :class:`CodeSDF`: ``f`` at one code as a metric SDF, with its marching-cubes mesh;
+* :func:`fit_code`: latent-code inference on an unseen shape, networks frozen, from several
+  starting codes at once (DeepSDF's and DIT's ``reconstruct`` start from one code; with few
+  CPU iterations a single start sometimes stops in a poor basin, so we start from the mean
+  code and the training codes that already explain the samples best, and keep the start with
+  the lowest clamped L1 on a fixed evaluation draw).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from torch import nn
+
+from chord.io.atomic import atomic_path
+from chord.prior.data import ShapeSet
+from chord.recon.marching import extract_mesh
+
+EVAL_BATCH = 65536  # points per network call when evaluating
+
+
+def check_samples(what: str, points, sdf, min_samples: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` (N,3) and ``sdf`` (N,) as float32 arrays, checked (``what`` names the shape in errors).
+
+    Raises:
+        ValueError: wrong shapes, fewer than ``min_samples`` samples, NaN or infinite values.
+    """
+    p, s = np.asarray(points, np.float32), np.asarray(sdf, np.float32)
+    if p.ndim != 2 or p.shape[1] != 3 or s.shape != (len(p),) or len(p) < min_samples:
+        raise ValueError(f"{what}: SDF samples must be (N,3) points and (N,) values with N >= {min_samples}, "
+                         f"got {p.shape} and {s.shape}")
+    if not (np.isfinite(p).all() and np.isfinite(s).all()):
+        raise ValueError(f"{what}: SDF samples contain NaN or infinite values")
+    return p, s
+
+
+class SampleBank:
+    """SDF samples of several shapes in the normalised frame (CPU tensors), for balanced draws.
+
+    Attributes: points[i] (N_i,3) and sdf[i] (N_i,) of shape i (normalised units); scale (m per unit).
+    """
+
+    def __init__(self, points: list, sdf: list, scale: float, names: list[str] | None = None):
+        names = names if names is not None else [f"shape {i}" for i in range(len(points))]
+        self.scale = float(scale)
+        self.points, self.sdf, self._pos, self._neg = [], [], [], []
+        for name, p, s in zip(names, points, sdf, strict=True):
+            p, s = check_samples(name, p, s)
+            st = torch.from_numpy(s / self.scale)
+            self.points.append(torch.from_numpy(p / self.scale))
+            self.sdf.append(st)
+            self._pos.append(torch.nonzero(st > 0).squeeze(1))
+            self._neg.append(torch.nonzero(st <= 0).squeeze(1))
+
+    @classmethod
+    def from_shapes(cls, shapes: ShapeSet) -> SampleBank:
+        return cls(shapes.sdf_points, shapes.sdf, shapes.scale, list(shapes.instance_ids))
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def draw(self, i: int, n: int, g: torch.Generator, balanced: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """(n,3) points and (n,) SDF of shape ``i`` (normalised), drawn with replacement in random order.
+
+        Balanced: half from ``sdf > 0`` and half from ``sdf <= 0`` when the shape has both; else uniform.
+        """
+        pos, neg = self._pos[i], self._neg[i]
+        if balanced and len(pos) and len(neg):
+            half = n // 2
+            idx = torch.cat([pos[torch.randint(len(pos), (n - half,), generator=g)],
+                             neg[torch.randint(len(neg), (half,), generator=g)]])
+            idx = idx[torch.randperm(n, generator=g)]
+        else:
+            idx = torch.randint(len(self.sdf[i]), (n,), generator=g)
+        return self.points[i][idx], self.sdf[i][idx]
+
+
+def epoch_generator(seed: int, epoch: int) -> torch.Generator:
+    """The CPU generator of every random choice of ``epoch`` in a run seeded ``seed``."""
+    return torch.Generator().manual_seed((int(seed) * 1_000_003 + int(epoch) * 7_919) % (2**63 - 1))
+
+
+def resolve_device(name: str, what: str) -> torch.device:
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"{what}.device is {name!r} but CUDA is not available")
+    return device
+
+
+def clamped_l1(pred: torch.Tensor, target: torch.Tensor, clamp: float) -> torch.Tensor:
+    """DeepSDF's loss: mean |clamp(pred, -d, d) - clamp(target, -d, d)| over the last dimension."""
+    return (pred.clamp(-clamp, clamp) - target.clamp(-clamp, clamp)).abs().mean(-1)
+
+
+# ----------------------------------------------------------------------------------------- checkpoints
+
+_RUN_KEYS = ("format", "config", "seed", "instance_ids", "scale", "epoch")
+
+
+def save_checkpoint(path: Path, fmt: str, config, seed: int, shapes: ShapeSet, epoch: int, state: dict) -> None:
+    """Write ``state`` (tensors, state dicts, lists) with the run's identity to ``path``, atomically."""
+    data = {"format": fmt, "config": asdict(config), "seed": int(seed), "instance_ids": list(shapes.instance_ids),
+            "scale": float(shapes.scale), "epoch": int(epoch), **state}
+    with atomic_path(path) as tmp:
+        torch.save(data, tmp)
+
+
+def load_checkpoint(path: Path, fmt: str, what: str, config, seed: int, shapes: ShapeSet, resume_free,
+                    keys: tuple[str, ...] = ()) -> dict:
+    """Read a checkpoint of the same run: same config (up to ``resume_free`` fields), seed, instances, scale.
+
+    Raises:
+        ValueError: unreadable, another format, missing ``keys``, another run (the differences
+            listed), or an epoch beyond ``config.epochs``; every message names the file.
+    """
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several kinds for a bad file
+        raise ValueError(f"{path}: not a readable {what} checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ck, dict) or ck.get("format") != fmt:
+        raise ValueError(f"{path}: not a chord {what} checkpoint")
+    missing = [k for k in (*_RUN_KEYS, *keys) if k not in ck]
+    if missing:
+        raise ValueError(f"{path}: {what} checkpoint lacks {missing}")
+    saved, now = dict(ck["config"]), asdict(config)
+    diffs = [f"{k}: {saved.get(k)!r} -> {now.get(k)!r}" for k in sorted(set(saved) | set(now))
+             if k not in resume_free and saved.get(k) != now.get(k)]
+    if ck["seed"] != seed:
+        diffs.append(f"seed: {ck['seed']} -> {seed}")
+    if list(ck["instance_ids"]) != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
+        diffs.append("training instances or scale")
+    if diffs:
+        raise ValueError(f"{path}: checkpoint of a different training run ({'; '.join(diffs)}); "
+                         "use the same settings or another checkpoint_dir")
+    if int(ck["epoch"]) > config.epochs:
+        raise ValueError(f"{path}: the checkpoint has {ck['epoch']} epochs, more than the {config.epochs} asked")
+    return ck
+
+
+# ----------------------------------------------------------------------------------------- epoch loop
+
+
+def run_epochs(name: str, start: int, epochs: int, run_epoch: Callable[[int], dict[str, float]],
+               describe: Callable[[int, dict[str, float]], str], log_every: int, checkpoint_every: int,
+               checkpoint: Callable[[int], None] | None, history: list[dict], progress: bool,
+               logger: logging.Logger, resumed_from: Path | None = None) -> list[dict]:
+    """Run epochs ``start+1 .. epochs``; each appends ``{"epoch": e, **run_epoch(e)}`` to ``history``.
+
+    A log line (``describe(e, losses)``) every ``log_every`` epochs and at the end, a checkpoint
+    every ``checkpoint_every`` epochs and at the end (when ``checkpoint`` is given), a progress
+    bar showing the total loss; a line naming ``resumed_from`` when ``start`` > 0. Returns ``history``.
+    """
+    from tqdm import tqdm
+
+    def say(msg: str) -> None:
+        if progress:
+            tqdm.write(msg)
+        else:
+            logger.info(msg)
+
+    if start:
+        say(f"{name}: resuming from {resumed_from} at epoch {start}/{epochs}")
+    bar = tqdm(range(start + 1, epochs + 1), desc=name, unit="epoch", initial=start, total=epochs,
+               disable=not progress, dynamic_ncols=True)
+    for epoch in bar:
+        losses = run_epoch(epoch)
+        history.append({"epoch": epoch, **losses})
+        bar.set_postfix(loss=f"{losses['total']:.5f}")
+        if epoch % log_every == 0 or epoch == epochs:
+            say(describe(epoch, losses))
+        if checkpoint is not None and (epoch % checkpoint_every == 0 or epoch == epochs):
+            checkpoint(epoch)
+    bar.close()
+    return history
+
+
+# ----------------------------------------------------------------------------------------- one code's SDF
+
+
+def level_set_mesh(normalised_sdf: Callable[[torch.Tensor], torch.Tensor], scale: float, resolution: int,
+                   what: str) -> trimesh.Trimesh:
+    """Zero level set of a normalised SDF by marching cubes over [-1,1]^3, scaled to metres.
+
+    Raises:
+        ValueError: no zero crossing in the cube (the message starts with ``what``).
+    """
+    def fn(p: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return normalised_sdf(torch.from_numpy(np.asarray(p, np.float32))).double().numpy()
+
+    try:
+        mesh = extract_mesh(fn, -np.ones(3), np.ones(3), resolution)
+    except ValueError as e:
+        raise ValueError(f"{what} has no surface in the normalised unit cube ({e})") from None
+    mesh.apply_scale(scale)
+    return mesh
+
+
+def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """``fn`` over (N,3) points in chunks of :data:`EVAL_BATCH` (N,) -> (N,)."""
+    out = [fn(c) for c in x.split(EVAL_BATCH)]
+    return torch.cat(out) if out else x.new_zeros(0)
+
+
+class CodeSDF:
+    """A network ``f(z, x)`` at one code: torch (N,3) canonical points (m) -> (N,) signed distances (m).
+
+    Differentiable in the points; evaluated in batches on the points' device.
+    Attributes: network (eval mode, ``forward(codes (N,L), x (N,3)) -> (N,)``), code (L,), scale (m per unit).
+    """
+
+    def __init__(self, network: nn.Module, code: torch.Tensor, scale: float, what: str = "the SDF"):
+        self.network = network.eval()
+        self.code = code.detach().reshape(-1).float()
+        self.scale = float(scale)
+        self.what = what
+
+    def normalised(self, x: torch.Tensor) -> torch.Tensor:
+        """(N,3) normalised points -> (N,) normalised signed distances."""
+        if x.ndim != 2 or x.shape[1] != 3:
+            raise ValueError(f"points must be (N,3), got {tuple(x.shape)}")
+        if next(self.network.parameters()).device != x.device:
+            self.network.to(x.device)
+        code = self.code.to(x.device)
+        return batched(lambda c: self.network(code.expand(len(c), -1), c), x.float())
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        return self.normalised(torch.as_tensor(points, dtype=torch.float32) / self.scale) * self.scale
+
+    def mesh(self, resolution: int = 128) -> trimesh.Trimesh:
+        """The zero level set (canonical frame, m) by marching cubes on a ``resolution``^3 grid of the
+        normalised cube. Raises ValueError when there is no surface."""
+        return level_set_mesh(self.normalised, self.scale, resolution, self.what)
+
+
+# ----------------------------------------------------------------------------------------- inference
+
+
+@dataclass
+class FitResult:
+    """A latent code fitted to one shape's SDF samples, networks frozen.
+
+    Attributes:
+        code: (L,) float32 fitted code.
+        loss: its clamped L1 on the fixed evaluation draw (normalised units).
+        start: the starting code that won (``"mean"``, ``"zero"``, ``"random"`` or ``"train:<instance id>"``).
+        start_losses: the final evaluation loss of every start, by start name.
+        sdf_fn: :class:`CodeSDF` at the code: torch (N,3) canonical points (m) -> (N,) m.
+        losses: per-iteration total loss of the winning start (clamped L1 + code term).
+    """
+
+    code: torch.Tensor
+    loss: float
+    start: str
+    start_losses: dict[str, float] = field(repr=False)
+    sdf_fn: CodeSDF = field(repr=False)
+    losses: list[float] = field(default_factory=list, repr=False)
+
+    def mesh(self, resolution: int = 128) -> trimesh.Trimesh:
+        """The fitted surface (canonical frame, metres); see :meth:`CodeSDF.mesh`."""
+        return self.sdf_fn.mesh(resolution)
+
+
+def fit_code(network: nn.Module, scale: float, points, sdf, *, clamp: float, start_codes: dict[str, torch.Tensor],
+             training_codes: dict[str, torch.Tensor] | None = None, starts: int = 4, iterations: int = 800,
+             samples: int = 8000, lr: float = 5e-3, code_reg: float = 1e-4, eval_samples: int = 16384, seed: int = 0,
+             device: str = "cpu", progress: bool = False, what: str = "fit") -> FitResult:
+    """Optimise a latent code against one shape's SDF samples with ``network`` frozen.
+
+    Starting codes: every entry of ``start_codes`` (e.g. the mean training code), then the
+    ``training_codes`` with the lowest clamped L1 on a screening draw of the samples, up to
+    ``starts`` in all. All starts are optimised together (Adam is per element, so this equals
+    separate runs on the same draws): ``iterations`` steps, each on ``samples`` balanced samples
+    (half positive, half non-positive SDF), learning rate ``lr`` divided by 10 after half the
+    steps, loss ``clamped L1 + code_reg * |z|^2``. The start with the lowest clamped L1 on a
+    fixed evaluation draw of ``eval_samples`` wins.
+
+    Args:
+        network: ``forward(codes (N,L), x (N,3)) -> (N,)`` on normalised points.
+        scale: metres per normalised unit. points: (N,3) canonical samples (m); sdf: (N,) (m).
+        start_codes, training_codes: named (L,) codes.
+    Raises:
+        ValueError: bad samples, ``iterations < 0``, ``samples < 1``, ``starts < 1``, no start code.
+    """
+    from tqdm import tqdm
+
+    p, s = check_samples(what, points, sdf, min_samples=1)
+    if iterations < 0 or samples < 1 or starts < 1 or eval_samples < 1:
+        raise ValueError(f"{what}: iterations must be >= 0 and samples, eval_samples, starts >= 1, "
+                         f"got {iterations}, {samples}, {eval_samples}, {starts}")
+    if not start_codes and not training_codes:
+        raise ValueError(f"{what}: no starting code")
+    dev = resolve_device(device, what)
+    bank = SampleBank([p], [s], scale, [what])
+    network = network.to(dev).eval()
+    for prm in network.parameters():
+        prm.requires_grad_(False)
+
+    def eval_losses(codes: torch.Tensor, x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(K,) clamped L1 of K codes on the same (S,3) points."""
+        with torch.no_grad():
+            return torch.stack([clamped_l1(batched(lambda c, z=z: network(z.expand(len(c), -1), c), x), t, clamp)
+                                for z in codes])
+
+    g = torch.Generator().manual_seed(int(seed))
+    names, inits = list(start_codes), [c.reshape(-1).float() for c in start_codes.values()]
+    if training_codes and len(names) < starts:
+        x, t = (a.to(dev) for a in bank.draw(0, min(4096, eval_samples), g))
+        cand = list(training_codes)
+        screen = eval_losses(torch.stack([training_codes[k].reshape(-1).float() for k in cand]).to(dev), x, t)
+        for j in screen.argsort().tolist()[: starts - len(names)]:
+            names.append(cand[j])
+            inits.append(training_codes[cand[j]].reshape(-1).float())
+    names, inits = names[:starts], inits[:starts]
+    codes = torch.stack(inits).to(dev).clone().requires_grad_(True)
+    k = len(codes)
+    optimizer = torch.optim.Adam([codes], lr=lr)
+    half_way = max(1, iterations // 2)
+    losses = []
+    for it in tqdm(range(iterations), desc=what, unit="it", disable=not progress):
+        optimizer.param_groups[0]["lr"] = lr * 0.1 ** (it // half_way)
+        x, t = (a.to(dev) for a in bank.draw(0, samples, g))
+        pred = network(codes.repeat_interleave(samples, dim=0), x.repeat(k, 1)).view(k, samples)
+        per_start = clamped_l1(pred, t.expand(k, -1), clamp) + code_reg * codes.pow(2).sum(1)
+        optimizer.zero_grad(set_to_none=True)
+        per_start.sum().backward()
+        optimizer.step()
+        losses.append(per_start.detach().cpu())
+    x, t = (a.to(dev) for a in bank.draw(0, eval_samples, torch.Generator().manual_seed(int(seed) + 1)))
+    final = eval_losses(codes.detach(), x, t).cpu()
+    best = int(final.argmin())
+    network = network.cpu()
+    code = codes.detach()[best].cpu().clone()
+    return FitResult(code, float(final[best]), names[best], {n: float(v) for n, v in zip(names, final, strict=True)},
+                     CodeSDF(network, code, scale, f"the {what} surface"), [float(x[best]) for x in losses])
