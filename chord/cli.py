@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import platform
 import sys
@@ -443,6 +444,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _log_to_stderr() -> None:
+    """chord's log lines (training epochs, resumes) on stderr, once, unless the caller configured logging."""
+    logger = logging.getLogger("chord")
+    if not logger.handlers and not logging.getLogger().handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``chord`` console script; returns the exit status."""
     parser = build_parser()
@@ -453,6 +464,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0
+    _log_to_stderr()
     try:
         return args.func(args)
     except (CLIError, FileNotFoundError, ValueError) as e:

@@ -40,8 +40,8 @@ Losses (DIT's ``train_deep_implicit_templates.py``), per batch of shapes x sampl
 
 Adam with three parameter groups (warper, template, codes), each learning rate halved every
 ``lr_step_epochs``. Each epoch visits every shape once, in shuffled batches of
-``shapes_per_batch`` shapes, each with ``samples_per_shape`` samples, half with ``sdf >= 0``
-and half with ``sdf < 0`` (DeepSDF's balanced subsampling).
+``shapes_per_batch`` shapes, each with ``samples_per_shape`` samples, half with ``sdf > 0``
+and half with ``sdf <= 0`` (DeepSDF's balanced subsampling, :class:`chord.prior.latent.SampleBank`).
 
 The prior is the template's zero level set (marching cubes of ``T`` over the normalised cube
 ``[-1, 1]^3``, scaled to metres); :func:`sdf_from_payload` returns ``T`` in metres.

@@ -15,9 +15,9 @@ distance. This module holds, once:
 * :class:`CodeSDF`: ``f`` at one code as a metric SDF, with its marching-cubes mesh;
 * :func:`fit_code`: latent-code inference on an unseen shape, networks frozen, from several
   starting codes at once (DeepSDF's and DIT's ``reconstruct`` start from one code; with few
-  CPU iterations a single start sometimes stops in a poor basin, so we start from the mean
-  code and the training codes that already explain the samples best, and keep the start with
-  the lowest clamped L1 on a fixed evaluation draw).
+  CPU iterations a single start sometimes stops in a poor basin, so we also start from the
+  training codes that already explain the samples best, and go on with the start that has
+  the lowest clamped L1 on a fixed evaluation draw after a fifth of the steps).
 """
 
 from __future__ import annotations
@@ -264,8 +264,8 @@ class FitResult:
     Attributes:
         code: (L,) float32 fitted code.
         loss: its clamped L1 on the fixed evaluation draw (normalised units).
-        start: the starting code that won (``"mean"``, ``"zero"``, ``"random"`` or ``"train:<instance id>"``).
-        start_losses: the final evaluation loss of every start, by start name.
+        start: the starting code that won (e.g. ``"mean"``, ``"random"`` or ``"train:<instance id>"``).
+        start_losses: every start's evaluation loss when they were compared (after a fifth of the steps).
         sdf_fn: :class:`CodeSDF` at the code: torch (N,3) canonical points (m) -> (N,) m.
         losses: per-iteration total loss of the winning start (clamped L1 + code term).
     """
@@ -290,11 +290,13 @@ def fit_code(network: nn.Module, scale: float, points, sdf, *, clamp: float, sta
 
     Starting codes: every entry of ``start_codes`` (e.g. the mean training code), then the
     ``training_codes`` with the lowest clamped L1 on a screening draw of the samples, up to
-    ``starts`` in all. All starts are optimised together (Adam is per element, so this equals
-    separate runs on the same draws): ``iterations`` steps, each on ``samples`` balanced samples
-    (half positive, half non-positive SDF), learning rate ``lr`` divided by 10 after half the
-    steps, loss ``clamped L1 + code_reg * |z|^2``. The start with the lowest clamped L1 on a
-    fixed evaluation draw of ``eval_samples`` wins.
+    ``starts`` in all. Each optimiser step draws ``samples`` balanced samples (half positive,
+    half non-positive SDF); the loss is ``clamped L1 + code_reg * |z|^2``, Adam's learning rate
+    ``lr`` divided by 10 after half of the ``iterations`` steps. All starts take the first fifth
+    of the steps together (Adam is per element, so this equals separate runs on the same draws);
+    then only the start with the lowest clamped L1 on a fixed evaluation draw of
+    ``eval_samples`` goes on (a fresh Adam, same schedule), which costs about
+    ``(starts / 5 + 4 / 5)`` single-start fits instead of ``starts``.
 
     Args:
         network: ``forward(codes (N,L), x (N,3)) -> (N,)`` on normalised points.
@@ -305,7 +307,7 @@ def fit_code(network: nn.Module, scale: float, points, sdf, *, clamp: float, sta
     """
     from tqdm import tqdm
 
-    p, s = check_samples(what, points, sdf, min_samples=1)
+    p, s = check_samples(what, points, sdf)
     if iterations < 0 or samples < 1 or starts < 1 or eval_samples < 1:
         raise ValueError(f"{what}: iterations must be >= 0 and samples, eval_samples, starts >= 1, "
                          f"got {iterations}, {samples}, {eval_samples}, {starts}")
@@ -333,24 +335,38 @@ def fit_code(network: nn.Module, scale: float, points, sdf, *, clamp: float, sta
             names.append(cand[j])
             inits.append(training_codes[cand[j]].reshape(-1).float())
     names, inits = names[:starts], inits[:starts]
-    codes = torch.stack(inits).to(dev).clone().requires_grad_(True)
-    k = len(codes)
-    optimizer = torch.optim.Adam([codes], lr=lr)
+    eval_x, eval_t = (a.to(dev) for a in bank.draw(0, eval_samples, torch.Generator().manual_seed(int(seed) + 1)))
     half_way = max(1, iterations // 2)
-    losses = []
-    for it in tqdm(range(iterations), desc=what, unit="it", disable=not progress):
-        optimizer.param_groups[0]["lr"] = lr * 0.1 ** (it // half_way)
-        x, t = (a.to(dev) for a in bank.draw(0, samples, g))
-        pred = network(codes.repeat_interleave(samples, dim=0), x.repeat(k, 1)).view(k, samples)
-        per_start = clamped_l1(pred, t.expand(k, -1), clamp) + code_reg * codes.pow(2).sum(1)
-        optimizer.zero_grad(set_to_none=True)
-        per_start.sum().backward()
-        optimizer.step()
-        losses.append(per_start.detach().cpu())
-    x, t = (a.to(dev) for a in bank.draw(0, eval_samples, torch.Generator().manual_seed(int(seed) + 1)))
-    final = eval_losses(codes.detach(), x, t).cpu()
-    best = int(final.argmin())
+    bar = tqdm(total=iterations, desc=what, unit="it", disable=not progress)
+
+    def adam(codes: torch.Tensor, first: int, last: int) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """Steps ``first..last-1`` of the schedule on (K,L) codes; returns them and the per-step (K,) losses."""
+        codes = codes.clone().requires_grad_(True)
+        optimizer = torch.optim.Adam([codes], lr=lr)
+        k, trace = len(codes), []
+        for it in range(first, last):
+            optimizer.param_groups[0]["lr"] = lr * 0.1 ** (it // half_way)
+            x, t = (a.to(dev) for a in bank.draw(0, samples, g))
+            pred = network(codes.repeat_interleave(samples, dim=0), x.repeat(k, 1)).view(k, samples)
+            per_start = clamped_l1(pred, t.expand(k, -1), clamp) + code_reg * codes.pow(2).sum(1)
+            optimizer.zero_grad(set_to_none=True)
+            per_start.sum().backward()
+            optimizer.step()
+            trace.append(per_start.detach().cpu())
+            bar.update()
+        return codes.detach(), trace
+
+    # all starts for the first fifth of the steps, then only the best one (on the evaluation draw) goes on
+    codes = torch.stack(inits).to(dev)
+    prune_at = min(iterations, max(1, iterations // 5)) if len(codes) > 1 else 0
+    codes, trace = adam(codes, 0, prune_at)
+    screen = eval_losses(codes, eval_x, eval_t).cpu()
+    start_losses = {n: float(v) for n, v in zip(names, screen, strict=True)}
+    best = int(screen.argmin())
+    code, rest = adam(codes[best : best + 1], prune_at, iterations)
+    bar.close()
+    losses = [float(t[best]) for t in trace] + [float(t[0]) for t in rest]
+    loss = float(eval_losses(code, eval_x, eval_t)[0])
     network = network.cpu()
-    code = codes.detach()[best].cpu().clone()
-    return FitResult(code, float(final[best]), names[best], {n: float(v) for n, v in zip(names, final, strict=True)},
-                     CodeSDF(network, code, scale, f"the {what} surface"), [float(x[best]) for x in losses])
+    code = code[0].cpu().clone()
+    return FitResult(code, loss, names[best], start_losses, CodeSDF(network, code, scale, f"the {what} surface"), losses)

@@ -33,3 +33,20 @@ def test_bad_settings_and_categories_are_one_line_errors(tiny_dataset, tmp_path,
     assert main(args + ["--category", "mug"]) == 2
     assert "no mug instances in the train split" in capsys.readouterr().err
     assert not (tmp_path / "x.prior").exists()
+
+
+def test_training_log_lines_reach_stderr_without_progress_bars(tiny_dataset, tmp_path):
+    import subprocess
+    import sys
+
+    sets = ["epochs=40", "width=32", "latent_size=4", "layers=3", "latent_in=1", "samples_per_shape=256",
+            "mesh_resolution=24", "log_every=20"]
+    cmd = [sys.executable, "-m", "chord.cli", "prior", "build", "--category", "box", "--method", "deepsdf", "--data",
+           str(tiny_dataset), "--out", str(tmp_path / "b.prior"), "--no-progress", "--checkpoint-dir", str(tmp_path)]
+    for s in sets:
+        cmd += ["--set", s]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    lines = [line for line in run.stderr.splitlines() if line.startswith("deepsdf epoch")]
+    assert [line.split(":")[0] for line in lines] == ["deepsdf epoch 20/40", "deepsdf epoch 40/40"]
+    assert "wrote" in run.stdout and (tmp_path / "b.prior").is_file()
