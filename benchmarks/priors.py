@@ -2,7 +2,7 @@
 
 Usage: .venv/bin/python benchmarks/priors.py --data DIR [--categories mug,bottle]
        [--methods voxel,deepsdf,dit] [--out DIR] [--split test] [--fit-iterations 300]
-       [--fit-samples 4096] [--fit-starts 4] [--reuse]
+       [--fit-samples 4096] [--fit-starts 4] [--workers 2] [--reuse]
 
 For each category and method: the prior is built from the dataset's TRAIN instances
 (``chord.prior.build_prior``; default configs, CPU), then measured on the TEST instances
@@ -18,7 +18,8 @@ For each category and method: the prior is built from the dataset's TRAIN instan
 parallel) instead of training them again; their training time is read from the file. Writes
 the priors (``<out>/<category>_<method>.prior``), a table (``results.json``) and the figure
 ``<out>/priors.png``: one row per category, the three priors side by side and two test
-instances for reference.
+instances for reference; ``<out>/fits.png``: two test instances per category, each beside
+its DeepSDF and DIT fits.
 """
 
 from __future__ import annotations
@@ -26,39 +27,44 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import torch
+import trimesh
 
 from chord.metrics.chamfer import chamfer_mm2
 from chord.prior import build_prior, load_prior, load_shapes
 from chord.viz.contact_sheet import prior_sheet, save_image_atomic
 
 
-def fit_cd(method: str, path: Path, test, iterations: int, samples: int, starts: int, resolution: int) -> list[dict]:
-    """Each test instance's latent fit (network frozen): its CD (mm^2) to the instance and the winning start."""
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+def fit_one(method: str, path: str, points: np.ndarray, sdf: np.ndarray, mesh: trimesh.Trimesh, seed: int,
+            iterations: int, samples: int, starts: int, resolution: int) -> tuple[dict, trimesh.Trimesh]:
+    """One test instance's latent fit (network frozen): (its CD (mm^2) to the instance, the winning start,
+    loss, seconds; the fitted mesh)."""
     if method == "deepsdf":
         from chord.prior.deepsdf import fit_instance
     else:
         from chord.prior.dit import fit_instance
+    t = time.time()
     payload = torch.load(path, weights_only=True)["payload"]
-    out = []
-    for i, mesh in enumerate(test.meshes):
-        t = time.time()
-        fit = fit_instance(payload, test.sdf_points[i], test.sdf[i], iterations=iterations, samples=samples,
-                           starts=starts, seed=i)
-        out.append({"cd": chamfer_mm2(fit.mesh(resolution=resolution), mesh), "start": fit.start,
-                    "loss": fit.loss, "seconds": round(time.time() - t, 1)})
-    return out
+    fit = fit_instance(payload, points, sdf, iterations=iterations, samples=samples, starts=starts, seed=seed)
+    fitted = fit.mesh(resolution=resolution)
+    rec = {"cd": chamfer_mm2(fitted, mesh), "start": fit.start, "loss": fit.loss, "seconds": round(time.time() - t, 1)}
+    return rec, fitted
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, required=True, help="a chord dataset (chord data generate)")
-    ap.add_argument("--categories", default="mug,bottle")
-    ap.add_argument("--methods", default="voxel,deepsdf,dit")
-    ap.add_argument("--out", type=Path, default=Path("prior_bench"))
+    ap.add_argument("--categories", default="mug,bottle", help="comma-separated categories (default: mug,bottle)")
+    ap.add_argument("--methods", default="voxel,deepsdf,dit", help="comma-separated methods (default: all three)")
+    ap.add_argument("--out", type=Path, default=Path("prior_bench"), help="output folder (default: prior_bench)")
     ap.add_argument("--split", default="test", help="instances the priors are measured on (default: test)")
     ap.add_argument("--fit-iterations", type=int, default=300, help="Adam steps of each fit (default: 300)")
     ap.add_argument("--fit-samples", type=int, default=4096, help="SDF samples per fit step (default: 4096)")
@@ -66,18 +72,20 @@ def main() -> None:
                     help="starting codes per fit: the mean (DeepSDF) or a random (DIT) code and the best-fitting "
                          "training codes (default: 4; 1 = the methods' own single start)")
     ap.add_argument("--fit-resolution", type=int, default=96, help="marching cubes of the fits (default: 96)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2, help="torch threads of the builds (default: 2)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for the fits, one thread each (default: 2)")
     ap.add_argument("--reuse", action="store_true",
                     help="load priors already in --out instead of rebuilding them (their training time is read back)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
-    methods = args.methods.split(",")
-    results, rows = [], []
-    print(f"{'category':<16}{'method':<9}{'train n':>8}{'test n':>7}{'CD prior mm2':>14}{'CD fit mm2':>12}{'train s':>9}")
-    for cat in args.categories.split(","):
+    methods, categories = args.methods.split(","), args.categories.split(",")
+
+    # 1. the priors (built or read back) and their CD to the test instances
+    results, tests, jobs = [], {}, []
+    for cat in categories:
         train, test = load_shapes(args.data, cat, "train"), load_shapes(args.data, cat, args.split)
-        items = []
+        tests[cat] = test
         for method in methods:
             path = args.out / f"{cat}_{method}.prior"
             if args.reuse and path.is_file():
@@ -87,22 +95,53 @@ def main() -> None:
                 t = time.time()
                 prior = build_prior(method, train, out=path, progress=False)
                 seconds = time.time() - t
-            cd_prior = [chamfer_mm2(prior.mesh, m) for m in test.meshes]
-            fits = ([] if method == "voxel" else
-                    fit_cd(method, path, test, args.fit_iterations, args.fit_samples, args.fit_starts, args.fit_resolution))
-            cd_fit = [f["cd"] for f in fits]
-            rec = {"category": cat, "method": method, "train_instances": len(train), "test_instances": len(test),
-                   "cd_prior_mm2": float(np.mean(cd_prior)), "cd_prior_each": cd_prior,
-                   "cd_fit_mm2": float(np.mean(cd_fit)) if cd_fit else None, "cd_fit_each": cd_fit, "fits": fits,
-                   "train_seconds": round(seconds, 1), "prior_vertices": len(prior.vertices)}
-            results.append(rec)
-            fit_txt = f"{rec['cd_fit_mm2']:12.1f}" if cd_fit else f"{'-':>12}"
-            print(f"{cat:<16}{method:<9}{len(train):>8}{len(test):>7}{rec['cd_prior_mm2']:14.1f}{fit_txt}{seconds:9.1f}",
-                  flush=True)
-            items.append((method, prior.vertices, prior.faces))
+            results.append({"category": cat, "method": method, "train_instances": len(train),
+                            "test_instances": len(test), "cd_prior_each": [chamfer_mm2(prior.mesh, m) for m in test.meshes],
+                            "train_seconds": round(seconds, 1), "prior": prior})
+            if method != "voxel":
+                jobs += [(len(results) - 1, i) for i in range(len(test))]
+            print(f"{cat} {method}: prior ready ({seconds:.0f} s)", flush=True)
+
+    # 2. latent fits to the test instances, in parallel
+    t0 = time.time()
+    with ProcessPoolExecutor(args.workers, initializer=_one_thread) as pool:
+        futures = []
+        for r, i in jobs:
+            rec, test = results[r], tests[results[r]["category"]]
+            futures.append(pool.submit(fit_one, rec["method"], str(args.out / f"{rec['category']}_{rec['method']}.prior"),
+                                       test.sdf_points[i], test.sdf[i], test.meshes[i], i, args.fit_iterations,
+                                       args.fit_samples, args.fit_starts, args.fit_resolution))
+        fitted = {}
+        for (r, i), fut in zip(jobs, futures, strict=True):
+            fit, mesh = fut.result()
+            results[r].setdefault("fits", []).append({"instance": tests[results[r]["category"]].instance_ids[i], **fit})
+            fitted[r, i] = mesh
+    print(f"{len(jobs)} fits in {time.time() - t0:.0f} s ({args.workers} workers)")
+
+    # 3. table and figures
+    print(f"{'category':<16}{'method':<9}{'train n':>8}{'test n':>7}{'CD prior mm2':>14}{'CD fit mm2':>12}{'train s':>9}")
+    rows, fit_rows = [], []
+    for cat in categories:
+        test, items, fit_items = tests[cat], [], []
+        for rec in results:
+            if rec["category"] != cat:
+                continue
+            rec["cd_prior_mm2"] = float(np.mean(rec["cd_prior_each"]))
+            rec["cd_fit_each"] = [f["cd"] for f in rec.get("fits", [])]
+            rec["cd_fit_mm2"] = float(np.mean(rec["cd_fit_each"])) if rec["cd_fit_each"] else None
+            fit_txt = f"{rec['cd_fit_mm2']:12.1f}" if rec["cd_fit_each"] else f"{'-':>12}"
+            print(f"{cat:<16}{rec['method']:<9}{rec['train_instances']:>8}{rec['test_instances']:>7}"
+                  f"{rec['cd_prior_mm2']:14.1f}{fit_txt}{rec['train_seconds']:9.1f}")
+            prior = rec.pop("prior")
+            rec["prior_vertices"] = len(prior.vertices)
+            items.append((rec["method"], prior.vertices, prior.faces))
         for i, m in enumerate(test.meshes[:2]):
             items.append((f"test {test.instance_ids[i]}", m.vertices, m.faces))
+            fit_items.append((f"test {test.instance_ids[i]}", m.vertices, m.faces))
+            fit_items += [(f"{results[r]['method']} fit", fitted[r, j].vertices, fitted[r, j].faces)
+                          for (r, j) in fitted if j == i and results[r]["category"] == cat]
         rows.append((cat, items))
+        fit_rows.append((cat, fit_items))
     print("mean over categories:")
     for method in methods:
         recs = [r for r in results if r["method"] == method]
@@ -113,7 +152,9 @@ def main() -> None:
     (args.out / "results.json").write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
                                                        "results": results}, indent=2))
     save_image_atomic(prior_sheet(rows), args.out / "priors.png")
-    print(f"wrote {args.out}/results.json and {args.out}/priors.png")
+    if fitted:
+        save_image_atomic(prior_sheet(fit_rows), args.out / "fits.png")
+    print(f"wrote {args.out}/results.json, {args.out}/priors.png" + (f" and {args.out}/fits.png" if fitted else ""))
 
 
 if __name__ == "__main__":
