@@ -61,7 +61,7 @@ from chord.prior.latent import (
     epoch_generator,
     fit_code,
     load_checkpoint,
-    resolve_device,
+    prepare_training,
     run_epochs,
     save_checkpoint,
 )
@@ -259,12 +259,8 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
     Raises:
         ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
     """
-    if len(shapes) == 0:
-        raise ValueError("DeepSDF needs at least one training shape")
-    device = resolve_device(config.device, "DeepSDFConfig")
-    samples = SampleBank.from_shapes(shapes)
-    ck_path = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    fork_devices = [device.index or 0] if device.type == "cuda" else []
+    device, samples, ck_path, fork_devices = prepare_training(shapes, config.device, "DeepSDF", checkpoint_dir,
+                                                              CHECKPOINT_NAME)
     with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
         decoder = make_decoder(config).to(device)

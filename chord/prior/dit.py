@@ -73,7 +73,7 @@ from chord.prior.latent import (
     fit_code,
     level_set_mesh,
     load_checkpoint,
-    resolve_device,
+    prepare_training,
     run_epochs,
     save_checkpoint,
 )
@@ -420,12 +420,8 @@ def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True
     Raises:
         ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
     """
-    if len(shapes) == 0:
-        raise ValueError("DIT needs at least one training shape")
-    device = resolve_device(cfg.device, "DITConfig")
-    samples = SampleBank.from_shapes(shapes)
-    ckpt = Path(checkpoint_dir) / CHECKPOINT_NAME if checkpoint_dir is not None else None
-    fork_devices = [device.index or 0] if device.type == "cuda" else []
+    device, samples, ckpt, fork_devices = prepare_training(shapes, cfg.device, "DIT", checkpoint_dir,
+                                                          CHECKPOINT_NAME)
     with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
         net = DITNetwork(cfg).to(device)
@@ -577,7 +573,7 @@ def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, prog
 
 
 def fit_instance(payload: dict, points, sdf, iterations: int | None = None, seed: int = 0, progress: bool = False,
-                 samples: int | None = None, lr: float | None = None, starts: int = 4) -> FitResult:
+                 samples: int | None = None, lr: float | None = None, starts: int = 4, device: str = "cpu") -> FitResult:
     """Fit a code to an unseen instance's SDF samples (DIT's ``reconstruct``), networks frozen.
 
     DIT starts from a code drawn from N(0, 0.01^2) and minimises the clamped L1 +
@@ -590,7 +586,7 @@ def fit_instance(payload: dict, points, sdf, iterations: int | None = None, seed
             signed distances (m, negative inside).
         iterations, samples, lr: Adam steps, balanced samples per step and initial learning rate;
             ``None``: the config's ``fit_*`` values.
-        seed: the random start and the sample draws.
+        seed: the random start and the sample draws. device: where the fit runs (``"cpu"``, ``"cuda"``).
     Returns:
         :class:`chord.prior.latent.FitResult`.
     """
@@ -602,4 +598,4 @@ def fit_instance(payload: dict, points, sdf, iterations: int | None = None, seed
                     starts=starts, iterations=cfg.fit_iterations if iterations is None else int(iterations),
                     samples=cfg.fit_samples if samples is None else int(samples),
                     lr=cfg.fit_lr if lr is None else float(lr), code_reg=1e-4 / cfg.latent, seed=seed,
-                    progress=progress, what="DIT fit")
+                    device=device, progress=progress, what="DIT fit")

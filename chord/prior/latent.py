@@ -108,6 +108,21 @@ def resolve_device(name: str, what: str) -> torch.device:
     return device
 
 
+def prepare_training(shapes: ShapeSet, device: str, what: str, checkpoint_dir: str | Path | None,
+                     checkpoint_name: str) -> tuple[torch.device, SampleBank, Path | None, list[int]]:
+    """What a training run needs first: (device, the shapes' :class:`SampleBank`, the checkpoint
+    path or None, the CUDA devices whose RNG ``torch.random.fork_rng`` must fork).
+
+    Raises:
+        ValueError: no shapes, bad samples (naming the instance), CUDA asked for but absent.
+    """
+    if len(shapes) == 0:
+        raise ValueError(f"{what} needs at least one training shape")
+    dev = resolve_device(device, f"{what}Config")
+    ck = Path(checkpoint_dir) / checkpoint_name if checkpoint_dir is not None else None
+    return dev, SampleBank.from_shapes(shapes), ck, [dev.index or 0] if dev.type == "cuda" else []
+
+
 def clamped_l1(pred: torch.Tensor, target: torch.Tensor, clamp: float) -> torch.Tensor:
     """DeepSDF's loss: mean |clamp(pred, -d, d) - clamp(target, -d, d)| over the last dimension."""
     return (pred.clamp(-clamp, clamp) - target.clamp(-clamp, clamp)).abs().mean(-1)
