@@ -112,10 +112,13 @@ def main() -> None:
                                        test.sdf_points[i], test.sdf[i], test.meshes[i], i, args.fit_iterations,
                                        args.fit_samples, args.fit_starts, args.fit_resolution))
         fitted = {}
-        for (r, i), fut in zip(jobs, futures, strict=True):
+        for n, ((r, i), fut) in enumerate(zip(jobs, futures, strict=True)):
             fit, mesh = fut.result()
-            results[r].setdefault("fits", []).append({"instance": tests[results[r]["category"]].instance_ids[i], **fit})
+            iid = tests[results[r]["category"]].instance_ids[i]
+            results[r].setdefault("fits", []).append({"instance": iid, **fit})
             fitted[r, i] = mesh
+            print(f"[{n + 1}/{len(jobs)}] {results[r]['method']} fit {iid}: CD {fit['cd']:.1f} mm2, start {fit['start']}, "
+                  f"{fit['seconds']:.0f} s", flush=True)
     print(f"{len(jobs)} fits in {time.time() - t0:.0f} s ({args.workers} workers)")
 
     # 3. table and figures

@@ -35,7 +35,7 @@ from torch import nn
 
 from chord.io.atomic import atomic_path
 from chord.prior.data import ShapeSet
-from chord.recon.marching import extract_mesh
+from chord.recon.marching import extract_mesh_fitted
 
 EVAL_BATCH = 65536  # points per network call when evaluating
 
@@ -215,7 +215,8 @@ def run_epochs(name: str, start: int, epochs: int, run_epoch: Callable[[int], di
 
 def level_set_mesh(normalised_sdf: Callable[[torch.Tensor], torch.Tensor], scale: float, resolution: int,
                    what: str) -> trimesh.Trimesh:
-    """Zero level set of a normalised SDF by marching cubes over [-1,1]^3, scaled to metres.
+    """Zero level set of a normalised SDF in [-1,1]^3, scaled to metres: marching cubes with
+    ``resolution`` points along each axis of the surface's box (:func:`extract_mesh_fitted`).
 
     Raises:
         ValueError: no zero crossing in the cube (the message starts with ``what``).
@@ -225,7 +226,7 @@ def level_set_mesh(normalised_sdf: Callable[[torch.Tensor], torch.Tensor], scale
             return normalised_sdf(torch.from_numpy(np.asarray(p, np.float32))).double().numpy()
 
     try:
-        mesh = extract_mesh(fn, -np.ones(3), np.ones(3), resolution)
+        mesh = extract_mesh_fitted(fn, -np.ones(3), np.ones(3), resolution)
     except ValueError as e:
         raise ValueError(f"{what} has no surface in the normalised unit cube ({e})") from None
     mesh.apply_scale(scale)

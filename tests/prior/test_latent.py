@@ -89,5 +89,8 @@ def test_fit_code_keeps_the_best_of_several_starts():
         one.mesh(40), CodeSDF(net, torch.tensor(centre), 1.0).mesh(40), n=5000)
     assert len(many.losses) == 200 and many.losses[-1] < many.losses[0]
     assert net.radius.requires_grad is False  # the network stays frozen
+    again = fit_code(net, 1.0, p, s, clamp=0.1, start_codes=start, training_codes=training, starts=2, iterations=200,
+                     samples=2000, lr=0.01)
+    assert torch.equal(again.code, many.code)  # same seed, same fit
     with pytest.raises(ValueError, match="no starting code"):
         fit_code(net, 1.0, p, s, clamp=0.1, start_codes={})

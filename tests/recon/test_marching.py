@@ -22,3 +22,26 @@ def test_grid_values_and_no_surface_error():
     assert np.allclose(values[:, 0, 0], [0, 0.25, 0.5, 0.75, 1.0])  # x is the first axis
     with pytest.raises(ValueError, match="no 0.0 level set"):
         extract_mesh(lambda p: np.ones(len(p)), [0] * 3, [1] * 3, 8)
+
+
+def _box_sdf(half: np.ndarray):
+    def sdf(p: np.ndarray) -> np.ndarray:  # the exact SDF of an axis-aligned box centred at the origin
+        q = np.abs(p) - half
+        return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(1), 0)
+
+    return sdf
+
+
+def test_a_fitted_grid_resolves_a_blade_that_one_cubic_grid_steps_over():
+    from chord.recon.marching import extract_mesh_fitted
+
+    half = np.array([0.1, 0.015, 0.001])  # 20 cm x 3 cm x 2 mm, like a knife blade, in a 24 cm cube
+    with pytest.raises(ValueError, match="no 0.0 level set"):  # 3.8 mm steps: no grid point inside the blade
+        extract_mesh(_box_sdf(half), [-0.12] * 3, [0.12] * 3, 64)
+    mesh = extract_mesh_fitted(_box_sdf(half), [-0.12] * 3, [0.12] * 3, 64)
+    assert mesh.is_watertight and mesh.volume == pytest.approx(8 * np.prod(half), rel=0.05)
+    assert np.allclose(mesh.bounds, [-half, half], atol=[3.5e-3, 1.5e-3, 1e-4])
+    sphere = extract_mesh_fitted(lambda p: np.linalg.norm(p, axis=1) - 0.04, [-0.05] * 3, [0.05] * 3, 64)
+    assert sphere.volume == pytest.approx(4 / 3 * np.pi * 0.04**3, rel=0.01)
+    with pytest.raises(ValueError, match="no 0.0 level set"):
+        extract_mesh_fitted(lambda p: np.ones(len(p)), [0] * 3, [1] * 3, 8)
