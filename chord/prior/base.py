@@ -88,6 +88,17 @@ def _sdf_builder(method: str):
     return sdf_from_payload
 
 
+def read_torch_file(path: str | Path, what: str):
+    """``torch.load(path, weights_only=True)`` on the CPU; any failure is a ValueError naming the file.
+
+    ``what`` says what the file should have been (``"chord prior file"``, ``"DIT checkpoint"``).
+    """
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several kinds for a bad file
+        raise ValueError(f"{path}: not a readable {what} ({type(e).__name__}: {e})") from None
+
+
 def load_prior(path: str | Path) -> Prior:
     """Read a prior file.
 
@@ -98,10 +109,7 @@ def load_prior(path: str | Path) -> Prior:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such prior file")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable chord prior file ({type(e).__name__}: {e})") from None
+    data = read_torch_file(path, "chord prior file")
     if not isinstance(data, dict) or data.get("format") != PRIOR_FORMAT:
         raise ValueError(f"{path}: not a chord prior file (format {data.get('format') if isinstance(data, dict) else None!r})")
     version = data.get("version")

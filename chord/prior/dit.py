@@ -63,6 +63,7 @@ import torch
 import trimesh
 from torch import nn
 
+from chord.prior.base import read_torch_file
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
     CodeSDF,
@@ -538,10 +539,7 @@ def load_payload(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such prior file")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise ValueError(f"{path}: not a readable chord prior file ({type(e).__name__}: {e})") from None
+    data = read_torch_file(path, "chord prior file")
     if not isinstance(data, dict) or data.get("method") != "dit":
         raise ValueError(f"{path}: not a DIT prior file (method {data.get('method') if isinstance(data, dict) else None!r})")
     return data["payload"]

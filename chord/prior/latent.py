@@ -34,6 +34,7 @@ import trimesh
 from torch import nn
 
 from chord.io.atomic import atomic_path
+from chord.prior.base import read_torch_file
 from chord.prior.data import ShapeSet
 from chord.recon.marching import extract_mesh_fitted
 
@@ -149,10 +150,7 @@ def load_checkpoint(path: Path, fmt: str, what: str, config, seed: int, shapes: 
         ValueError: unreadable, another format, missing ``keys``, another run (the differences
             listed), or an epoch beyond ``config.epochs``; every message names the file.
     """
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable {what} checkpoint ({type(e).__name__}: {e})") from None
+    ck = read_torch_file(path, f"{what} checkpoint")
     if not isinstance(ck, dict) or ck.get("format") != fmt:
         raise ValueError(f"{path}: not a chord {what} checkpoint")
     missing = [k for k in (*_RUN_KEYS, *keys) if k not in ck]
