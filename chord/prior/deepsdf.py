@@ -46,12 +46,13 @@ finished run can be continued.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from chord.prior import latent
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
     CodeSDF,
@@ -200,11 +201,7 @@ def make_decoder(config: DeepSDFConfig) -> DeepSDFDecoder:
 
 def config_from_dict(d: dict) -> DeepSDFConfig:
     """A :class:`DeepSDFConfig` from ``asdict(config)`` (unknown keys are an error)."""
-    known = {f.name for f in fields(DeepSDFConfig)}
-    unknown = sorted(set(d) - known)
-    if unknown:
-        raise ValueError(f"unknown DeepSDFConfig fields {unknown}")
-    return DeepSDFConfig(**d)
+    return latent.config_from_dict(DeepSDFConfig, d, "DeepSDFConfig")
 
 
 def step_lr(initial: float, factor: float, interval: int, epoch: int) -> float:

@@ -56,13 +56,14 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
 import trimesh
 from torch import nn
 
+from chord.prior import latent
 from chord.prior.base import read_torch_file
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
@@ -179,12 +180,8 @@ _RESUME_FREE = {"epochs", "checkpoint_every", "log_every", "mesh_resolution", "f
 
 
 def config_from_dict(d: dict) -> DITConfig:
-    """A :class:`DITConfig` from ``asdict`` output (unknown keys are an error)."""
-    known = {f.name for f in fields(DITConfig)}
-    unknown = set(d) - known
-    if unknown:
-        raise ValueError(f"unknown DIT config fields {sorted(unknown)}")
-    return DITConfig(**d)
+    """A :class:`DITConfig` from ``asdict(config)`` (unknown keys are an error)."""
+    return latent.config_from_dict(DITConfig, d, "DIT config")
 
 
 # --------------------------------------------------------------------------- networks

@@ -25,7 +25,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +100,14 @@ class SampleBank:
 def epoch_generator(seed: int, epoch: int) -> torch.Generator:
     """The CPU generator of every random choice of ``epoch`` in a run seeded ``seed``."""
     return torch.Generator().manual_seed((int(seed) * 1_000_003 + int(epoch) * 7_919) % (2**63 - 1))
+
+
+def config_from_dict(cls, d: dict, what: str):
+    """``cls(**d)`` for a config dataclass from ``asdict`` output; unknown keys are a ValueError naming ``what``."""
+    unknown = sorted(set(d) - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f"unknown {what} fields {unknown}")
+    return cls(**d)
 
 
 def resolve_device(name: str, what: str) -> torch.device:
