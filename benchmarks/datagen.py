@@ -20,21 +20,22 @@ import argparse
 import multiprocessing as mp
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from chord.data import comic_format as fmt
-from chord.data.generate import GenerateConfig, GraspScene, build_instance, generate, make_grasp, render_view
+from chord.data.generate import PRESETS, GenerateConfig, GraspScene, build_instance, generate, make_grasp, render_view
 
 _STATE: dict = {}
 
 
-def _init(config_dict, grasps):
+def _init(config, grasps):
     import torch
 
     torch.set_num_threads(1)
-    _STATE["config"] = GenerateConfig.from_dict(config_dict)
+    _STATE["config"] = config
     _STATE["grasps"] = grasps
     _STATE["scenes"] = {}
 
@@ -70,8 +71,8 @@ def main() -> None:
     ap.add_argument("--end-to-end", action="store_true", help="also time `chord data generate` end to end")
     args = ap.parse_args()
     cats = tuple(args.categories.split(","))
-    config = GenerateConfig(categories=cats, instances=args.instances, grasps=1, views=args.views, res=args.res,
-                            grasp_preset="fast")
+    config = replace(PRESETS["fast"], categories=cats, instances=args.instances, grasps=1, views=args.views,
+                     res=args.res)
     with tempfile.TemporaryDirectory() as tmp:
         grasps = {}
         t = time.time()
@@ -82,7 +83,7 @@ def main() -> None:
         print(f"setup: {len(grasps)} grasps synthesised in {time.time() - t:.1f} s (not timed below)")
         jobs = [(c, i, v, tmp) for c in cats for i in range(args.instances) for v in range(args.views)]
         ctx = mp.get_context("spawn")
-        with ctx.Pool(args.workers, initializer=_init, initargs=(config.to_dict(), grasps)) as pool:
+        with ctx.Pool(args.workers, initializer=_init, initargs=(config, grasps)) as pool:
             pool.map(_warm, range(args.workers * 2))
             pool.map(_render, jobs[: args.workers])  # first render per worker: imports, caches
             t = time.time()
@@ -103,7 +104,7 @@ def main() -> None:
             generate(tmp, e2e, workers=args.workers, progress=False, log=lambda *_: None)
             wall = time.time() - t
         n = len(cats) * 2 * 8
-        print(f"end to end (`chord data generate`, default grasp preset, {len(cats) * 2} instances x 1 grasp x 8 views,"
+        print(f"end to end (`chord data generate`, default grasp settings, {len(cats) * 2} instances x 1 grasp x 8 views,"
               f" {args.workers} workers): {n} samples in {wall:.1f} s -> {n / wall:.2f} samples/s")
 
 

@@ -2,7 +2,7 @@
 
 Usage: .venv/bin/python benchmarks/priors.py --data DIR [--categories mug,bottle]
        [--methods voxel,deepsdf,dit] [--out DIR] [--split test] [--fit-iterations 300]
-       [--fit-samples 4096] [--fit-starts 4] [--workers 2] [--reuse]
+       [--fit-samples 4096] [--fit-starts 4] [--workers 2] [--set dit.epochs=200 ...] [--reuse]
 
 For each category and method: the prior is built from the dataset's TRAIN instances
 (``chord.prior.build_prior``; default configs, CPU), then measured on the TEST instances
@@ -14,8 +14,10 @@ For each category and method: the prior is built from the dataset's TRAIN instan
   surface compared;
 * training time (s).
 
-``--reuse`` loads priors already built in ``--out`` (e.g. by ``chord prior build`` runs in
-parallel) instead of training them again; their training time is read from the file. Writes
+``--set METHOD.KEY=VALUE`` overrides a method's CPU settings; every result records the
+resolved config it was built with. ``--reuse`` loads priors already built in ``--out`` with
+the same settings (e.g. by ``chord prior build`` runs in parallel) instead of training them
+again; their training time is read from the file. Writes
 the priors (``<out>/<category>_<method>.prior``), a table (``results.json``) and the figure
 ``<out>/priors.png``: one row per category, the three priors side by side and two test
 instances for reference; ``<out>/fits.png``: two test instances per category, each beside
@@ -34,8 +36,9 @@ import numpy as np
 import torch
 import trimesh
 
+from chord.config import differences, resolve, to_dict
 from chord.metrics.chamfer import chamfer_mm2
-from chord.prior import build_prior, load_prior, load_shapes
+from chord.prior import build_prior, get_method, load_prior, load_shapes
 from chord.viz.contact_sheet import prior_sheet, save_image_atomic
 
 
@@ -74,12 +77,17 @@ def main() -> None:
     ap.add_argument("--fit-resolution", type=int, default=96, help="marching cubes of the fits (default: 96)")
     ap.add_argument("--threads", type=int, default=2, help="torch threads of the builds (default: 2)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the fits, one thread each (default: 2)")
+    ap.add_argument("--set", action="extend", nargs="+", default=[], metavar="METHOD.KEY=VALUE",
+                    help="override a method's settings, e.g. --set dit.epochs=200 deepsdf.width=128 (repeatable)")
     ap.add_argument("--reuse", action="store_true",
-                    help="load priors already in --out instead of rebuilding them (their training time is read back)")
+                    help="load priors already in --out built with the same settings instead of rebuilding them "
+                    "(their training time is read back)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     args.out.mkdir(parents=True, exist_ok=True)
     methods, categories = args.methods.split(","), args.categories.split(",")
+    configs = {m: resolve(get_method(m).presets["cpu"], overrides=[o.split(".", 1)[1] for o in args.set
+                                                                    if o.startswith(m + ".")]) for m in methods}
 
     # 1. the priors (built or read back) and their CD to the test instances
     results, tests, jobs = [], {}, []
@@ -88,16 +96,21 @@ def main() -> None:
         tests[cat] = test
         for method in methods:
             path = args.out / f"{cat}_{method}.prior"
-            if args.reuse and path.is_file():
-                prior = load_prior(path)
+            prior = load_prior(path) if args.reuse and path.is_file() else None
+            if prior is not None and differences(prior.metadata["config"], to_dict(configs[method])):
+                print(f"{path}: built with other settings "
+                      f"({', '.join(differences(prior.metadata['config'], to_dict(configs[method])))}); rebuilding")
+                prior = None
+            if prior is not None:
                 seconds = prior.metadata["seconds"]
             else:
                 t = time.time()
-                prior = build_prior(method, train, out=path, progress=False)
+                prior = build_prior(configs[method], train, out=path, progress=False)
                 seconds = time.time() - t
             results.append({"category": cat, "method": method, "train_instances": len(train),
                             "test_instances": len(test), "cd_prior_each": [chamfer_mm2(prior.mesh, m) for m in test.meshes],
-                            "train_seconds": round(seconds, 1), "prior": prior})
+                            "train_seconds": round(seconds, 1), "prior": prior,
+                            "config": prior.metadata["config"]})
             if method != "voxel":
                 jobs += [(len(results) - 1, i) for i in range(len(test))]
             print(f"{cat} {method}: prior ready ({seconds:.0f} s)", flush=True)

@@ -39,6 +39,88 @@ def _load_hand(args):
     return load_hand_model("open")
 
 
+# ----------------------------------------------------------------------------- configs on the command line
+
+
+def all_presets() -> dict:
+    """Every named preset, ``{"data.fast": GenerateConfig(...), "prior.dit.paper": DITConfig(...), ...}``.
+
+    Each component owns its presets (a ``PRESETS`` mapping beside its config); this is the one
+    table of their public names.
+    """
+    from chord.data.generate import PRESETS as DATA
+    from chord.grasp.synthesis import PRESETS as GRASP
+    from chord.prior.methods import METHODS
+
+    out = {f"data.{k}": v for k, v in DATA.items()}
+    out |= {f"grasp.{k}": v for k, v in GRASP.items()}
+    for name, method in METHODS.items():
+        out |= {f"prior.{name}.{k}": v for k, v in method.presets.items()}
+    return out
+
+
+def _flag_value_text(value) -> str:
+    return ",".join(str(v) for v in value) if isinstance(value, tuple) else str(value)
+
+
+def _add_config_options(p: argparse.ArgumentParser, presets: dict, default: str, flags: tuple[str, ...] = (),
+                        what: str = "", example: str = "") -> None:
+    """``--preset``, ``--config FILE.yaml``, ``--set KEY=VALUE`` and one flag per field named in
+    ``flags``; the flags' types, help and defaults come from the config's fields."""
+    from chord.config import field_docs, is_sequence_field
+
+    base = presets[default]
+    cls, docs = type(base), field_docs(type(base))
+    g = p.add_argument_group(
+        "settings",
+        f"{what or cls.__name__}: applied in order preset < --config files < the flags below < --set. "
+        f"`chord config show` prints a preset as YAML with every field explained.",
+    )
+    for name in flags:
+        seq = is_sequence_field(cls, name)
+        g.add_argument("--" + name.replace("_", "-"), dest=f"config_flag_{name}", default=None,
+                       metavar="A,B,..." if seq else name.upper(),
+                       help=f"{docs[name]} (config field {name}; default: {_flag_value_text(getattr(base, name))})")
+    g.add_argument("--preset", choices=sorted(presets), default=default,
+                   help=f"named settings to start from (default: {default})")
+    g.add_argument("--config", action="append", type=Path, default=[], metavar="FILE.yaml",
+                   help="YAML file of settings (nested keys as in `chord config show`); repeatable, later files win")
+    g.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help=f"override settings by their dotted keys, e.g. --set {example or 'seed=3'} "
+                   "(lists: a,b or [a,b]); repeatable")
+    p.set_defaults(config_presets=presets, config_flags=flags)
+
+
+def _resolve_config(args, base=None):
+    """The config a command runs with: its preset (or ``base``), then ``--config``, flags and ``--set``."""
+    from chord.config import resolve
+
+    base = args.config_presets[args.preset] if base is None else base
+    flags = [f"{n}={getattr(args, 'config_flag_' + n)}" for n in args.config_flags
+             if getattr(args, "config_flag_" + n) is not None]
+    return resolve(base, files=args.config, overrides=[*flags, *args.set])
+
+
+def cmd_config_list(args) -> int:
+    """``chord config list``: every named preset and what it configures."""
+    for name, config in all_presets().items():
+        doc = (type(config).__doc__ or "").strip().splitlines()[0]
+        print(f"{name:24s} {type(config).__name__:16s} {doc}")
+    return 0
+
+
+def cmd_config_show(args) -> int:
+    """``chord config show NAME``: a preset (after any --config/--set) as YAML, each field explained."""
+    from chord.config import resolve, to_yaml
+
+    presets = all_presets()
+    if args.name not in presets:
+        raise CLIError(f"unknown preset {args.name!r}; choose one of: {', '.join(presets)}")
+    config = resolve(presets[args.name], files=args.config, overrides=args.set)
+    sys.stdout.write(to_yaml(config, comments=not args.no_comments))
+    return 0
+
+
 def cmd_info(args) -> int:
     """``chord info``: versions, the hand backend in use, GPU visibility."""
     import numpy
@@ -162,6 +244,7 @@ def cmd_grasp(args) -> int:
     """``chord grasp``: synthesise grasps of generated instances; write meshes, figures, a sheet."""
     import torch
 
+    from chord.config import to_dict
     from chord.grasp.synthesis import HandGeometry, synthesize_grasp
     from chord.io.mesh import write_obj
     from chord.objects import get_category, sample_instance
@@ -170,6 +253,7 @@ def cmd_grasp(args) -> int:
     cat = get_category(args.category)
     if args.n < 1:
         raise CLIError(f"-n must be at least 1, got {args.n}")
+    settings = _resolve_config(args)
     hand = _load_hand(args)
     geo = HandGeometry(hand)
     faces = hand.faces.cpu().numpy()
@@ -177,7 +261,7 @@ def cmd_grasp(args) -> int:
     for i in range(args.n):
         seed = args.seed + i
         inst = sample_instance(cat.name, seed)
-        grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, geometry=geo)
+        grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, settings=settings, geometry=geo)
         name = f"{cat.name}_{seed:05d}"
         write_obj(args.out / f"{name}_object.obj", inst.mesh.vertices, inst.mesh.faces)
         write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
@@ -190,7 +274,8 @@ def cmd_grasp(args) -> int:
         print(f"[{i + 1}/{args.n}] {name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
               f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
               f"{', '.join(q.contact_fingers) or 'none'}", flush=True)
-    _write_json(args.out / "grasps.json", {"category": cat.name, "frame": "object canonical (m)", "grasps": records})
+    _write_json(args.out / "grasps.json", {"category": cat.name, "frame": "object canonical (m)",
+                                           "settings": to_dict(settings), "grasps": records})
     with torch.no_grad():
         save_image_atomic(grasp_contact_sheet(items, faces), args.out / "contact_sheet.png")
     print(f"wrote {args.n} grasps (hand + object OBJ), grasps.json and contact_sheet.png to {args.out}")
@@ -199,24 +284,11 @@ def cmd_grasp(args) -> int:
 
 def cmd_data_generate(args) -> int:
     """``chord data generate``: make (or resume) a COMIC-style dataset."""
-    from chord.data.generate import GenerateConfig, generate
+    from chord.data.generate import generate
 
-    cats = [c for c in args.categories.split(",") if c.strip()]
     if args.workers < 1:
         raise CLIError(f"--workers must be at least 1, got {args.workers}")
-    config = GenerateConfig(
-        categories=tuple(c.strip() for c in cats),
-        instances=args.instances,
-        grasps=args.grasps,
-        views=args.views,
-        res=args.res,
-        seed=args.seed,
-        sdf_points=args.sdf_points,
-        grasp_preset=args.grasp_preset,
-        supersample=args.supersample,
-        renderer=args.renderer,
-        blender_samples=args.blender_samples,
-    )
+    config = _resolve_config(args)
     if args.blender_python is not None:
         os.environ["CHORD_BLENDER_PYTHON"] = str(args.blender_python)  # inherited by the workers
     generate(args.out, config, workers=args.workers, progress=not args.no_progress)
@@ -235,6 +307,9 @@ def cmd_data_check(args) -> int:
     counts = ", ".join(f"{v} {k}" for k, v in report.counts.items())
     if report.ok:
         print(f"ok: {args.dir}: {counts}")
+    for line in report.summary:
+        print(line)
+    if report.ok:
         return 0
     print(f"chord: error: {args.dir} has {len(report.problems)} problem(s) ({counts})", file=sys.stderr)
     return 1
@@ -254,42 +329,17 @@ def cmd_data_show(args) -> int:
     return 0
 
 
-def _parse_settings(pairs: list[str], config_cls) -> dict:
-    """``["key=value", ...]`` -> typed overrides of a config dataclass (one-line errors)."""
-    import dataclasses
-
-    fields = {f.name: f for f in dataclasses.fields(config_cls)}
-    out = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or key not in fields:
-            raise CLIError(f"--set {pair!r}: expected KEY=VALUE with KEY one of {sorted(fields)}")
-        default = fields[key].default
-        try:
-            if isinstance(default, bool):
-                value = raw.strip().lower() in ("1", "true", "yes", "on")
-            elif isinstance(default, (int, float)):
-                value = type(default)(raw)
-            elif isinstance(default, tuple):
-                value = tuple(type(default[0])(x) for x in raw.split(",")) if default else tuple(raw.split(","))
-            else:
-                value = raw
-        except ValueError:
-            raise CLIError(f"--set {pair!r}: {raw!r} is not a valid {type(default).__name__}") from None
-        out[key] = value
-    return out
-
-
 def cmd_prior_build(args) -> int:
     """``chord prior build``: a category prior from a dataset's training instances."""
-    from chord.prior import build_prior, config_class, load_shapes
+    from chord.prior import build_prior, get_method, load_shapes
 
-    overrides = _parse_settings(args.set or [], config_class(args.method))
+    method = get_method(args.method)
+    if args.preset not in method.presets:
+        raise CLIError(f"--preset {args.preset}: the {method.name} prior has the presets {sorted(method.presets)}")
+    config = _resolve_config(args, method.presets[args.preset])
     shapes = load_shapes(args.data, args.category, split="train")
     print(f"chord prior build: {args.method} prior of {len(shapes)} {shapes.category} training instances from {args.data}")
-    prior = build_prior(args.method, shapes, out=args.out, seed=args.seed, progress=not args.no_progress,
-                        checkpoint_dir=args.checkpoint_dir, **overrides)
+    prior = build_prior(config, shapes, out=args.out, progress=not args.no_progress, checkpoint_dir=args.checkpoint_dir)
     print(f"wrote {args.out}: {len(prior.vertices)} vertices, {prior.metadata['seconds']:.1f} s")
     return 0
 
@@ -368,6 +418,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--template", default=None, help="force one of the category's grasp templates by name")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _add_hand_options(p)
+    from chord.grasp.synthesis import PRESETS as GRASP_PRESETS
+
+    _add_config_options(p, GRASP_PRESETS, "default", what="the grasp optimisation (GraspSettings)",
+                        example="close_iters=60 w_contact=3")
     p.set_defaults(func=cmd_grasp)
 
     data = sub.add_parser("data", help="COMIC-style datasets: generate, check, show")
@@ -381,25 +435,16 @@ def build_parser() -> argparse.ArgumentParser:
         "gives the same arrays. Format: docs/data_format.md.",
     )
     p.add_argument("--out", type=Path, required=True, help="dataset folder (created; an existing one is resumed)")
-    p.add_argument("--categories", default="mug,bottle", help=f"comma-separated categories among: {cats} (default: mug,bottle)")
-    p.add_argument("--instances", type=int, default=10, help="object instances per category (default: 10)")
-    p.add_argument("--grasps", type=int, default=2, help="grasps per instance (default: 2)")
-    p.add_argument("--views", type=int, default=4, help="camera views per grasp (default: 4)")
-    p.add_argument("--res", type=int, default=256, help="side of the hand-centred crop in pixels (default: 256)")
-    p.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2)")
-    p.add_argument("--sdf-points", type=int, default=100_000, help="SDF samples stored per instance (default: 100000)")
-    p.add_argument("--grasp-preset", choices=("default", "fast"), default="default",
-                   help="grasp optimisation length: 'default' (full) or 'fast' (smoke tests) (default: default)")
-    p.add_argument("--supersample", type=int, default=2, help="RGB anti-aliasing samples per pixel side (default: 2)")
-    p.add_argument("--renderer", choices=("fast", "blender"), default="fast",
-                   help="RGB renderer: 'fast' (ray-cast deferred shading, ~0.15 s/image) or 'blender' (Cycles path "
-                   "tracing in a separate Python with bpy, ~1.5 s/image; see scripts/setup_blender.sh) (default: fast)")
-    p.add_argument("--blender-samples", type=int, default=16, help="Cycles samples per pixel with --renderer blender "
-                   "(default: 16)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2); the data do not depend on it")
     p.add_argument("--blender-python", type=Path, default=None,
-                   help="Python interpreter with bpy for --renderer blender (default: $CHORD_BLENDER_PYTHON)")
+                   help="Python interpreter with bpy for --set renderer=blender (default: $CHORD_BLENDER_PYTHON)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
+    from chord.data.generate import PRESETS as DATA_PRESETS
+
+    _add_config_options(p, DATA_PRESETS, "default",
+                        flags=("categories", "instances", "grasps", "views", "res", "seed", "sdf_points", "renderer"),
+                        what="the dataset (GenerateConfig; 'fast' has short grasp optimisations for smoke runs)",
+                        example="view.max_tries=10 grasp.close_iters=60 hand_shape_clip=2")
     p.set_defaults(func=cmd_data_generate)
     p = data_sub.add_parser("check", help="validate a dataset: files, shapes, masks vs depth, checksums, splits")
     p.add_argument("dir", type=Path, help="dataset folder")
@@ -423,24 +468,44 @@ def build_parser() -> argparse.ArgumentParser:
         description="Build a categorical object prior (CHORD Sec. 3.4) from the TRAIN split instances of one category "
         "of a chord dataset: 'voxel' (mean truncated SDF grid), 'deepsdf' (auto-decoder, decoder at the mean code) or "
         "'dit' (Deep Implicit Templates: the template's zero level set). Method settings: --set KEY=VALUE (the fields "
-        "of VoxelConfig / DeepSDFConfig / DITConfig in chord/prior/).",
+        "of VoxelConfig / DeepSDFConfig / DITConfig; `chord config show prior.dit.cpu`).",
     )
     p.add_argument("--category", required=True, help=f"one of: {cats}")
-    p.add_argument("--method", required=True, choices=("voxel", "deepsdf", "dit"), help="how the prior is made")
+    from chord.prior.methods import METHODS
+
+    p.add_argument("--method", required=True, choices=sorted(METHODS),
+                   help="how the prior is made: " + "; ".join(f"{n}: {m.summary}" for n, m in METHODS.items()))
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
     p.add_argument("--out", type=Path, required=True, help="output prior file (e.g. mug_dit.prior)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the build (default: 0)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a method setting, e.g. --set epochs=500 --set device=cuda (repeatable)")
     p.add_argument("--checkpoint-dir", type=Path, default=None,
                    help="learned methods: save checkpoints here and resume from them (default: none)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    # the preset names the methods share ("cpu", "paper"); a method lacking one refuses it
+    _add_config_options(p, {k: v for m in METHODS.values() for k, v in m.presets.items()}, "cpu", flags=("seed",),
+                        what="the method's settings (cpu: the CPU defaults; paper: the method's own GPU settings)",
+                        example="epochs=500 device=cuda")
     p.set_defaults(func=cmd_prior_build)
     p = prior_sub.add_parser("show", help="render prior files side by side (one row per category)")
     p.add_argument("priors", type=Path, nargs="+", help="prior files")
     p.add_argument("--out", type=Path, default=Path("priors.png"), help="output PNG (default: priors.png)")
     p.add_argument("--tile", type=int, default=200, help="tile size in pixels (default: 200)")
     p.set_defaults(func=cmd_prior_show)
+
+    config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
+    config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")
+    p = config_sub.add_parser("list", help="every preset name, its config class and what it configures")
+    p.set_defaults(func=cmd_config_list)
+    p = config_sub.add_parser("show", help="print a preset as YAML (a --config file), each field explained",
+                              description="Print preset NAME (see `chord config list`), after any --config files and "
+                              "--set overrides, as YAML with each field's documentation as a comment. The output is a "
+                              "valid --config file for the command the preset belongs to.")
+    p.add_argument("name", metavar="NAME", help="preset name, e.g. data.default, grasp.fast, prior.dit.paper")
+    p.add_argument("--config", action="append", type=Path, default=[], metavar="FILE.yaml",
+                   help="YAML settings applied over the preset; repeatable")
+    p.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="dotted overrides applied last, e.g. --set view.max_tries=10")
+    p.add_argument("--no-comments", action="store_true", help="plain YAML without the field documentation")
+    p.set_defaults(func=cmd_config_show)
     return parser
 
 
@@ -460,7 +525,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects", "data", "prior"):
+        if args.command in ("hand", "objects", "data", "prior", "config"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from chord.data.generate import GenerateConfig, generate
+from chord.data.generate import PRESETS, GenerateConfig, generate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,15 +28,14 @@ def bpy_python() -> Path:
         pytest.skip(f"Blender Python unusable: {e}")
 
 
-# A tiny generated dataset: two cheap categories, 3 instances each (train, val and test).
-TINY = dict(
-    categories=("box", "bottle"), instances=3, grasps=1, views=2, res=64, sdf_points=1000, grasp_preset="fast", seed=5
-)
+# A tiny generated dataset: two cheap categories, 3 instances each (train, val and test),
+# one grasp each (each with its own hand shape), short grasp optimisations.
+TINY = dict(categories=("box", "bottle"), instances=3, grasps=1, views=2, res=64, sdf_points=1000, seed=5)
 
 
 @pytest.fixture(scope="session")
 def tiny_config() -> GenerateConfig:
-    return GenerateConfig(**TINY)
+    return replace(PRESETS["fast"], **TINY)
 
 
 @pytest.fixture(scope="session")

@@ -12,10 +12,12 @@ from chord.data import comic_format as fmt
 
 @dataclass
 class CheckReport:
-    """What :func:`check_dataset` found: ``problems`` (one line each) and counts."""
+    """What :func:`check_dataset` found: ``problems`` (one line each), counts, and summary
+    lines (the spread of the hand shapes)."""
 
     problems: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
+    summary: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -56,14 +58,14 @@ def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, prob
 
 def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckReport:
     """Validate a dataset folder; every problem is one line naming the file."""
-    from chord.data.generate import GenerateConfig, expected_files
+    from chord.data.generate import config_of_manifest, expected_files
 
     root = Path(root)
     report = CheckReport()
     problems = report.problems
     try:
         manifest = fmt.read_manifest(root)
-        config = GenerateConfig.from_dict(manifest["config"])
+        config = config_of_manifest(manifest)
     except (FileNotFoundError, ValueError, KeyError, TypeError) as e:
         problems.append(str(e))
         return report
@@ -113,6 +115,16 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
             problems.append(f"{path}: mesh arrays are malformed")
         if d["sdf_points"].shape != (config.sdf_points, 3) or d["sdf"].shape != (config.sdf_points,):
             problems.append(f"{path}: SDF samples are not ({config.sdf_points},3) and ({config.sdf_points},)")
+    # grasps: the hand shapes
+    shapes = []
+    for p in files["grasps"]:
+        if (root / p).is_file():
+            try:
+                shapes.append(fmt.read_npz(root / p, ("shape",))["shape"])
+            except ValueError as e:
+                problems.append(str(e))
+    if shapes:
+        report.summary += hand_shape_summary(np.stack(shapes), config.hand)
     # samples
     n_verts = None
     for p in files["samples"]:
@@ -120,3 +132,32 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
         if path.is_file():
             n_verts = _check_sample(path, path.stem, config.res, n_verts, problems)
     return report
+
+
+def hand_lengths_mm(shapes: np.ndarray, backend: str = "open") -> np.ndarray:
+    """(G,) wrist-to-middle-fingertip length in mm of the flat hands of (G,B) shapes."""
+    import torch
+
+    from chord.hand import load_hand_model
+    from chord.hand.joints import OPENPOSE_NAMES
+
+    hand = load_hand_model(backend).double()
+    b = torch.as_tensor(shapes, dtype=torch.float64)
+    with torch.no_grad():
+        joints = hand.articulate(torch.zeros(len(b), 16, 3, dtype=torch.float64), b).joints
+    tip = OPENPOSE_NAMES.index("middle_tip")
+    return (joints[:, tip] - joints[:, 0]).norm(dim=-1).numpy() * 1000.0
+
+
+def hand_shape_summary(shapes: np.ndarray, backend: str = "open") -> list[str]:
+    """Lines describing the spread of (G,B) grasp hand shapes: per-coefficient SD and hand lengths."""
+    sd = shapes.std(axis=0)
+    lines = [f"hand shapes: {len(shapes)} grasps, coefficient SD {sd.mean():.2f} on average "
+             f"(per coefficient {' '.join(f'{v:.2f}' for v in sd)}), range [{shapes.min():.2f}, {shapes.max():.2f}]"]
+    try:
+        length = hand_lengths_mm(shapes, backend)
+    except (OSError, ValueError) as e:  # MANO without its file
+        return lines + [f"hand lengths: unavailable ({e})"]
+    lines.append(f"hand lengths (wrist to middle fingertip): mean {length.mean():.1f} mm, SD {length.std():.1f} mm, "
+                 f"range {length.min():.1f}-{length.max():.1f} mm")
+    return lines

@@ -28,7 +28,7 @@ import numpy as np
 from chord.io.atomic import atomic_path
 
 FORMAT_NAME = "chord-comic"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the manifest's config holds the grasp settings and the hand-shape clip
 SPLITS = ("train", "val", "test")
 
 # name -> (dtype, shape with "H"/"W"/"V" placeholders) of the arrays in a sample file

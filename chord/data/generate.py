@@ -22,102 +22,102 @@ import json
 import multiprocessing as mp
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from chord.config import Config, ConfigError, from_dict, require_same, setting, to_dict
 from chord.data import comic_format as fmt
 from chord.data.views import View, ViewSettings, propose_view, visibility_ok
+from chord.grasp.synthesis import FAST_GRASPS, GraspSettings
 from chord.io.atomic import atomic_path
 from chord.objects.categories import category_names, get_category
 
-GRASP_PRESETS = {
-    # the full optimisation (chord.grasp defaults) and a quick one for tests and smoke runs
-    "default": {},
-    "fast": {"approach_iters": 10, "close_iters": 30, "settle_iters": 5},
-}
-
 RENDERERS = ("fast", "blender")
 
-_INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT = 1, 2, 3, 4, 5
+_INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT, _SHAPE = 1, 2, 3, 4, 5, 6
 
 
 @dataclass(frozen=True)
-class GenerateConfig:
-    """Everything that determines a dataset's content (stored in its manifest).
-
-    Attributes:
-        categories: category names. instances: per category. grasps: per instance.
-        views: per grasp. res: crop side in pixels. seed: the dataset seed.
-        split_fractions: (train, val, test) fractions of each category's instances; every
-            category with at least 2 instances gets a test instance, with at least 3 a
-            validation instance.
-        sdf_points: SDF samples stored per instance (DeepSDF-style, ``sample_sdf``).
-        grasp_preset: ``"default"`` or ``"fast"`` optimisation lengths (GRASP_PRESETS).
-        grasp_tries: grasp seeds tried per grasp until one is plausible (else the one
-            with the least penetration is kept; its quality is stored).
-        supersample: RGB supersampling per side (anti-aliasing); maps use pixel centres.
-        renderer: ``"fast"`` (the ray-cast deferred shader, ``chord.render.rgb``) or
-            ``"blender"`` (Cycles path tracing in a separate Python with bpy,
-            ``chord.render.blender``; set ``$CHORD_BLENDER_PYTHON``).
-        blender_samples: Cycles samples per pixel (renderer ``"blender"``).
-        hand: hand backend (``"open"``).
-        view: camera ranges and the visibility rule (:class:`ViewSettings`).
-    """
+class GenerateConfig(Config):
+    """Everything that determines a dataset's content (stored, resolved, in its manifest)."""
 
     categories: tuple[str, ...] = ("mug", "bottle")
-    instances: int = 10
-    grasps: int = 2
-    views: int = 4
-    res: int = 256
+    """Categories to generate (chord's names; case and '-'/'_' are normalised)."""
+    instances: int = setting(10, ge=1)
+    """Object instances per category."""
+    grasps: int = setting(2, ge=1)
+    """Synthesised grasps per instance."""
+    views: int = setting(4, ge=1)
+    """Camera views per grasp."""
+    res: int = setting(256, ge=8)
+    """Side of the stored hand-centred crop, pixels."""
     seed: int = 0
-    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
-    sdf_points: int = 100_000
-    grasp_preset: str = "default"
-    grasp_tries: int = 3
-    supersample: int = 2
-    renderer: str = "fast"
-    blender_samples: int = 16
-    hand: str = "open"
-    view: ViewSettings = field(default_factory=ViewSettings)
+    """The dataset seed: the same seed gives the same arrays."""
+    split_fractions: tuple[float, float, float] = setting((0.8, 0.1, 0.1), ge=0, le=1)
+    """(train, val, test) fractions of each category's instances; a category with at least 2
+    instances gets a test instance, with at least 3 a validation instance."""
+    sdf_points: int = setting(100_000, ge=1)
+    """DeepSDF-style SDF samples stored per instance."""
+    hand: str = setting("open", choices=("open", "mano"))
+    """Hand model backend ('mano' reads $CHORD_MANO_PATH)."""
+    hand_shape_clip: float = setting(2.5, ge=0)
+    """Each grasp's hand shape: 10 coefficients drawn from a standard normal (one unit is about
+    one adult standard deviation) and clipped to +-this; 0 gives every grasp the mean hand."""
+    grasp: GraspSettings = setting(factory=GraspSettings)
+    """The grasp optimisation (chord.grasp.synthesis.GraspSettings)."""
+    grasp_tries: int = setting(3, ge=1)
+    """Grasp seeds tried per grasp until one is plausible (else the least penetrating is kept)."""
+    supersample: int = setting(2, ge=1)
+    """RGB anti-aliasing samples per pixel side (the maps use pixel centres)."""
+    renderer: str = setting("fast", choices=RENDERERS)
+    """RGB renderer: 'fast' (ray-cast deferred shading, ~0.15 s/image) or 'blender' (Cycles in a
+    separate Python with bpy, ~1.5 s/image; set $CHORD_BLENDER_PYTHON)."""
+    blender_samples: int = setting(16, ge=1)
+    """Cycles samples per pixel (renderer 'blender')."""
+    view: ViewSettings = setting(factory=ViewSettings)
+    """Camera ranges and the visibility rule."""
 
     def __post_init__(self):
-        object.__setattr__(self, "categories", tuple(get_category(c).name for c in self.categories))
+        try:
+            names = tuple(get_category(c).name for c in self.categories)
+        except ValueError as e:
+            raise ConfigError("categories", str(e)) from None
+        object.__setattr__(self, "categories", names)
+        super().__post_init__()
+
+    def check(self) -> None:
+        if not self.categories:
+            raise ConfigError("categories", "name at least one category")
         if len(set(self.categories)) != len(self.categories):
-            raise ValueError(f"categories repeat: {list(self.categories)}")
-        for name in ("instances", "grasps", "views", "res", "sdf_points", "grasp_tries", "supersample"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
-        if self.renderer not in RENDERERS:
-            raise ValueError(f"unknown renderer {self.renderer!r}; choose one of {RENDERERS}")
-        if self.grasp_preset not in GRASP_PRESETS:
-            raise ValueError(f"unknown grasp preset {self.grasp_preset!r}; choose one of {sorted(GRASP_PRESETS)}")
-        fr = self.split_fractions
-        if len(fr) != 3 or min(fr) < 0 or abs(sum(fr) - 1) > 1e-6:
-            raise ValueError(f"split_fractions must be three non-negative numbers summing to 1, got {fr}")
+            raise ConfigError("categories", f"categories repeat: {list(self.categories)}")
+        if abs(sum(self.split_fractions) - 1) > 1e-6:
+            raise ConfigError("split_fractions", f"must sum to 1, got {self.split_fractions}")
 
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["categories"] = list(self.categories)
-        d["split_fractions"] = list(self.split_fractions)
-        d["view"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["view"].items()}
-        return d
 
-    @classmethod
-    def from_dict(cls, d: dict) -> GenerateConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown config keys {sorted(unknown)}")
-        d = dict(d)
-        if "view" in d:
-            d["view"] = ViewSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["view"].items()})
-        for k in ("categories", "split_fractions"):
-            if k in d:
-                d[k] = tuple(d[k])
-        return cls(**d)
+PRESETS = {
+    "default": GenerateConfig(),
+    # short grasp optimisations: for tests and smoke runs
+    "fast": replace(GenerateConfig(), grasp=FAST_GRASPS),
+}
+"""Named dataset configs (``chord config show data.fast``)."""
+
+
+def config_of_manifest(manifest: dict) -> GenerateConfig:
+    """The :class:`GenerateConfig` a dataset's manifest records.
+
+    Format version 1 (before the hand shapes varied) named a grasp preset instead of the
+    grasp settings and drew no hand shapes: it is read as those settings with
+    ``hand_shape_clip=0``.
+    """
+    stored = dict(manifest["config"])
+    if manifest.get("version", fmt.FORMAT_VERSION) < 2:
+        preset = stored.pop("grasp_preset", "default")
+        stored["grasp"] = to_dict(FAST_GRASPS if preset == "fast" else GraspSettings())
+        stored["hand_shape_clip"] = 0.0
+    return from_dict(GenerateConfig, stored)
 
 
 def derive_seed(seed: int, *keys: int) -> int:
@@ -204,38 +204,52 @@ def _json_default(o):
 
 
 class _Context:
-    """Per-process state: the hand model and its grasp geometry (built once)."""
+    """Per-process state: the hand model (float64, for rendering) and the float32 one the grasp
+    optimiser runs, built once."""
 
     hand = None
-    geometry = None
+    grasp_hand = None
     faces = None
 
 
 def _hand(config: GenerateConfig):
     if _Context.hand is None:
-        from chord.grasp.synthesis import HandGeometry
         from chord.hand import load_hand_model
 
         _Context.hand = load_hand_model(config.hand).double()
-        _Context.geometry = HandGeometry(load_hand_model(config.hand))
+        _Context.grasp_hand = load_hand_model(config.hand)
         _Context.faces = _Context.hand.faces.cpu().numpy().astype(np.int64)
-    return _Context.hand, _Context.geometry, _Context.faces
+    return _Context.hand, _Context.grasp_hand, _Context.faces
+
+
+def draw_hand_shape(config: GenerateConfig, category: str, index: int, g: int, num_betas: int = 10) -> np.ndarray:
+    """The hand shape (num_betas,) of grasp ``g`` of an instance: standard normal, clipped to
+    +-``config.hand_shape_clip`` (zeros when it is 0), from the grasp's own seed."""
+    if config.hand_shape_clip == 0:
+        return np.zeros(num_betas)
+    rng = np.random.default_rng(derive_seed(config.seed, _SHAPE, _category_key(category), index, g))
+    return np.clip(rng.standard_normal(num_betas), -config.hand_shape_clip, config.hand_shape_clip)
 
 
 def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g: int, instance=None) -> dict:
-    """Write ``grasps/<id>.npz`` if missing; returns its arrays (object frame)."""
+    """Write ``grasps/<id>.npz`` if missing; returns its arrays (object frame).
+
+    The grasp is synthesised for its own hand shape (:func:`draw_hand_shape`); every seed
+    tried keeps that shape.
+    """
     gid = fmt.grasp_id(fmt.instance_id(category, index), g)
     path = fmt.grasp_path(root, gid)
     if path.is_file():
         return fmt.read_npz(path, fmt.GRASP_ARRAYS)
-    from chord.grasp.synthesis import GraspSettings, synthesize_grasp
+    from chord.grasp.synthesis import HandGeometry, synthesize_grasp
 
-    hand, geometry, _ = _hand(config)
-    settings = GraspSettings(**GRASP_PRESETS[config.grasp_preset])
+    _, grasp_hand, _ = _hand(config)
+    shape = torch.as_tensor(draw_hand_shape(config, category, index, g, grasp_hand.num_betas), dtype=torch.float32)
+    geometry = HandGeometry(grasp_hand, shape)
     best = None
     for attempt in range(config.grasp_tries):
         seed = derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt)
-        result = synthesize_grasp(geometry.hand, instance, seed=seed, settings=settings, geometry=geometry)
+        result = synthesize_grasp(grasp_hand, instance, seed=seed, settings=config.grasp, geometry=geometry)
         if best is None or result.quality.penetration_depth_mm < best.quality.penetration_depth_mm:
             best = result
         if result.quality.plausible:
@@ -390,8 +404,7 @@ def _worker_init():
 
 
 def _run_job(job):
-    kind, root, config_dict, args = job
-    config = GenerateConfig.from_dict(config_dict)
+    kind, root, config, args = job
     if kind == "instance":
         make_instance(Path(root), config, *args)
         return 1
@@ -447,12 +460,13 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     root.mkdir(parents=True, exist_ok=True)
     stale = fmt.remove_stale_temporaries(root)
     manifest_path = root / "manifest.json"
-    config_dict = config.to_dict()
+    config_dict = to_dict(config)
     if manifest_path.exists():
         old = fmt.read_manifest(root)
-        if old["config"] != config_dict:
-            diff = sorted(k for k in set(old["config"]) | set(config_dict) if old["config"].get(k) != config_dict.get(k))
-            raise ValueError(f"{root} holds a dataset with a different config (differs in {diff}); use another --out")
+        if old.get("version") != fmt.FORMAT_VERSION:
+            raise ValueError(f"{root} holds a dataset of format version {old.get('version')}; this chord writes "
+                             f"version {fmt.FORMAT_VERSION} and cannot resume it: use another --out")
+        require_same(old["config"], config, f"the dataset in {root}")
     files = expected_files(config)
     done = sum((root / p).is_file() for p in files["samples"])
     total = len(files["samples"])
@@ -473,7 +487,7 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     fmt.write_json(manifest_path, manifest)
     start = time.time()
     inst_jobs = [
-        ("instance", str(root), config_dict, (c, i))
+        ("instance", str(root), config, (c, i))
         for c in config.categories
         for i in range(config.instances)
         if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()
@@ -481,7 +495,7 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
     with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
         _run(inst_jobs, workers, bar)
     todo = [
-        ("grasp", str(root), config_dict, (c, i, g))
+        ("grasp", str(root), config, (c, i, g))
         for c in config.categories
         for i in range(config.instances)
         for g in range(config.grasps)

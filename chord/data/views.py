@@ -20,24 +20,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from chord.geometry.camera import crop_intrinsics, hand_centred_box, project
-from chord.viz.raster import look_at
+from chord.config import Config, ConfigError, setting
+from chord.geometry.camera import crop_intrinsics, hand_centred_box, look_at, project
 
 
 @dataclass(frozen=True)
-class ViewSettings:
+class ViewSettings(Config):
     """Camera sampling ranges (metres, pixels) and the visibility thresholds."""
 
-    sensor: tuple[int, int] = (640, 480)
-    focal_range: tuple[float, float] = (480.0, 720.0)
-    principal_jitter: float = 10.0
-    distance_range: tuple[float, float] = (0.35, 0.75)
-    target_jitter: float = 0.02
-    min_depth: float = 0.1
-    min_object_visible: float = 0.1
-    min_object_area: float = 0.01
-    min_hand_visible: float = 0.1
-    max_tries: int = 30
+    sensor: tuple[int, int] = setting((640, 480), ge=1)
+    """Full-frame sensor (width, height) in pixels; the stored crop is cut from it."""
+    focal_range: tuple[float, float] = setting((480.0, 720.0), gt=0)
+    """Range of the focal length in pixels (uniform)."""
+    principal_jitter: float = setting(10.0, ge=0)
+    """Principal point offset from the sensor centre, uniform in +-this many pixels per axis."""
+    distance_range: tuple[float, float] = setting((0.35, 0.75), gt=0)
+    """Range of the camera's distance to the hand-object centre, metres (uniform)."""
+    target_jitter: float = setting(0.02, ge=0)
+    """The camera looks at the hand-object centre moved by up to +-this many metres per axis."""
+    min_depth: float = setting(0.1, gt=0)
+    """Every hand and object vertex lies at least this far in front of the camera, metres."""
+    min_object_visible: float = setting(0.1, ge=0, le=1)
+    """Smallest visible fraction of the object's silhouette."""
+    min_object_area: float = setting(0.01, ge=0, le=1)
+    """Smallest fraction of the crop the visible object covers."""
+    min_hand_visible: float = setting(0.1, ge=0, le=1)
+    """Smallest visible fraction of the hand's silhouette."""
+    max_tries: int = setting(30, ge=1)
+    """Camera draws per view before the generator gives up with an error."""
+
+    def check(self) -> None:
+        for name in ("focal_range", "distance_range"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ConfigError(name, f"must be (low, high) with low <= high, got {(lo, hi)}")
 
 
 @dataclass

@@ -100,3 +100,26 @@ def hand_centred_box(
         half = max(half, object_margin * float(reach))
     half = max(half, 1.0)
     return np.array([centre[0] - half, centre[1] - half, centre[0] + half, centre[1] + half])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
+    """Camera-from-world rigid transform of an OpenCV camera at ``eye`` looking at ``target``.
+
+    Args:
+        eye, target: (3,) world points; up: (3,) world direction that appears upwards
+            (default +y).
+    Returns:
+        (4,4) ``T_cam_world``.
+    """
+    up = np.array([0.0, 1.0, 0.0]) if up is None else np.asarray(up, dtype=float)
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:  # looking along up: pick any perpendicular
+        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z])
+    T[:3, 3] = -T[:3, :3] @ eye
+    return T

@@ -18,11 +18,12 @@ projected onto the joint-limit box after every step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
+from chord.config import Config, setting
 from chord.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 from chord.grasp.quality import FINGERS, GraspQuality, grasp_quality, hand_part_labels
 from chord.grasp.templates import GraspTemplate, choose_template
@@ -57,38 +58,70 @@ class GraspResult:
     losses: dict[str, float]
 
 
-@dataclass
-class GraspSettings:
-    """Optimisation settings (iterations per stage, learning rates, loss weights)."""
+@dataclass(frozen=True)
+class GraspSettings(Config):
+    """Optimisation settings of :func:`synthesize_grasp`: iterations per stage, learning rates, loss weights."""
 
-    approach_iters: int = 40
-    close_iters: int = 120
-    settle_iters: int = 25
-    lr_rot: float = 0.01
-    lr_transl: float = 0.002
-    lr_angles: float = 0.04
-    w_penetration: float = 4.0
-    w_settle_penetration: float = 20.0
-    w_contact: float = 2.0
-    w_palm: float = 0.5
-    w_tip: float = 3.0
-    w_prior: float = 10.0
-    w_rotation: float = 2000.0
-    w_object_penetration: float = 4.0
-    n_object_points: int = 4000
-    grid_spacing: float = 0.003
+    approach_iters: int = setting(40, ge=0)
+    """Adam steps of stage 1 (rigid approach, fingers at the template's pre-shape)."""
+    close_iters: int = setting(120, ge=0)
+    """Adam steps of stage 2 (finger angles join; SDF grid)."""
+    settle_iters: int = setting(25, ge=0)
+    """Adam steps of stage 3 (exact distances, stronger penetration weight)."""
+    lr_rot: float = setting(0.01, gt=0)
+    """Learning rate of the hand's rotation (axis-angle, rad)."""
+    lr_transl: float = setting(0.002, gt=0)
+    """Learning rate of the hand's translation (m)."""
+    lr_angles: float = setting(0.04, gt=0)
+    """Learning rate of the finger angles (rad)."""
+    w_penetration: float = setting(4.0, ge=0)
+    """Weight of hand vertices inside the object (mm^2), stages 1-2."""
+    w_settle_penetration: float = setting(20.0, ge=0)
+    """Weight of hand vertices inside the object (mm^2), stage 3."""
+    w_contact: float = setting(2.0, ge=0)
+    """Weight pulling each contact phalanx onto the surface by its closest vertex (mm^2)."""
+    w_palm: float = setting(0.5, ge=0)
+    """Weight pulling the palm onto the surface in power grasps (mm^2)."""
+    w_tip: float = setting(3.0, ge=0)
+    """Weight pulling template fingertips to their target points (mm^2)."""
+    w_prior: float = setting(10.0, ge=0)
+    """Weight keeping finger angles near the template's pre-shape (rad^2)."""
+    w_rotation: float = setting(2000.0, ge=0)
+    """Weight keeping the hand's rotation near the template's (rad^2)."""
+    w_object_penetration: float = setting(4.0, ge=0)
+    """Weight of object surface points inside the finger-bone capsules (mm^2)."""
+    n_object_points: int = setting(4000, ge=1)
+    """Object surface points sampled for the capsule term."""
+    grid_spacing: float = setting(0.003, gt=0)
+    """Spacing of the SDF grid of stages 1-2, metres."""
+
+
+FAST_GRASPS = replace(GraspSettings(), approach_iters=10, close_iters=30, settle_iters=5)
+"""A short optimisation for tests and smoke runs (about 5x faster, grasps less settled)."""
+
+PRESETS = {"default": GraspSettings(), "fast": FAST_GRASPS}
+"""Named grasp settings (``chord config show grasp.fast``)."""
 
 
 class HandGeometry:
-    """What the optimiser needs to know about a hand model: part labels, the palm's
-    contact region and its centre in the rest frame (fingers -x, back +y, thumb +z)."""
+    """What the optimiser needs to know about a hand of one shape: part labels, the palm's
+    contact region and its centre in the rest frame (fingers -x, back +y, thumb +z), the
+    finger bones' capsule radii.
 
-    def __init__(self, hand):
+    Args:
+        hand: a :class:`chord.hand.HandModel`.
+        shape: (10,) or (1,10) shape coefficients of the hand (default: the mean hand).
+    """
+
+    def __init__(self, hand, shape: torch.Tensor | None = None):
         self.hand = hand
+        dtype = hand.v_template.dtype
+        self.shape = (torch.zeros(1, hand.num_betas, dtype=dtype) if shape is None
+                      else torch.as_tensor(shape, dtype=dtype).reshape(1, hand.num_betas).clone())
         self.limits = joint_limits(hand)
         self.labels = hand_part_labels(hand.weights.detach().cpu().numpy())
         with torch.no_grad():
-            rest = hand().vertices[0].double().cpu().numpy()
+            rest = hand.articulate(torch.zeros(1, 16, 3, dtype=dtype), self.shape).vertices[0].double().cpu().numpy()
         faces = hand.faces.cpu().numpy()
         normals = np.zeros_like(rest)
         tri = rest[faces]
@@ -96,7 +129,7 @@ class HandGeometry:
         for k in range(3):
             np.add.at(normals, faces[:, k], fn)
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-        joints = hand.rest_joints()[0].double().cpu().numpy()
+        joints = hand.rest_joints(self.shape)[0].double().cpu().numpy()
         mcp_x = joints[[1, 4, 7, 10], 0].mean()
         palmar = (self.labels == 0) & (normals[:, 1] < -0.6) & (rest[:, 0] < 0.25 * mcp_x) & (rest[:, 0] > 0.9 * mcp_x)
         self.palm_ids = torch.from_numpy(np.flatnonzero(palmar))
@@ -136,10 +169,11 @@ def synthesize_grasp(
     template: str | None = None,
     settings: GraspSettings | None = None,
     geometry: HandGeometry | None = None,
+    shape: torch.Tensor | None = None,
     grid: SdfGrid | None = None,
     exact: MeshSDF | None = None,
 ) -> GraspResult:
-    """Synthesise one grasp of ``instance`` by ``hand`` (mean shape).
+    """Synthesise one grasp of ``instance`` by ``hand`` of the given ``shape``.
 
     Args:
         hand: a :class:`chord.hand.HandModel`.
@@ -148,12 +182,17 @@ def synthesize_grasp(
         template: force a template by name (see :mod:`chord.grasp.templates`).
         settings: optimisation settings; geometry / grid / exact: precomputed helpers to
             reuse across grasps of the same hand / object.
+        shape: (10,) hand shape coefficients (default: ``geometry``'s shape, else the mean
+            hand); the template is placed and the fingers closed for this hand.
     Returns:
         :class:`GraspResult` in the object's canonical frame.
     """
     get_category(instance.category)
     s = settings or GraspSettings()
-    geo = geometry or HandGeometry(hand)
+    if geometry is None or (shape is not None and not torch.equal(
+            torch.as_tensor(shape, dtype=geometry.shape.dtype).reshape(geometry.shape.shape), geometry.shape)):
+        geometry = HandGeometry(hand, shape)
+    geo = geometry
     keepout = instance.grasp_proxy if instance.grasp_proxy is not None else instance.mesh
     grid = grid or SdfGrid.from_mesh(keepout, spacing=s.grid_spacing)
     exact_keepout = MeshSDF(keepout)
@@ -167,7 +206,7 @@ def synthesize_grasp(
     fingers = prior[1:].clone().requires_grad_(True)  # the wrist row stays zero: omega turns the hand
     omega = torch.zeros(3, requires_grad=True)
     delta = torch.zeros(3, requires_grad=True)
-    shape = torch.zeros(1, hand.num_betas)
+    shape = geo.shape
     targets = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in tpl.tip_targets.items()}
     contact_parts = [j for name in tpl.contact_fingers for j in FINGERS[name] if len(geo.part_ids[j])]
 

@@ -26,7 +26,6 @@ from chord.io.atomic import atomic_path
 
 PRIOR_FORMAT = "chord-prior"
 PRIOR_VERSION = 1
-METHODS = ("voxel", "deepsdf", "dit")
 
 
 @dataclass
@@ -34,7 +33,7 @@ class Prior:
     """A categorical object prior.
 
     Attributes:
-        method: ``"voxel"``, ``"deepsdf"`` or ``"dit"``; category: its category.
+        method: its method's name (:data:`chord.prior.methods.METHODS`); category: its category.
         vertices: (V,3) float64 prior mesh vertices, canonical frame, metres; faces (F,3).
         metadata: method, category, training instances, config, seed, timings, ...
         sdf_fn: callable (N,3) torch points (m) -> (N,) signed distances (m), differentiable.
@@ -60,8 +59,6 @@ class Prior:
 
 def save_prior(path: str | Path, method: str, category: str, mesh: trimesh.Trimesh, metadata: dict, payload: dict) -> Path:
     """Write a prior file atomically (see the module docstring)."""
-    if method not in METHODS:
-        raise ValueError(f"unknown prior method {method!r}; choose one of {METHODS}")
     data = {
         "format": PRIOR_FORMAT,
         "version": PRIOR_VERSION,
@@ -78,16 +75,6 @@ def save_prior(path: str | Path, method: str, category: str, mesh: trimesh.Trime
     return path
 
 
-def _sdf_builder(method: str):
-    if method == "voxel":
-        from chord.prior.voxel import sdf_from_payload
-    elif method == "deepsdf":
-        from chord.prior.deepsdf import sdf_from_payload
-    else:
-        from chord.prior.dit import sdf_from_payload
-    return sdf_from_payload
-
-
 def read_torch_file(path: str | Path, what: str):
     """``torch.load(path, weights_only=True)`` on the CPU; any failure is a ValueError naming the file.
 
@@ -99,8 +86,8 @@ def read_torch_file(path: str | Path, what: str):
         raise ValueError(f"{path}: not a readable {what} ({type(e).__name__}: {e})") from None
 
 
-def load_prior(path: str | Path) -> Prior:
-    """Read a prior file.
+def read_prior_file(path: str | Path) -> dict:
+    """The checked contents of a prior file (``format``, ``version``, ``method``, ``vertices``, ...).
 
     Raises:
         FileNotFoundError: no such file. ValueError: not a prior file, or a format version
@@ -118,14 +105,7 @@ def load_prior(path: str | Path) -> Prior:
             f"{path}: prior format version {version!r} is unknown or newer than this chord reads (1..{PRIOR_VERSION}); "
             "upgrade chord or rebuild the prior"
         )
-    method = data.get("method")
-    if method not in METHODS:
-        raise ValueError(f"{path}: unknown prior method {method!r}")
-    return Prior(
-        method=method,
-        category=data["category"],
-        vertices=data["vertices"].numpy(),
-        faces=data["faces"].numpy(),
-        metadata=data["metadata"],
-        sdf_fn=_sdf_builder(method)(data["payload"]),
-    )
+    missing = [k for k in ("method", "category", "vertices", "faces", "metadata", "payload") if k not in data]
+    if missing:
+        raise ValueError(f"{path}: prior file lacks {missing}")
+    return data

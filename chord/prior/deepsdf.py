@@ -46,13 +46,13 @@ finished run can be continued.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from chord.prior import latent
+from chord.config import Config, ConfigError, from_dict, setting, to_dict
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
     CodeSDF,
@@ -77,81 +77,79 @@ _RESUMABLE_FIELDS = ("epochs", "log_every", "checkpoint_every", "mesh_resolution
 
 
 @dataclass(frozen=True)
-class DeepSDFConfig:
+class DeepSDFConfig(Config):
     """Settings of the DeepSDF prior (CPU defaults: about 4 minutes for 16 shapes on 2 cores).
 
-    DeepSDF's own (GPU) settings: ``--set latent_size=256 --set width=512 --set epochs=2000
-    --set samples_per_shape=16384 --set shapes_per_batch=8 --set dropout=0.2 --set lr_decoder=5e-4
-    --set lr_codes=1e-3 --set lr_interval=500 --set code_reg_ramp=100 --set mesh_resolution=256
-    --set device=cuda``. The CPU defaults take twice DeepSDF's learning rates and half its batch
-    (more, larger steps in a 300-epoch budget): on 16 mugs that lowered the final clamped L1 from
-    0.0077 to 0.0049 and a training code's own reconstruction error from about 23 to 6 mm^2.
-
-    Attributes:
-        latent_size: code dimension L.
-        width, layers: hidden layer width and count of the decoder.
-        latent_in: index (1..layers-1) of the hidden layer whose input gets ``[z, x]`` again.
-        weight_norm: weight normalisation of the hidden layers.
-        dropout: dropout probability after every hidden layer during training (0: none).
-        epochs: training epochs (each visits every shape once).
-        samples_per_shape: SDF samples drawn per shape per step.
-        shapes_per_batch: shapes per optimiser step.
-        balanced: draw half the samples from positive and half from non-positive SDF values.
-        lr_decoder, lr_codes: initial Adam learning rates.
-        lr_interval, lr_factor: both rates are multiplied by ``lr_factor`` every ``lr_interval`` epochs.
-        clamp: clamping distance d of the L1 loss (normalised units).
-        code_init_std: standard deviation of the initial codes.
-        code_reg: lambda of the code regulariser (ramped in over ``code_reg_ramp`` epochs).
-        code_bound: codes are projected into the ball of this radius after every step (<= 0: off).
-        mesh_resolution: marching-cubes grid points per side of the prior mesh.
-        log_every: a log line every this many epochs.
-        checkpoint_every: with a checkpoint_dir, a checkpoint every this many epochs (and at the end).
-        device: torch device of the training (``"cpu"``, ``"cuda"``).
+    The CPU defaults take twice DeepSDF's learning rates and half its batch (more, larger
+    steps in a 300-epoch budget): on 16 mugs that lowered the final clamped L1 from 0.0077 to
+    0.0049 and a training code's own reconstruction error from about 23 to 6 mm^2. DeepSDF's
+    own (GPU) settings are the preset :data:`PAPER` (``chord config show prior.deepsdf.paper``).
     """
 
-    latent_size: int = 64
-    width: int = 256
-    layers: int = 8
-    latent_in: int = 4
+    latent_size: int = setting(64, ge=1)
+    """Code dimension L."""
+    width: int = setting(256, ge=1)
+    """Width of the decoder's hidden layers."""
+    layers: int = setting(8, ge=2)
+    """Number of hidden layers of the decoder."""
+    latent_in: int = setting(4, ge=1)
+    """Index (1..layers-1) of the hidden layer whose input gets [z, x] again."""
     weight_norm: bool = True
-    dropout: float = 0.0
-    epochs: int = 300
-    samples_per_shape: int = 2048
-    shapes_per_batch: int = 4
+    """Weight normalisation of the hidden layers."""
+    dropout: float = setting(0.0, ge=0, lt=1)
+    """Dropout probability after every hidden layer during training (0: none)."""
+    epochs: int = setting(300, ge=1)
+    """Training epochs (each visits every shape once)."""
+    samples_per_shape: int = setting(2048, ge=1)
+    """SDF samples drawn per shape per step."""
+    shapes_per_batch: int = setting(4, ge=1)
+    """Shapes per optimiser step."""
     balanced: bool = True
-    lr_decoder: float = 1e-3
-    lr_codes: float = 2e-3
-    lr_interval: int = 100
-    lr_factor: float = 0.5
-    clamp: float = 0.1
-    code_init_std: float = 0.01
-    code_reg: float = 1e-4
-    code_reg_ramp: int = 15
+    """Draw half the samples from positive and half from non-positive SDF values."""
+    lr_decoder: float = setting(1e-3, gt=0)
+    """Initial Adam learning rate of the decoder."""
+    lr_codes: float = setting(2e-3, gt=0)
+    """Initial Adam learning rate of the codes."""
+    lr_interval: int = setting(100, ge=1)
+    """Both learning rates are multiplied by lr_factor every this many epochs."""
+    lr_factor: float = setting(0.5, gt=0)
+    """Step factor of the learning rates."""
+    clamp: float = setting(0.1, gt=0)
+    """Clamping distance d of the L1 loss (normalised units)."""
+    code_init_std: float = setting(0.01, ge=0)
+    """Standard deviation of the initial codes."""
+    code_reg: float = setting(1e-4, ge=0)
+    """Lambda of the code regulariser (ramped in over code_reg_ramp epochs)."""
+    code_reg_ramp: int = setting(15, ge=0)
+    """Epochs over which the code regulariser ramps in."""
     code_bound: float = 1.0
-    mesh_resolution: int = 128
-    log_every: int = 25
-    checkpoint_every: int = 50
+    """Codes are projected into the ball of this radius after every step (<= 0: off)."""
+    mesh_resolution: int = setting(128, ge=2)
+    """Marching-cubes grid points per side of the prior mesh."""
+    log_every: int = setting(25, ge=1)
+    """A log line every this many epochs."""
+    checkpoint_every: int = setting(50, ge=1)
+    """With a checkpoint_dir, a checkpoint every this many epochs (and at the end)."""
     device: str = "cpu"
+    """Torch device of the training ('cpu', 'cuda', 'cuda:1')."""
+    seed: int = 0
+    """Seeds every random choice of the build."""
 
-    def __post_init__(self):
-        positive = ("latent_size", "width", "layers", "epochs", "samples_per_shape", "shapes_per_batch",
-                    "lr_interval", "mesh_resolution", "log_every", "checkpoint_every")
-        for name in positive:
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"DeepSDFConfig.{name} must be >= 1, got {getattr(self, name)}")
+    def check(self) -> None:
         if not 1 <= self.latent_in < self.layers:
-            raise ValueError(f"DeepSDFConfig.latent_in must lie in [1, layers-1] = [1, {self.layers - 1}], got {self.latent_in}")
+            raise ConfigError("latent_in", f"must lie in [1, layers-1] = [1, {self.layers - 1}], got {self.latent_in}")
         if self.width <= self.latent_size + 3:
-            raise ValueError(f"DeepSDFConfig.width ({self.width}) must exceed latent_size + 3 ({self.latent_size + 3}) "
-                             "for the re-injection of [z, x]")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"DeepSDFConfig.dropout must lie in [0, 1), got {self.dropout}")
-        if self.clamp <= 0 or self.lr_decoder <= 0 or self.lr_codes <= 0 or self.lr_factor <= 0:
-            raise ValueError("DeepSDFConfig.clamp, lr_decoder, lr_codes and lr_factor must be > 0")
-        if self.code_init_std < 0 or self.code_reg < 0 or self.code_reg_ramp < 0:
-            raise ValueError("DeepSDFConfig.code_init_std, code_reg and code_reg_ramp must be >= 0")
-        if self.mesh_resolution < 2:
-            raise ValueError(f"DeepSDFConfig.mesh_resolution must be >= 2, got {self.mesh_resolution}")
+            raise ConfigError("width", f"({self.width}) must exceed latent_size + 3 ({self.latent_size + 3}) "
+                              "for the re-injection of [z, x]")
+
+
+PAPER = replace(DeepSDFConfig(), latent_size=256, width=512, epochs=2000, samples_per_shape=16384, shapes_per_batch=8,
+                dropout=0.2, lr_decoder=5e-4, lr_codes=1e-3, lr_interval=500, code_reg_ramp=100, mesh_resolution=256,
+                device="cuda")
+"""DeepSDF's own settings (``examples/*/specs.json``), for a GPU."""
+
+PRESETS = {"cpu": DeepSDFConfig(), "paper": PAPER}
+"""Named DeepSDF settings (``chord config show prior.deepsdf.paper``)."""
 
 
 class DeepSDFDecoder(nn.Module):
@@ -199,11 +197,6 @@ def make_decoder(config: DeepSDFConfig) -> DeepSDFDecoder:
                           config.dropout)
 
 
-def config_from_dict(d: dict) -> DeepSDFConfig:
-    """A :class:`DeepSDFConfig` from ``asdict(config)`` (unknown keys are an error)."""
-    return latent.config_from_dict(DeepSDFConfig, d, "DeepSDFConfig")
-
-
 def step_lr(initial: float, factor: float, interval: int, epoch: int) -> float:
     """DeepSDF's step schedule: ``initial * factor ** (epoch // interval)``."""
     return initial * factor ** (epoch // interval)
@@ -246,9 +239,10 @@ def _train_epoch(decoder, codes, optimizer, samples: SampleBank, config: DeepSDF
     return {"total": total / n_steps, "l1": total_l1 / n_steps}
 
 
-def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int = 0, progress: bool = True,
+def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), progress: bool = True,
           checkpoint_dir: str | Path | None = None) -> tuple[DeepSDFDecoder, torch.Tensor, dict]:
-    """Train the auto-decoder on ``shapes`` (resuming from ``checkpoint_dir`` when it holds a checkpoint).
+    """Train the auto-decoder on ``shapes`` (resuming from ``checkpoint_dir`` when it holds a checkpoint),
+    seeded by ``config.seed``.
 
     Returns:
         (decoder on the CPU in eval mode, codes (n_shapes, L) float32 CPU, log) with log
@@ -258,6 +252,7 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
     """
     device, samples, ck_path, fork_devices = prepare_training(shapes, config.device, "DeepSDF", checkpoint_dir,
                                                               CHECKPOINT_NAME)
+    seed = config.seed
     with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
         decoder = make_decoder(config).to(device)
@@ -267,7 +262,7 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
                                       {"params": [codes], "lr": config.lr_codes}])
         history, start = [], 0
         if ck_path is not None and ck_path.is_file():
-            ck = load_checkpoint(ck_path, CHECKPOINT_FORMAT, "DeepSDF", config, seed, shapes, _RESUMABLE_FIELDS,
+            ck = load_checkpoint(ck_path, CHECKPOINT_FORMAT, "DeepSDF", config, shapes, _RESUMABLE_FIELDS,
                                  ("decoder", "codes", "optimizer", "history"))
             decoder.load_state_dict(ck["decoder"])
             with torch.no_grad():
@@ -276,7 +271,7 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
             history, start = list(ck["history"]), int(ck["epoch"])
 
         def checkpoint(epoch: int) -> None:
-            save_checkpoint(ck_path, CHECKPOINT_FORMAT, config, seed, shapes, epoch, {
+            save_checkpoint(ck_path, CHECKPOINT_FORMAT, config, shapes, epoch, {
                 "decoder": {k: v.detach().cpu() for k, v in decoder.state_dict().items()},
                 "codes": codes.detach().cpu().clone(), "optimizer": optimizer.state_dict(), "history": list(history)})
 
@@ -302,7 +297,7 @@ def _payload_parts(payload: dict) -> tuple[DeepSDFConfig, DeepSDFDecoder, torch.
     missing = [k for k in ("config", "decoder", "codes", "mean_code", "scale") if k not in payload]
     if missing:
         raise ValueError(f"DeepSDF payload lacks {missing}")
-    config = config_from_dict(dict(payload["config"]))
+    config = from_dict(DeepSDFConfig, payload["config"])
     decoder = make_decoder(config)
     decoder.load_state_dict(payload["decoder"])
     return config, decoder.eval(), payload["mean_code"].float(), float(payload["scale"])
@@ -314,7 +309,7 @@ def sdf_from_payload(payload: dict) -> CodeSDF:
     return CodeSDF(decoder, mean_code, scale, "the DeepSDF decoder")
 
 
-def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int = 0, progress: bool = True,
+def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), progress: bool = True,
           checkpoint_dir: str | Path | None = None):
     """Build the DeepSDF latent-mean prior of ``shapes``.
 
@@ -324,11 +319,11 @@ def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
         "instance_ids"}`` for :func:`sdf_from_payload` / :func:`fit_instance`, and metadata
         (config, per-epoch losses, code statistics, the epoch resumed from).
     """
-    decoder, codes, log = train(shapes, config, seed=seed, progress=progress, checkpoint_dir=checkpoint_dir)
+    decoder, codes, log = train(shapes, config, progress=progress, checkpoint_dir=checkpoint_dir)
     mean_code = codes.mean(0)
     mesh = CodeSDF(decoder, mean_code, shapes.scale, "the DeepSDF decoder").mesh(config.mesh_resolution)
     payload = {
-        "config": asdict(config),
+        "config": to_dict(config),
         "decoder": {k: v.detach().cpu() for k, v in decoder.state_dict().items()},
         "codes": codes,
         "mean_code": mean_code,
@@ -337,7 +332,7 @@ def build(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), seed: int =
     }
     norms = codes.norm(dim=1)
     extra = {
-        "config": asdict(config),
+        "config": to_dict(config),
         "epochs": config.epochs,
         "final_loss": log["losses"][-1] if log["losses"] else None,
         "losses": [float(x) for x in log["losses"]],

@@ -56,15 +56,15 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 import trimesh
 from torch import nn
 
-from chord.prior import latent
-from chord.prior.base import read_torch_file
+from chord.config import Config, ConfigError, from_dict, setting, to_dict
+from chord.prior.base import read_prior_file
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
     CodeSDF,
@@ -91,97 +91,102 @@ POINTPAIR_EPS = 1e-3  # DIT's LipschitzLoss denominator offset
 
 
 @dataclass(frozen=True)
-class DITConfig:
+class DITConfig(Config):
     """Deep Implicit Templates settings (CPU defaults: 16 shapes in a few minutes on 2 cores).
 
     The defaults train 16 mugs (100k samples each) in ~2.5 min on one CPU thread: smaller
     networks than DIT's, 512 samples per shape, 400 optimiser steps, and learning rates 2-4x
     DIT's so that so few steps converge; the warm-up ramps are shortened to match (DIT's 100
-    epochs are ~5000 steps on ShapeNet).
-
-    DIT's own settings (``examples/*_dit/specs.json``), for a GPU::
-
-        latent=256, warp_hidden=512, warp_steps=8, width=256, layers=5, weight_norm=True,
-        dropout=0.05, epochs=2001, samples_per_shape=5000, shapes_per_batch=24,
-        lr_warper=5e-4, lr_template=1e-3, lr_codes=1e-3, lr_step_epochs=500, ramp_epochs=100,
-        pair_anchors=625, fit_iterations=800, fit_samples=8000, device="cuda"
-
-    Attributes (lengths in normalised units unless said otherwise):
-        latent: code length. warp_hidden: LSTM hidden size. warp_steps: LSTM steps (a
-            multiple of 4 with ``curriculum``). width, layers: template MLP.
-        weight_norm, dropout: template MLP regularisation (dropout only while training).
-        epochs: training epochs (one visit of every shape each). samples_per_shape,
-            shapes_per_batch: SDF samples per shape per epoch, shapes per optimiser step.
-        lr_warper, lr_template, lr_codes: initial Adam learning rates; halved every
-            ``lr_step_epochs`` epochs.
-        clamp: SDF clamping distance. curriculum: DIT's progressive reconstruction.
-        code_reg, code_bound, code_init_std: code regularisation, norm bound, init scale.
-        pointwise_weight, pointpair_weight, pointpair_k, pair_anchors: warp regularisers.
-        ramp_epochs: the regularisers' warm-up length (DIT: 100).
-        checkpoint_every, log_every: epochs between checkpoints / log lines.
-        mesh_resolution: marching-cubes grid of the template mesh.
-        fit_iterations, fit_samples, fit_lr: :func:`fit_instance` defaults.
-        device: ``"cpu"`` or ``"cuda"``.
+    epochs are ~5000 steps on ShapeNet). DIT's own settings (``examples/*_dit/specs.json``),
+    for a GPU, are the preset :data:`PAPER` (``chord config show prior.dit.paper``).
+    Lengths are in normalised units unless said otherwise.
     """
 
-    latent: int = 64
-    warp_hidden: int = 64
-    warp_steps: int = 8
-    width: int = 128
-    layers: int = 5
+    latent: int = setting(64, ge=1)
+    """Code length."""
+    warp_hidden: int = setting(64, ge=1)
+    """Hidden size of the warping LSTM."""
+    warp_steps: int = setting(8, ge=1)
+    """Steps of the warping LSTM (a multiple of 4 with curriculum)."""
+    width: int = setting(128, ge=1)
+    """Width of the template MLP."""
+    layers: int = setting(5, ge=1)
+    """Hidden layers of the template MLP."""
     weight_norm: bool = True
-    dropout: float = 0.0
-    epochs: int = 400
-    samples_per_shape: int = 512
-    shapes_per_batch: int = 16
-    lr_warper: float = 2e-3
-    lr_template: float = 2e-3
-    lr_codes: float = 4e-3
-    lr_step_epochs: int = 150
-    clamp: float = 0.1
+    """Weight normalisation of the template MLP."""
+    dropout: float = setting(0.0, ge=0, lt=1)
+    """Dropout of the template MLP while training."""
+    epochs: int = setting(400, ge=0)
+    """Training epochs (one visit of every shape each)."""
+    samples_per_shape: int = setting(512, ge=1)
+    """SDF samples per shape per epoch."""
+    shapes_per_batch: int = setting(16, ge=1)
+    """Shapes per optimiser step."""
+    lr_warper: float = setting(2e-3, gt=0)
+    """Initial Adam learning rate of the warper (halved every lr_step_epochs)."""
+    lr_template: float = setting(2e-3, gt=0)
+    """Initial Adam learning rate of the template (halved every lr_step_epochs)."""
+    lr_codes: float = setting(4e-3, gt=0)
+    """Initial Adam learning rate of the codes (halved every lr_step_epochs)."""
+    lr_step_epochs: int = setting(150, ge=1)
+    """Epochs between halvings of the learning rates."""
+    clamp: float = setting(0.1, gt=0)
+    """SDF clamping distance."""
     curriculum: bool = True
-    code_reg: float = 1e-4
-    code_bound: float = 1.0
-    code_init_std: float = 1.0
-    pointwise_weight: float = 0.005
-    pointpair_weight: float = 0.0109
-    pointpair_k: float = 0.5
-    pair_anchors: int = 64
-    ramp_epochs: int = 30
-    checkpoint_every: int = 50
-    log_every: int = 25
-    mesh_resolution: int = 96
-    fit_iterations: int = 300
-    fit_samples: int = 4096
-    fit_lr: float = 5e-3
+    """DIT's progressive reconstruction (coarse-to-fine tolerances over the warp steps)."""
+    code_reg: float = setting(1e-4, ge=0)
+    """Weight of the code regulariser."""
+    code_bound: float = setting(1.0, gt=0)
+    """Codes are renormalised to this norm at most when looked up."""
+    code_init_std: float = setting(1.0, ge=0)
+    """Initial codes: N(0, code_init_std^2 / latent)."""
+    pointwise_weight: float = setting(0.005, ge=0)
+    """Weight of the point-wise warp regulariser."""
+    pointpair_weight: float = setting(0.0109, ge=0)
+    """Weight of the point-pair (Lipschitz) warp regulariser."""
+    pointpair_k: float = setting(0.5, ge=0)
+    """Lipschitz slack k of the point-pair regulariser."""
+    pair_anchors: int = setting(64, ge=1)
+    """Samples of a shape paired with all its other samples (fewer than samples_per_shape)."""
+    ramp_epochs: int = setting(30, ge=1)
+    """Warm-up length of the regularisers (DIT: 100)."""
+    checkpoint_every: int = setting(50, ge=1)
+    """Epochs between checkpoints (with a checkpoint_dir)."""
+    log_every: int = setting(25, ge=1)
+    """Epochs between log lines."""
+    mesh_resolution: int = setting(96, ge=8)
+    """Marching-cubes grid of the template mesh."""
+    fit_iterations: int = setting(300, ge=1)
+    """Default Adam steps of fit_instance."""
+    fit_samples: int = setting(4096, ge=1)
+    """Default balanced samples per step of fit_instance."""
+    fit_lr: float = setting(5e-3, gt=0)
+    """Default initial learning rate of fit_instance."""
     device: str = "cpu"
+    """Torch device of the training ('cpu', 'cuda')."""
+    seed: int = 0
+    """Seeds every random choice of the build."""
 
-    def __post_init__(self):
-        positive = ("latent", "warp_hidden", "warp_steps", "width", "layers", "samples_per_shape", "shapes_per_batch",
-                    "lr_step_epochs", "checkpoint_every", "log_every", "fit_iterations", "fit_samples")
-        for name in positive:
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"DITConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.epochs < 0:
-            raise ValueError(f"DITConfig.epochs must be >= 0, got {self.epochs}")
+    def check(self) -> None:
         if self.curriculum and self.warp_steps % 4:
-            raise ValueError(f"DITConfig.warp_steps must be a multiple of 4 with curriculum=True, got {self.warp_steps}")
-        if not 0 < self.pair_anchors < self.samples_per_shape:
-            raise ValueError(f"DITConfig.pair_anchors must lie in [1, samples_per_shape), got {self.pair_anchors}")
-        if not self.clamp > 0 or self.mesh_resolution < 8:
-            raise ValueError("DITConfig.clamp must be > 0 and mesh_resolution >= 8")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"DITConfig.dropout must lie in [0, 1), got {self.dropout}")
+            raise ConfigError("warp_steps", f"must be a multiple of 4 with curriculum=True, got {self.warp_steps}")
+        if self.pair_anchors >= self.samples_per_shape:
+            raise ConfigError("pair_anchors", f"must be below samples_per_shape ({self.samples_per_shape}), "
+                              f"got {self.pair_anchors}")
 
+
+PAPER = replace(DITConfig(), latent=256, warp_hidden=512, warp_steps=8, width=256, layers=5, weight_norm=True,
+                dropout=0.05, epochs=2001, samples_per_shape=5000, shapes_per_batch=24, lr_warper=5e-4,
+                lr_template=1e-3, lr_codes=1e-3, lr_step_epochs=500, ramp_epochs=100, pair_anchors=625,
+                fit_iterations=800, fit_samples=8000, device="cuda")
+"""DIT's own settings (``examples/*_dit/specs.json``), for a GPU."""
+
+PRESETS = {"cpu": DITConfig(), "paper": PAPER}
+"""Named DIT settings (``chord config show prior.dit.paper``)."""
 
 # fields that do not change the training trajectory: a checkpoint may be resumed with others
 _RESUME_FREE = {"epochs", "checkpoint_every", "log_every", "mesh_resolution", "fit_iterations", "fit_samples", "fit_lr",
                 "device"}
-
-
-def config_from_dict(d: dict) -> DITConfig:
-    """A :class:`DITConfig` from ``asdict(config)`` (unknown keys are an error)."""
-    return latent.config_from_dict(DITConfig, d, "DIT config")
 
 
 # --------------------------------------------------------------------------- networks
@@ -404,12 +409,12 @@ def _train_epoch(net: DITNetwork, codes: nn.Embedding, opt, samples: SampleBank,
     return sums
 
 
-def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True,
+def train(shapes: ShapeSet, cfg: DITConfig, progress: bool = True,
           checkpoint_dir: str | Path | None = None) -> tuple[DITNetwork, torch.Tensor, list[dict]]:
     """Train DIT on ``shapes`` (auto-decoder: the codes are learned with the networks).
 
-    Deterministic on CPU for a given ``seed``: epoch ``e`` draws everything from
-    :func:`chord.prior.latent.epoch_generator` ``(seed, e)`` (torch seeded inside a forked RNG,
+    Deterministic on CPU for a given ``cfg.seed``: epoch ``e`` draws everything from
+    :func:`chord.prior.latent.epoch_generator` ``(cfg.seed, e)`` (torch seeded inside a forked RNG,
     so the caller's torch RNG is untouched), hence a resumed run repeats the same epochs.
 
     Returns:
@@ -420,6 +425,7 @@ def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True
     """
     device, samples, ckpt, fork_devices = prepare_training(shapes, cfg.device, "DIT", checkpoint_dir,
                                                           CHECKPOINT_NAME)
+    seed = cfg.seed
     with torch.random.fork_rng(devices=fork_devices):
         torch.manual_seed(seed)
         net = DITNetwork(cfg).to(device)
@@ -428,7 +434,7 @@ def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True
         opt = _optimiser(net, codes, cfg)
         start, history = 0, []
         if ckpt is not None and ckpt.is_file():
-            ck = load_checkpoint(ckpt, CHECKPOINT_FORMAT, "DIT", cfg, seed, shapes, _RESUME_FREE,
+            ck = load_checkpoint(ckpt, CHECKPOINT_FORMAT, "DIT", cfg, shapes, _RESUME_FREE,
                                  ("network", "codes", "optimizer", "history"))
             net.load_state_dict(ck["network"])
             codes.load_state_dict(ck["codes"])
@@ -436,7 +442,7 @@ def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True
             start, history = int(ck["epoch"]), list(ck["history"])
 
         def checkpoint(epoch: int) -> None:
-            save_checkpoint(ckpt, CHECKPOINT_FORMAT, cfg, seed, shapes, epoch, {
+            save_checkpoint(ckpt, CHECKPOINT_FORMAT, cfg, shapes, epoch, {
                 "network": net.state_dict(), "codes": codes.state_dict(), "optimizer": opt.state_dict(),
                 "history": list(history)})
 
@@ -458,7 +464,7 @@ def train(shapes: ShapeSet, cfg: DITConfig, seed: int = 0, progress: bool = True
 
 
 def _network_from_payload(payload: dict) -> tuple[DITNetwork, DITConfig, float]:
-    cfg = config_from_dict(dict(payload["config"]))
+    cfg = from_dict(DITConfig, payload["config"])
     net = DITNetwork(cfg)
     net.load_state_dict(payload["network"])
     net.eval()
@@ -533,19 +539,16 @@ def instance_mesh(payload: dict, i: int, resolution: int = 64) -> trimesh.Trimes
 
 def load_payload(path: str | Path) -> dict:
     """The payload of a DIT prior file (for :func:`warp_points`, :func:`fit_instance`, ...)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such prior file")
-    data = read_torch_file(path, "chord prior file")
-    if not isinstance(data, dict) or data.get("method") != "dit":
-        raise ValueError(f"{path}: not a DIT prior file (method {data.get('method') if isinstance(data, dict) else None!r})")
+    data = read_prior_file(path)
+    if data["method"] != "dit":
+        raise ValueError(f"{path}: not a DIT prior file (method {data['method']!r})")
     return data["payload"]
 
 
 # --------------------------------------------------------------------------- build
 
 
-def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, progress: bool = True,
+def build(shapes: ShapeSet, config: DITConfig = DITConfig(), progress: bool = True,
           checkpoint_dir: str | Path | None = None):
     """Train DIT on ``shapes`` and extract the template surface.
 
@@ -555,12 +558,12 @@ def build(shapes: ShapeSet, config: DITConfig = DITConfig(), seed: int = 0, prog
         "codes": (n, latent) float32, "instance_ids": [...]}``; metadata with the config
         and the final losses.
     """
-    net, codes, history = train(shapes, config, seed=seed, progress=progress, checkpoint_dir=checkpoint_dir)
-    payload = {"config": asdict(config), "scale": float(shapes.scale),
+    net, codes, history = train(shapes, config, progress=progress, checkpoint_dir=checkpoint_dir)
+    payload = {"config": to_dict(config), "scale": float(shapes.scale),
                "network": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
                "codes": codes, "instance_ids": list(shapes.instance_ids)}
     mesh = template_mesh(payload)
-    extra = {"config": asdict(config), "final_losses": history[-1] if history else {}}
+    extra = {"config": to_dict(config), "final_losses": history[-1] if history else {}}
     return mesh, payload, extra
 
 

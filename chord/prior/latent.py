@@ -10,7 +10,7 @@ distance. This module holds, once:
 * :func:`epoch_generator`: the seeded generator of one epoch (runs resumed from a checkpoint
   repeat the same draws);
 * :func:`save_checkpoint` / :func:`load_checkpoint`: atomic training checkpoints that resume
-  only the same run (config fields that change the trajectory, seed, instances, scale);
+  only the same run (config fields that change the trajectory, the seed among them, instances, scale);
 * :func:`run_epochs`: the epoch loop with its progress bar, log lines and checkpoint cadence;
 * :class:`CodeSDF`: ``f`` at one code as a metric SDF, with its marching-cubes mesh;
 * :func:`fit_code`: latent-code inference on an unseen shape, networks frozen, from several
@@ -25,7 +25,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,10 +33,11 @@ import torch
 import trimesh
 from torch import nn
 
+from chord.config import Config, require_same, to_dict
+from chord.geometry.marching import extract_mesh_fitted
 from chord.io.atomic import atomic_path
 from chord.prior.base import read_torch_file
 from chord.prior.data import ShapeSet
-from chord.recon.marching import extract_mesh_fitted
 
 EVAL_BATCH = 65536  # points per network call when evaluating
 
@@ -102,14 +103,6 @@ def epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed((int(seed) * 1_000_003 + int(epoch) * 7_919) % (2**63 - 1))
 
 
-def config_from_dict(cls, d: dict, what: str):
-    """``cls(**d)`` for a config dataclass from ``asdict`` output; unknown keys are a ValueError naming ``what``."""
-    unknown = sorted(set(d) - {f.name for f in fields(cls)})
-    if unknown:
-        raise ValueError(f"unknown {what} fields {unknown}")
-    return cls(**d)
-
-
 def resolve_device(name: str, what: str) -> torch.device:
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
@@ -139,24 +132,26 @@ def clamped_l1(pred: torch.Tensor, target: torch.Tensor, clamp: float) -> torch.
 
 # ----------------------------------------------------------------------------------------- checkpoints
 
-_RUN_KEYS = ("format", "config", "seed", "instance_ids", "scale", "epoch")
+_RUN_KEYS = ("format", "config", "instance_ids", "scale", "epoch")
 
 
-def save_checkpoint(path: Path, fmt: str, config, seed: int, shapes: ShapeSet, epoch: int, state: dict) -> None:
-    """Write ``state`` (tensors, state dicts, lists) with the run's identity to ``path``, atomically."""
-    data = {"format": fmt, "config": asdict(config), "seed": int(seed), "instance_ids": list(shapes.instance_ids),
+def save_checkpoint(path: Path, fmt: str, config: Config, shapes: ShapeSet, epoch: int, state: dict) -> None:
+    """Write ``state`` (tensors, state dicts, lists) with the run's identity (the resolved config,
+    instances, scale, epoch) to ``path``, atomically."""
+    data = {"format": fmt, "config": to_dict(config), "instance_ids": list(shapes.instance_ids),
             "scale": float(shapes.scale), "epoch": int(epoch), **state}
     with atomic_path(path) as tmp:
         torch.save(data, tmp)
 
 
-def load_checkpoint(path: Path, fmt: str, what: str, config, seed: int, shapes: ShapeSet, resume_free,
+def load_checkpoint(path: Path, fmt: str, what: str, config: Config, shapes: ShapeSet, resume_free,
                     keys: tuple[str, ...] = ()) -> dict:
-    """Read a checkpoint of the same run: same config (up to ``resume_free`` fields), seed, instances, scale.
+    """Read a checkpoint of the same run: same config (up to the ``resume_free`` fields; the seed
+    is a config field), instances and scale.
 
     Raises:
-        ValueError: unreadable, another format, missing ``keys``, another run (the differences
-            listed), or an epoch beyond ``config.epochs``; every message names the file.
+        ValueError: unreadable, another format, missing ``keys``, another run (the differing
+            fields listed), or an epoch beyond ``config.epochs``; every message names the file.
     """
     ck = read_torch_file(path, f"{what} checkpoint")
     if not isinstance(ck, dict) or ck.get("format") != fmt:
@@ -164,16 +159,13 @@ def load_checkpoint(path: Path, fmt: str, what: str, config, seed: int, shapes: 
     missing = [k for k in (*_RUN_KEYS, *keys) if k not in ck]
     if missing:
         raise ValueError(f"{path}: {what} checkpoint lacks {missing}")
-    saved, now = dict(ck["config"]), asdict(config)
-    diffs = [f"{k}: {saved.get(k)!r} -> {now.get(k)!r}" for k in sorted(set(saved) | set(now))
-             if k not in resume_free and saved.get(k) != now.get(k)]
-    if ck["seed"] != seed:
-        diffs.append(f"seed: {ck['seed']} -> {seed}")
+    try:
+        require_same(ck["config"], config, f"the checkpoint {path}", ignore=resume_free)
+    except ValueError as e:
+        raise ValueError(f"{e}; use the same settings or another checkpoint_dir") from None
     if list(ck["instance_ids"]) != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
-        diffs.append("training instances or scale")
-    if diffs:
-        raise ValueError(f"{path}: checkpoint of a different training run ({'; '.join(diffs)}); "
-                         "use the same settings or another checkpoint_dir")
+        raise ValueError(f"{path}: checkpoint of a training run on other instances or another scale; "
+                         "use the same shapes or another checkpoint_dir")
     if int(ck["epoch"]) > config.epochs:
         raise ValueError(f"{path}: the checkpoint has {ck['epoch']} epochs, more than the {config.epochs} asked")
     return ck

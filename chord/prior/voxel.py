@@ -10,25 +10,35 @@ generalised winding number; truncation keeps far-away voxels from outvoting the 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from chord.config import Config, setting, to_dict
+from chord.geometry.marching import grid_points, mesh_from_grid
 from chord.objects.sdf import MeshSDF, sample_surface_points
 from chord.objects.sdf_grid import SdfGrid
 from chord.prior.data import ShapeSet
-from chord.recon.marching import grid_points, mesh_from_grid
 
 
 @dataclass(frozen=True)
-class VoxelConfig:
-    """Grid resolution (per side), truncation (in voxels) and surface samples per instance."""
+class VoxelConfig(Config):
+    """Settings of the voxel-mean prior."""
 
-    resolution: int = 64
-    truncation_voxels: float = 4.0
-    surface_samples: int = 200_000
+    resolution: int = setting(64, ge=8)
+    """Grid points per side of the cube of side 2 * scale around the canonical origin."""
+    truncation_voxels: float = setting(4.0, gt=0)
+    """Truncation of the signed distances, in voxels."""
+    surface_samples: int = setting(200_000, ge=1000)
+    """Surface samples per instance that the distances are measured to."""
+    seed: int = 0
+    """Seeds the surface samples (instance i uses seed + i)."""
+
+
+PRESETS = {"cpu": VoxelConfig()}
+"""Named voxel-prior settings (one pass, cheap: no GPU preset is needed)."""
 
 
 def tsdf_on_points(mesh, points: np.ndarray, truncation: float, surface_samples: int, seed: int = 0) -> np.ndarray:
@@ -40,7 +50,7 @@ def tsdf_on_points(mesh, points: np.ndarray, truncation: float, surface_samples:
     return np.where(inside, -dist, dist)
 
 
-def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), seed: int = 0, progress: bool = True, checkpoint_dir=None):
+def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), progress: bool = True, checkpoint_dir=None):
     """Build the voxel-mean prior of ``shapes`` (``checkpoint_dir`` is unused: one pass, nothing to resume).
 
     Returns:
@@ -55,11 +65,11 @@ def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), seed: int = 0, 
     trunc = config.truncation_voxels * spacing
     total = np.zeros(len(pts))
     for i, mesh in enumerate(tqdm(shapes.meshes, desc="voxel grids", disable=not progress, unit="shape")):
-        total += tsdf_on_points(mesh, pts, trunc, config.surface_samples, seed + i)
+        total += tsdf_on_points(mesh, pts, trunc, config.surface_samples, config.seed + i)
     mean = (total / len(shapes)).reshape((config.resolution,) * 3)
     mesh = mesh_from_grid(mean, lo, spacing)
     payload = {"values": torch.from_numpy(mean.astype(np.float32)), "origin": torch.from_numpy(lo), "spacing": spacing}
-    return mesh, payload, {"config": asdict(config), "truncation_m": trunc}
+    return mesh, payload, {"config": to_dict(config), "truncation_m": trunc}
 
 
 def sdf_from_payload(payload: dict):

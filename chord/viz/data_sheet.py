@@ -79,11 +79,11 @@ def dataset_contact_sheet(root: str | Path, n: int = 16, split: str | None = Non
     Returns a PIL image; columns are :data:`COLUMNS`.
     """
     from chord.data import comic_format as fmt
-    from chord.data.generate import GenerateConfig, expected_files
+    from chord.data.generate import config_of_manifest, expected_files
 
     root = Path(root)
     manifest = fmt.read_manifest(root)
-    files = expected_files(GenerateConfig.from_dict(manifest["config"]))["samples"]
+    files = expected_files(config_of_manifest(manifest))["samples"]
     if split is not None:
         keep = set(manifest["splits"][split])
         files = [p for p in files if fmt.parse_sample_id(Path(p).stem)[0] in keep]

@@ -7,14 +7,24 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from chord.config import ConfigError, from_dict, to_dict
 from chord.data import comic_format as fmt
 from chord.data.check import check_dataset
-from chord.data.generate import GenerateConfig, derive_seed, expected_files, generate, make_splits
+from chord.data.generate import (
+    GenerateConfig,
+    config_of_manifest,
+    derive_seed,
+    draw_hand_shape,
+    expected_files,
+    generate,
+    make_splits,
+)
 
 
 def _arrays(root: Path, rel: str) -> dict:
@@ -45,7 +55,10 @@ def test_generated_dataset_checks_clean(tiny_dataset, tiny_config):
     assert report.ok, report.problems
     assert report.counts["samples"] == 12 and report.counts["instances"] == 6
     manifest = fmt.read_manifest(tiny_dataset)
-    assert manifest["status"] == "complete" and manifest["config"] == tiny_config.to_dict()
+    assert manifest["status"] == "complete" and manifest["config"] == to_dict(tiny_config)
+    # the manifest records the grasp settings' values, not a preset name
+    assert manifest["config"]["grasp"]["close_iters"] == tiny_config.grasp.close_iters == 30
+    assert config_of_manifest(manifest) == tiny_config
     sums = (tiny_dataset / "SHA256SUMS").read_text().splitlines()
     assert len(sums) == 6 + 6 + 12
 
@@ -55,7 +68,7 @@ def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "chord.cli", "data", "generate", "--out", str(out), "--categories", "box,bottle",
            "--instances", "3", "--grasps", "1", "--views", "2", "--res", "64", "--sdf-points", "1000",
-           "--grasp-preset", "fast", "--seed", "5", "--workers", "2", "--no-progress"]
+           "--preset", "fast", "--seed", "5", "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "samples").glob("*.npz"))) < 3:
@@ -80,21 +93,59 @@ def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_
 
 
 def test_a_different_config_in_the_same_folder_is_refused(tiny_dataset, tiny_config):
-    other = GenerateConfig(**{**tiny_config.to_dict(), "views": 3, "view": tiny_config.view})
-    with pytest.raises(ValueError, match=r"different config \(differs in \['views'\]\)"):
+    other = replace(tiny_config, views=3, view=replace(tiny_config.view, max_tries=7))
+    with pytest.raises(ValueError, match=r"different config \(view.max_tries: 30 -> 7; views: 2 -> 3\)"):
         generate(tiny_dataset, other, progress=False, log=lambda *_: None)
+    with pytest.raises(ValueError, match=r"grasp.close_iters: 30 -> 120"):
+        generate(tiny_dataset, replace(tiny_config, grasp=GenerateConfig().grasp), progress=False, log=lambda *_: None)
 
 
 def test_config_validation():
-    with pytest.raises(ValueError, match="unknown category|choose one of"):
+    with pytest.raises(ValueError, match="categories: unknown category 'teapot'"):
         GenerateConfig(categories=("teapot",))
-    with pytest.raises(ValueError, match="views must be at least 1"):
+    with pytest.raises(ConfigError, match="^views: must be >= 1, got 0$"):
         GenerateConfig(views=0)
-    with pytest.raises(ValueError, match="split_fractions"):
+    with pytest.raises(ConfigError, match="^split_fractions: must sum to 1"):
         GenerateConfig(split_fractions=(0.5, 0.1, 0.1))
+    with pytest.raises(ConfigError, match="^hand_shape_clip: must be >= 0"):
+        GenerateConfig(hand_shape_clip=-1)
     cfg = GenerateConfig(categories=("Trigger-Sprayer",))
     assert cfg.categories == ("trigger_sprayer",)
-    assert GenerateConfig.from_dict(cfg.to_dict()) == cfg
+    assert from_dict(GenerateConfig, to_dict(cfg)) == cfg
+
+
+def test_version_1_manifests_read_as_the_mean_hand_and_the_named_grasp_settings():
+    v1 = {"version": 1, "config": {**{k: v for k, v in to_dict(GenerateConfig()).items()
+                                      if k not in ("grasp", "hand_shape_clip")}, "grasp_preset": "fast"}}
+    cfg = config_of_manifest(v1)
+    assert cfg.hand_shape_clip == 0 and cfg.grasp.close_iters == 30 and cfg.grasp.settle_iters == 5
+
+
+def test_hand_shapes_are_drawn_per_grasp_standard_normal_and_clipped():
+    cfg = GenerateConfig(categories=("mug",), instances=400, grasps=5, hand_shape_clip=2.5)
+    shapes = np.stack([draw_hand_shape(cfg, "mug", i, g) for i in range(400) for g in range(5)])
+    assert shapes.shape == (2000, 10)
+    assert np.abs(shapes).max() <= 2.5 and (np.abs(shapes) == 2.5).any()  # clipped, not truncated
+    np.testing.assert_allclose(shapes.std(0), 0.99, atol=0.05)  # SD of N(0,1) clipped at 2.5: 0.986
+    np.testing.assert_allclose(shapes.mean(0), 0.0, atol=0.07)
+    assert np.array_equal(draw_hand_shape(cfg, "mug", 3, 1), draw_hand_shape(cfg, "mug", 3, 1))
+    assert not np.array_equal(draw_hand_shape(cfg, "mug", 3, 1), draw_hand_shape(cfg, "mug", 3, 2))
+    assert not draw_hand_shape(replace(cfg, hand_shape_clip=0), "mug", 3, 1).any()
+
+
+def test_grasps_use_their_drawn_hand_shape(tiny_dataset, tiny_config):
+    files = expected_files(tiny_config)
+    stored = np.stack([_arrays(tiny_dataset, rel)["shape"] for rel in files["grasps"]])
+    assert stored.std(0).min() > 0.2  # no longer one hand for every grasp
+    for rel in files["grasps"]:
+        iid, g = Path(rel).stem.rsplit("-g", 1)
+        cat, index = iid.rsplit("-", 1)
+        np.testing.assert_allclose(_arrays(tiny_dataset, rel)["shape"],
+                                   draw_hand_shape(tiny_config, cat, int(index), int(g)), atol=1e-6)
+    for rel in files["samples"]:  # and every view stores its grasp's shape
+        sid = Path(rel).stem
+        grasp = _arrays(tiny_dataset, f"grasps/{sid.rsplit('-v', 1)[0]}.npz")
+        np.testing.assert_allclose(_arrays(tiny_dataset, rel)["hand_shape"], grasp["shape"], atol=1e-6)
 
 
 def test_check_finds_corrupt_missing_and_changed_files(tiny_dataset, tmp_path):
@@ -117,8 +168,8 @@ def test_check_finds_corrupt_missing_and_changed_files(tiny_dataset, tmp_path):
 
 
 def test_blender_renderer_needs_its_python_and_makes_a_valid_dataset(tiny_config, tmp_path, monkeypatch, bpy_python):
-    cfg = GenerateConfig(**{**tiny_config.to_dict(), "view": tiny_config.view, "categories": ("box",),
-                            "instances": 1, "views": 1, "res": 48, "renderer": "blender", "blender_samples": 4})
+    cfg = replace(tiny_config, categories=("box",), instances=1, grasps=1, views=1, res=48, renderer="blender",
+                  blender_samples=4)
     monkeypatch.setenv("CHORD_BLENDER_PYTHON", str(tmp_path / "no-python"))
     with pytest.raises(FileNotFoundError, match="setup_blender.sh"):
         generate(tmp_path / "refused", cfg, progress=False, log=lambda *_: None)

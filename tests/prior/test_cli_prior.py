@@ -11,9 +11,14 @@ from chord.prior import load_prior
 
 def test_build_from_a_dataset_train_split_and_show(tiny_dataset, tmp_path, capsys):
     out = tmp_path / "box.prior"
+    settings = tmp_path / "voxel.yaml"
+    settings.write_text("resolution: 20\nsurface_samples: 20000\n")
     assert main(["prior", "build", "--category", "box", "--method", "voxel", "--data", str(tiny_dataset),
-                 "--out", str(out), "--set", "resolution=24", "--no-progress"]) == 0
+                 "--out", str(out), "--config", str(settings), "--set", "resolution=24", "--seed", "3",
+                 "--no-progress"]) == 0
     prior = load_prior(out)
+    # the resolved config is stored: the file, then the flag, then --set
+    assert prior.metadata["config"] == {"resolution": 24, "truncation_voxels": 4.0, "surface_samples": 20000, "seed": 3}
     import json
 
     splits = json.loads((tiny_dataset / "manifest.json").read_text())["splits"]
@@ -27,9 +32,14 @@ def test_build_from_a_dataset_train_split_and_show(tiny_dataset, tmp_path, capsy
 def test_bad_settings_and_categories_are_one_line_errors(tiny_dataset, tmp_path, capsys):
     args = ["prior", "build", "--method", "voxel", "--data", str(tiny_dataset), "--out", str(tmp_path / "x.prior")]
     assert main(args + ["--category", "box", "--set", "resolutoin=3"]) == 2
-    assert "expected KEY=VALUE with KEY one of ['resolution'" in capsys.readouterr().err
+    assert capsys.readouterr().err == ("chord: error: resolutoin: Key 'resolutoin' not in 'VoxelConfig'. "
+                                       "Did you mean: 'resolution'? (from --set resolutoin=3)\n")
     assert main(args + ["--category", "box", "--set", "resolution=abc"]) == 2
-    assert "'abc' is not a valid int" in capsys.readouterr().err
+    assert "resolution: Value 'abc' of type 'str' could not be converted to Integer" in capsys.readouterr().err
+    assert main(args + ["--category", "box", "--set", "resolution=4"]) == 2
+    assert capsys.readouterr().err == "chord: error: resolution: must be >= 8, got 4\n"
+    assert main(args + ["--category", "box", "--preset", "paper"]) == 2
+    assert "the voxel prior has the presets ['cpu']" in capsys.readouterr().err
     assert main(args + ["--category", "mug"]) == 2
     assert "no mug instances in the train split" in capsys.readouterr().err
     assert not (tmp_path / "x.prior").exists()

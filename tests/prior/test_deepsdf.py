@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,9 +88,9 @@ def test_clamped_l1_and_step_schedule_values():
 
 
 def test_bad_configs_and_samples_are_refused(box3):
-    with pytest.raises(ValueError, match=r"latent_in must lie in \[1, layers-1\] = \[1, 7\], got 8"):
+    with pytest.raises(ValueError, match=r"^latent_in: must lie in \[1, layers-1\] = \[1, 7\], got 8"):
         DeepSDFConfig(latent_in=8)
-    with pytest.raises(ValueError, match=r"width \(64\) must exceed latent_size \+ 3 \(67\)"):
+    with pytest.raises(ValueError, match=r"^width: \(64\) must exceed latent_size \+ 3 \(67\)"):
         DeepSDFConfig(width=64, latent_size=64)
     mesh, s = box3
     bad = shape_set("box", [mesh], [s.points], [s.sdf[:-1]])
@@ -131,10 +132,10 @@ def test_training_is_deterministic_and_leaves_the_global_rng_alone(box3):
     shapes = _shapes([box3, _box(4)])
     cfg = DeepSDFConfig(epochs=4, dropout=0.2, **TINY)
     before = torch.get_rng_state()
-    a = _state(*deepsdf.train(shapes, cfg, seed=1, progress=False)[:2])
+    a = _state(*deepsdf.train(shapes, replace(cfg, seed=1), progress=False)[:2])
     assert torch.equal(torch.get_rng_state(), before)
-    b = _state(*deepsdf.train(shapes, cfg, seed=1, progress=False)[:2])
-    c = _state(*deepsdf.train(shapes, cfg, seed=2, progress=False)[:2])
+    b = _state(*deepsdf.train(shapes, replace(cfg, seed=1), progress=False)[:2])
+    c = _state(*deepsdf.train(shapes, replace(cfg, seed=2), progress=False)[:2])
     assert _equal(a, b)
     assert not torch.allclose(a["codes"], c["codes"])
 
@@ -153,7 +154,7 @@ def test_log_lines_every_n_epochs(box3, caplog):
 def test_resume_from_a_checkpoint_ends_equal_to_an_uninterrupted_run(box3, tmp_path, monkeypatch):
     shapes = _shapes([box3, _box(4)])
     cfg = DeepSDFConfig(epochs=6, checkpoint_every=2, dropout=0.1, **TINY)
-    reference, ref_codes, ref_log = deepsdf.train(shapes, cfg, seed=5, progress=False)
+    reference, ref_codes, ref_log = deepsdf.train(shapes, replace(cfg, seed=5), progress=False)
 
     real_epoch = deepsdf._train_epoch
 
@@ -164,12 +165,12 @@ def test_resume_from_a_checkpoint_ends_equal_to_an_uninterrupted_run(box3, tmp_p
 
     monkeypatch.setattr(deepsdf, "_train_epoch", crash_at_epoch_4)
     with pytest.raises(KeyboardInterrupt):
-        deepsdf.train(shapes, cfg, seed=5, progress=False, checkpoint_dir=tmp_path)
+        deepsdf.train(shapes, replace(cfg, seed=5), progress=False, checkpoint_dir=tmp_path)
     ck_path = tmp_path / deepsdf.CHECKPOINT_NAME
     assert torch.load(ck_path, weights_only=True)["epoch"] == 2
     monkeypatch.setattr(deepsdf, "_train_epoch", real_epoch)
 
-    decoder, codes, log = deepsdf.train(shapes, cfg, seed=5, progress=False, checkpoint_dir=tmp_path)
+    decoder, codes, log = deepsdf.train(shapes, replace(cfg, seed=5), progress=False, checkpoint_dir=tmp_path)
     assert log["resumed_from_epoch"] == 2
     assert _equal(_state(decoder, codes), _state(reference, ref_codes))
     assert log["losses"] == ref_log["losses"]
@@ -178,8 +179,8 @@ def test_resume_from_a_checkpoint_ends_equal_to_an_uninterrupted_run(box3, tmp_p
 
     # a finished run extended to more epochs equals a run of that length (the schedule ignores the total)
     longer = DeepSDFConfig(epochs=8, checkpoint_every=2, dropout=0.1, **TINY)
-    ext, ext_codes, ext_log = deepsdf.train(shapes, longer, seed=5, progress=False, checkpoint_dir=tmp_path)
-    direct, direct_codes, _ = deepsdf.train(shapes, longer, seed=5, progress=False)
+    ext, ext_codes, ext_log = deepsdf.train(shapes, replace(longer, seed=5), progress=False, checkpoint_dir=tmp_path)
+    direct, direct_codes, _ = deepsdf.train(shapes, replace(longer, seed=5), progress=False)
     assert ext_log["resumed_from_epoch"] == 6 and _equal(_state(ext, ext_codes), _state(direct, direct_codes))
 
 
@@ -187,10 +188,10 @@ def test_a_checkpoint_of_another_run_is_refused(box3, tmp_path):
     shapes = _shapes([box3])
     deepsdf.train(shapes, DeepSDFConfig(epochs=2, **TINY), progress=False, checkpoint_dir=tmp_path)
     path = tmp_path / deepsdf.CHECKPOINT_NAME
-    with pytest.raises(ValueError, match=rf"{path}: checkpoint of a different training run \(width: 64 -> 72"):
+    with pytest.raises(ValueError, match=rf"the checkpoint {path} was made with a different config \(width: 64 -> 72\); use the same"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=2, **{**TINY, "width": 72}), progress=False, checkpoint_dir=tmp_path)
     with pytest.raises(ValueError, match=r"seed: 0 -> 1"):
-        deepsdf.train(shapes, DeepSDFConfig(epochs=2, **TINY), seed=1, progress=False, checkpoint_dir=tmp_path)
+        deepsdf.train(shapes, DeepSDFConfig(epochs=2, seed=1, **TINY), progress=False, checkpoint_dir=tmp_path)
     with pytest.raises(ValueError, match=r"has 2 epochs, more than the 1 asked"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=1, **TINY), progress=False, checkpoint_dir=tmp_path)
     path.write_bytes(b"not a checkpoint")

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict
 
 import numpy as np
 import pytest
 import torch
 
+from chord.config import from_dict, to_dict
 from chord.metrics.chamfer import chamfer_mm2
 from chord.objects import sample_instance
 from chord.objects.sdf import MeshSDF, sample_sdf, sample_surface_points
@@ -98,13 +98,13 @@ def test_warper_steps_scale_and_translate_and_match_lstmcell():
 
 
 def test_config_is_validated():
-    with pytest.raises(ValueError, match="multiple of 4"):
+    with pytest.raises(ValueError, match="^warp_steps: must be a multiple of 4"):
         dit.DITConfig(warp_steps=6)
     dit.DITConfig(warp_steps=6, curriculum=False)
     with pytest.raises(ValueError, match="pair_anchors"):
         dit.DITConfig(pair_anchors=2048, samples_per_shape=1024)
-    with pytest.raises(ValueError, match="unknown DIT config fields"):
-        dit.config_from_dict({"latent": 8, "colour": 1})
+    with pytest.raises(ValueError, match="^colour: Key 'colour' not in 'DITConfig'"):
+        from_dict(dit.DITConfig, {"latent": 8, "colour": 1})
 
 
 # --------------------------------------------------------------------------- the prior
@@ -149,7 +149,7 @@ def test_prior_file_round_trip(two_boxes, tmp_path):
     _, prior, path, payload = two_boxes
     back = load_prior(path)
     assert back.method == "dit" and back.category == "box" and back.metadata["seed"] == 1
-    assert back.metadata["config"] == asdict(dit.DITConfig(epochs=400, **FAST))
+    assert back.metadata["config"] == to_dict(dit.DITConfig(epochs=400, seed=1, **FAST))
     assert back.metadata["training_instances"] == ["box-00000", "box-00001"]
     assert set(back.metadata["final_losses"]) >= {"sdf", "pointwise", "pointpair", "code"}
     pts = np.random.default_rng(1).uniform(-0.1, 0.1, (200, 3))
@@ -190,7 +190,7 @@ def test_fit_instance_recovers_a_shape_with_the_networks_frozen(two_boxes):
 
 
 def _trained(shapes, seed=0, checkpoint_dir=None, **kw):
-    net, codes, _ = dit.train(shapes, dit.DITConfig(**{**TINY, **kw}), seed=seed, progress=False,
+    net, codes, _ = dit.train(shapes, dit.DITConfig(**{**TINY, **kw, "seed": seed}), progress=False,
                               checkpoint_dir=checkpoint_dir)
     return {"network": net.state_dict(), "codes": codes}
 
@@ -227,12 +227,12 @@ def test_checkpoint_resume_continues_the_same_run(small_set, tmp_path, caplog):
     assert _same(straight, resumed)
     assert torch.load(tmp_path / dit.CHECKPOINT_NAME, weights_only=True)["epoch"] == 8
     assert not list(tmp_path.glob(".*"))  # atomic writes leave no temporary files
-    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a different training run \(width: 32 -> 16\)"):
+    with pytest.raises(ValueError, match=r"dit_checkpoint.pt was made with a different config \(width: 32 -> 16\)"):
         _trained(small_set, epochs=8, checkpoint_dir=tmp_path, width=16)
     with pytest.raises(ValueError, match="dit_checkpoint.pt: the checkpoint has 8 epochs, more than the 6 asked"):
         _trained(small_set, epochs=6, checkpoint_dir=tmp_path)
     other = _shapes([sample_instance("box", 5).mesh, sample_instance("box", 6).mesh], 3000, ["box-00005", "box-00006"])
-    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a different training run \(training instances or scale\)"):
+    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a training run on other instances or another scale"):
         _trained(other, epochs=8, checkpoint_dir=tmp_path)
     (tmp_path / dit.CHECKPOINT_NAME).write_bytes(b"junk")
     with pytest.raises(ValueError, match="dit_checkpoint.pt: not a readable DIT checkpoint"):

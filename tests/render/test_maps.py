@@ -116,8 +116,8 @@ def test_mesh_behind_the_camera_renders_nothing():
 
 
 def test_batched_views_in_the_world_frame_match_camera_frame_renders():
+    from chord.geometry.camera import look_at
     from chord.render.maps import render_views
-    from chord.viz.raster import look_at
 
     obj = _box([0.0, 0.0, 0.0], [0.1, 0.06, 0.04], angle=0.3)
     hand = _sphere([0.05, 0.0, 0.02], 0.03)

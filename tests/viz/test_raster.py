@@ -1,6 +1,7 @@
 import numpy as np
 
-from chord.viz.raster import look_at, rasterize, shade_mesh
+from chord.geometry.camera import look_at
+from chord.viz.raster import rasterize, shade_mesh
 from tests.geometry.test_mesh import CUBE_F, CUBE_V
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chord.recon.marching import evaluate_grid, extract_mesh
+from chord.geometry.marching import evaluate_grid, extract_mesh
 
 
 def test_sphere_surface_volume_and_orientation():
@@ -33,7 +33,7 @@ def _box_sdf(half: np.ndarray):
 
 
 def test_a_fitted_grid_resolves_a_blade_that_one_cubic_grid_steps_over():
-    from chord.recon.marching import extract_mesh_fitted
+    from chord.geometry.marching import extract_mesh_fitted
 
     half = np.array([0.1, 0.015, 0.001])  # 20 cm x 3 cm x 2 mm, like a knife blade, in a 24 cm cube
     with pytest.raises(ValueError, match="no 0.0 level set"):  # 3.8 mm steps: no grid point inside the blade

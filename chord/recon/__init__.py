@@ -1,1 +1,0 @@
-"""From signed distances to meshes: grid evaluation and marching cubes."""
