@@ -358,8 +358,27 @@ def cmd_prior_show(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand."""
+def _command_path(argv: list[str]) -> list[str]:
+    """The subcommand words at the start of ``argv`` (``["data", "generate"]``)."""
+    words = []
+    for a in argv:
+        if a.startswith("-") or len(words) == 2:
+            break
+        words.append(a)
+    return words
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every subcommand.
+
+    With ``argv``, the settings options of commands other than the one ``argv`` names are
+    left out: building them imports the components (torch among them), which ``chord --help``
+    and the light commands need not wait for.
+    """
+
+    def full(*path: str) -> bool:
+        return argv is None or _command_path(argv)[: len(path)] == list(path)
+
     parser = argparse.ArgumentParser(
         prog="chord",
         description="chord: reconstruct hand-held objects from one RGB image (CHORD, ICCV 2023). "
@@ -418,10 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--template", default=None, help="force one of the category's grasp templates by name")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _add_hand_options(p)
-    from chord.grasp.synthesis import PRESETS as GRASP_PRESETS
+    if full("grasp"):
+        from chord.grasp.synthesis import PRESETS as GRASP_PRESETS
 
-    _add_config_options(p, GRASP_PRESETS, "default", what="the grasp optimisation (GraspSettings)",
-                        example="close_iters=60 w_contact=3")
+        _add_config_options(p, GRASP_PRESETS, "default", what="the grasp optimisation (GraspSettings)",
+                            example="close_iters=60 w_contact=3")
     p.set_defaults(func=cmd_grasp)
 
     data = sub.add_parser("data", help="COMIC-style datasets: generate, check, show")
@@ -439,12 +459,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--blender-python", type=Path, default=None,
                    help="Python interpreter with bpy for --set renderer=blender (default: $CHORD_BLENDER_PYTHON)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
-    from chord.data.generate import PRESETS as DATA_PRESETS
+    if full("data", "generate"):
+        from chord.data.generate import PRESETS as DATA_PRESETS
 
-    _add_config_options(p, DATA_PRESETS, "default",
-                        flags=("categories", "instances", "grasps", "views", "res", "seed", "sdf_points", "renderer"),
-                        what="the dataset (GenerateConfig; 'fast' has short grasp optimisations for smoke runs)",
-                        example="view.max_tries=10 grasp.close_iters=60 hand_shape_clip=2")
+        _add_config_options(p, DATA_PRESETS, "default",
+                            flags=("categories", "instances", "grasps", "views", "res", "seed", "sdf_points", "renderer"),
+                            what="the dataset (GenerateConfig; 'fast' has short grasp optimisations for smoke runs)",
+                            example="view.max_tries=10 grasp.close_iters=60 hand_shape_clip=2")
     p.set_defaults(func=cmd_data_generate)
     p = data_sub.add_parser("check", help="validate a dataset: files, shapes, masks vs depth, checksums, splits")
     p.add_argument("dir", type=Path, help="dataset folder")
@@ -462,28 +483,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     prior = sub.add_parser("prior", help="categorical object priors: voxel mean, DeepSDF latent mean, DIT template")
     prior_sub = prior.add_subparsers(dest="prior_command", metavar="PRIOR_COMMAND")
+    if full("prior", "build"):
+        from chord.prior.methods import METHODS
+    else:
+        METHODS = {}
     p = prior_sub.add_parser(
         "build",
         help="build a category prior from a dataset's training instances",
         description="Build a categorical object prior (CHORD Sec. 3.4) from the TRAIN split instances of one category "
-        "of a chord dataset: 'voxel' (mean truncated SDF grid), 'deepsdf' (auto-decoder, decoder at the mean code) or "
-        "'dit' (Deep Implicit Templates: the template's zero level set). Method settings: --set KEY=VALUE (the fields "
-        "of VoxelConfig / DeepSDFConfig / DITConfig; `chord config show prior.dit.cpu`).",
+        "of a chord dataset with one of the methods: "
+        + "; ".join(f"'{n}' ({m.summary}, settings {m.config.__name__})" for n, m in METHODS.items())
+        + ". `chord config show prior.METHOD.cpu` lists a method's settings.",
     )
     p.add_argument("--category", required=True, help=f"one of: {cats}")
-    from chord.prior.methods import METHODS
-
-    p.add_argument("--method", required=True, choices=sorted(METHODS),
-                   help="how the prior is made: " + "; ".join(f"{n}: {m.summary}" for n, m in METHODS.items()))
+    p.add_argument("--method", required=True, choices=sorted(METHODS) or None, help="how the prior is made (see above)")
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
     p.add_argument("--out", type=Path, required=True, help="output prior file (e.g. mug_dit.prior)")
     p.add_argument("--checkpoint-dir", type=Path, default=None,
                    help="learned methods: save checkpoints here and resume from them (default: none)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    # the preset names the methods share ("cpu", "paper"); a method lacking one refuses it
-    _add_config_options(p, {k: v for m in METHODS.values() for k, v in m.presets.items()}, "cpu", flags=("seed",),
-                        what="the method's settings (cpu: the CPU defaults; paper: the method's own GPU settings)",
-                        example="epochs=500 device=cuda")
+    if METHODS:
+        # the preset names the methods share ("cpu", "paper"); a method lacking one refuses it
+        _add_config_options(p, {k: v for m in METHODS.values() for k, v in m.presets.items()}, "cpu", flags=("seed",),
+                            what="the method's settings (cpu: the CPU defaults; paper: the method's own GPU settings)",
+                            example="epochs=500 device=cuda")
     p.set_defaults(func=cmd_prior_build)
     p = prior_sub.add_parser("show", help="render prior files side by side (one row per category)")
     p.add_argument("priors", type=Path, nargs="+", help="prior files")
@@ -521,7 +544,8 @@ def _log_to_stderr() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``chord`` console script; returns the exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help

@@ -134,28 +134,16 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
     return report
 
 
-def hand_lengths_mm(shapes: np.ndarray, backend: str = "open") -> np.ndarray:
-    """(G,) wrist-to-middle-fingertip length in mm of the flat hands of (G,B) shapes."""
-    import torch
-
-    from chord.hand import load_hand_model
-    from chord.hand.joints import OPENPOSE_NAMES
-
-    hand = load_hand_model(backend).double()
-    b = torch.as_tensor(shapes, dtype=torch.float64)
-    with torch.no_grad():
-        joints = hand.articulate(torch.zeros(len(b), 16, 3, dtype=torch.float64), b).joints
-    tip = OPENPOSE_NAMES.index("middle_tip")
-    return (joints[:, tip] - joints[:, 0]).norm(dim=-1).numpy() * 1000.0
-
-
 def hand_shape_summary(shapes: np.ndarray, backend: str = "open") -> list[str]:
     """Lines describing the spread of (G,B) grasp hand shapes: per-coefficient SD and hand lengths."""
     sd = shapes.std(axis=0)
     lines = [f"hand shapes: {len(shapes)} grasps, coefficient SD {sd.mean():.2f} on average "
              f"(per coefficient {' '.join(f'{v:.2f}' for v in sd)}), range [{shapes.min():.2f}, {shapes.max():.2f}]"]
+    from chord.hand import load_hand_model
+    from chord.hand.measure import hand_length
+
     try:
-        length = hand_lengths_mm(shapes, backend)
+        length = hand_length(load_hand_model(backend), shapes).numpy() * 1000.0
     except (OSError, ValueError) as e:  # MANO without its file
         return lines + [f"hand lengths: unavailable ({e})"]
     lines.append(f"hand lengths (wrist to middle fingertip): mean {length.mean():.1f} mm, SD {length.std():.1f} mm, "

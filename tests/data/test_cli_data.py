@@ -93,3 +93,20 @@ def test_config_list_and_show(capsys, tmp_path):
     assert "  max_tries: 9\n" in text and "#" not in text and "  close_iters: 30\n" in text
     assert main(["config", "show", "data.nope"]) == 2
     assert "unknown preset 'data.nope'" in capsys.readouterr().err
+
+
+def test_generate_flags_come_from_the_config_fields(capsys):
+    import pytest
+
+    from chord.config import field_docs
+    from chord.data.generate import GenerateConfig
+
+    with pytest.raises(SystemExit) as e:
+        main(["data", "generate", "--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for name in ("instances", "grasps", "views", "res", "seed", "sdf_points"):
+        doc = field_docs(GenerateConfig)[name]
+        default = getattr(GenerateConfig(), name)
+        assert f"--{name.replace('_', '-')}" in text and f"{doc} (config field {name}; default: {default})" in text
+    assert "--preset {default,fast}" in text and "--config FILE.yaml" in text and "--set KEY=VALUE" in text

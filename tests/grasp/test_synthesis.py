@@ -56,6 +56,27 @@ def test_hand_geometry_palm_region(hand):
     assert (geo.labels[geo.palm_ids.numpy()] == 0).all()
 
 
+def test_a_grasp_is_synthesised_for_the_given_hand_shape(hand):
+    from chord.grasp.synthesis import FAST_GRASPS
+
+    big = torch.zeros(10)
+    big[0] = 2.0  # coefficient 0: overall scale, +2 SD
+    geo_big, geo_mean = HandGeometry(hand, big), HandGeometry(hand)
+    # the palm centre and the finger capsules follow the hand's size
+    assert geo_big.palm_centre.norm() > 1.05 * geo_mean.palm_centre.norm()
+    assert (geo_big.bone_radius > geo_mean.bone_radius).all()
+    inst = sample_instance("bottle", 4)
+    g = synthesize_grasp(hand, inst, seed=2, settings=FAST_GRASPS, shape=big)
+    assert torch.equal(g.shape, big)
+    with torch.no_grad():
+        out = hand.articulate(g.pose[None], g.shape[None], g.transl[None]).vertices[0].numpy()
+    np.testing.assert_allclose(out, g.vertices, atol=1e-5)
+    # a geometry of another shape is not silently reused
+    again = synthesize_grasp(hand, inst, seed=2, settings=FAST_GRASPS, geometry=geo_mean, shape=big)
+    assert torch.equal(again.pose, g.pose) and torch.equal(again.shape, big)
+    assert g.quality.penetration_depth_mm <= 5.0
+
+
 @pytest.mark.parametrize("category", category_names())
 def test_templates_give_orthonormal_right_handed_rotations(category):
     inst = sample_instance(category, 0)

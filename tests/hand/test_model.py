@@ -111,3 +111,16 @@ def test_bad_inputs_raise_clear_errors(hand):
         load_hand_model("smpl")
     with pytest.raises(TypeError, match="unknown option"):
         load_hand_model("open", flat_hand_mean=False)
+
+
+def test_hand_length_is_wrist_to_middle_fingertip_and_grows_with_scale():
+    from chord.hand.measure import hand_length
+
+    hand = load_hand_model()
+    shapes = torch.zeros(3, 10)
+    shapes[1, 0], shapes[2, 0] = 2.0, -2.0  # coefficient 0: overall scale
+    length = hand_length(hand, shapes)
+    assert length[0].item() == pytest.approx(0.185, abs=1e-3)  # the calibrated adult mean
+    assert length[2] < length[0] < length[1]
+    out = hand.articulate(torch.zeros(1, 16, 3), shapes[1:2])
+    assert length[1].item() == pytest.approx((out.joints[0, 12] - out.joints[0, 0]).norm().item(), rel=1e-6)
