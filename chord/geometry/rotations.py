@@ -136,3 +136,34 @@ def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
         ],
         dim=-1,
     ).reshape(*q.shape[:-1], 3, 3)
+
+
+def rotation_from_axes(y_axis: torch.Tensor, x_axis: torch.Tensor) -> torch.Tensor:
+    """A proper rotation from two predicted axes (FS-Net's decoupled rotation), ``y`` first.
+
+    ``y`` is normalised and kept; ``x`` is made orthogonal to it (Gram-Schmidt) and
+    normalised; ``z = x cross y``. The columns of the result are the object's x, y, z axes in
+    the target frame, i.e. ``R_cam_obj`` when the axes are camera-frame vectors.
+
+    Args:
+        y_axis, x_axis: (...,3), not necessarily unit, not parallel.
+    Returns:
+        (...,3,3) rotation matrices (orthonormal, determinant +1).
+    """
+    y = torch.nn.functional.normalize(y_axis, dim=-1)
+    x = x_axis - (x_axis * y).sum(-1, keepdim=True) * y
+    x = torch.nn.functional.normalize(x, dim=-1)
+    z = torch.linalg.cross(x, y, dim=-1)
+    return torch.stack([x, y, z], dim=-1)
+
+
+def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
+    """The angle (radians) of ``R_a^T R_b``: (...,3,3), (...,3,3) -> (...).
+
+    ``atan2(sin, cos)`` of the relative rotation (its skew part and its trace), precise near 0
+    and near pi alike (``arccos`` of the trace alone loses ~0.02 degrees to float32 near 0).
+    """
+    R = R_a.transpose(-1, -2) @ R_b
+    cos = (R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
+    skew_part = torch.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    return torch.atan2(skew_part.norm(dim=-1) / 2, cos)

@@ -52,3 +52,26 @@ def test_transform_inverse_and_points():
     p = torch.randn(5, 7, 3, dtype=torch.float64)
     expected = torch.einsum("bij,bnj->bni", R, p) + t[:, None]
     torch.testing.assert_close(transform_points(T, p), expected)
+
+
+def test_rotation_from_axes_is_proper_and_keeps_the_y_axis():
+    from chord.geometry.rotations import rotation_from_axes
+
+    g = torch.Generator().manual_seed(4)
+    y, x = torch.randn(50, 3, generator=g), torch.randn(50, 3, generator=g)
+    R = rotation_from_axes(y, x)
+    torch.testing.assert_close(R.transpose(-1, -2) @ R, torch.eye(3).expand(50, 3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(torch.linalg.det(R), torch.ones(50), atol=1e-5, rtol=0)
+    torch.testing.assert_close(R[..., 1], torch.nn.functional.normalize(y, dim=-1), atol=1e-6, rtol=0)
+    # x stays in the plane of (y, x): its component orthogonal to y
+    assert ((R[..., 0] * x).sum(-1) > 0).all()
+    Q = random_rotations(5, g)
+    torch.testing.assert_close(rotation_from_axes(Q[..., 1], Q[..., 0]), Q, atol=1e-5, rtol=0)
+
+
+def test_geodesic_angle():
+    from chord.geometry.rotations import geodesic_angle
+
+    R = axis_angle_to_matrix(torch.tensor([[0.0, 0.0, 0.4], [1.2, 0.0, 0.0]]))
+    torch.testing.assert_close(geodesic_angle(torch.eye(3).expand(2, 3, 3), R), torch.tensor([0.4, 1.2]), atol=1e-5,
+                               rtol=0)

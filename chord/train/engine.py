@@ -1,0 +1,151 @@
+"""The training engine: one Lightning ``Trainer`` setup for every network of chord.
+
+A run lives in one folder::
+
+    RUN/config.yaml              the resolved experiment config (written atomically)
+    RUN/checkpoints/last.ckpt    the end of the latest epoch (resume point)
+    RUN/checkpoints/best.ckpt    the lowest ``train.monitor`` so far
+    RUN/logs/version_K/          CSV logs (metrics.csv) of the K-th start of the run
+    RUN/tensorboard/version_K/   TensorBoard events (``tensorboard --logdir RUN/tensorboard``)
+
+Every checkpoint also holds the resolved config (key ``"chord_config"``); resuming with a
+different config is refused, naming the differing fields (``train.epochs`` may grow, and
+``train.num_workers`` change, without changing the run). Determinism: the weights are built
+after ``seed_everything(train.seed)``, the sample order is :class:`EpochShuffle` of
+``(seed, epoch)``, Lightning runs with ``deterministic=True``; a resumed run therefore repeats
+an uninterrupted one bit for bit on the CPU.
+
+Scale-out is a config away: ``--set train.accelerator=gpu train.devices=8 train.num_nodes=2
+train.strategy=ddp``. On a SLURM cluster launch one task per GPU, e.g.::
+
+    #SBATCH --nodes=2 --ntasks-per-node=8 --gpus-per-node=8
+    srun chord train preceding --data DIR --out RUN \\
+        --set train.accelerator=gpu train.devices=8 train.num_nodes=2 train.strategy=ddp
+
+(Lightning reads the ranks from SLURM's environment.)
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytorch_lightning as pl
+from pytorch_lightning.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
+from pytorch_lightning.loggers import CSVLogger, TensorBoardLogger
+
+from chord.config import Config, ConfigError, require_same, resolve, to_dict, to_yaml
+from chord.io.atomic import atomic_path
+from chord.train.config import TrainConfig
+from chord.train.module import TaskModule
+
+log = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.yaml"
+CHECKPOINT_KEY = "chord_config"
+RESUME_FREE = ("train.epochs", "train.num_workers")
+"""Config fields that may differ when a run is resumed (they do not change the epochs already run)."""
+
+
+class _ConfigRecord(Callback):
+    """Writes the resolved config into every checkpoint and checks it when one is loaded."""
+
+    def __init__(self, config: Config, resume_free: Iterable[str]):
+        self.config, self.resume_free = config, tuple(resume_free)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        checkpoint[CHECKPOINT_KEY] = to_dict(self.config)
+
+    def on_load_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        if CHECKPOINT_KEY not in checkpoint:
+            raise ValueError("the checkpoint holds no chord config; it was not written by chord's training engine")
+        require_same(checkpoint[CHECKPOINT_KEY], self.config, "the checkpoint", ignore=self.resume_free)
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit` leaves behind: the run folder, the checkpoints and the final logged metrics."""
+
+    out: Path
+    last: Path
+    best: Path | None
+    metrics: dict[str, float]
+    resumed_from_epoch: int | None
+
+
+def check_run_folder(out: Path, config: Config, resume: bool, resume_free: Iterable[str] = RESUME_FREE) -> Path | None:
+    """Refuse to mix runs in one folder; returns the checkpoint to resume from (or None).
+
+    Raises:
+        ConfigError: ``out`` holds a run and ``resume`` is False, or it holds a run of another
+            config (the differing fields named), or its config file is unreadable.
+    """
+    path = out / CONFIG_FILE
+    if not path.is_file():
+        return None
+    if not resume:
+        raise ConfigError(None, f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    stored = to_dict(resolve(type(config)(), files=[path]))
+    require_same(stored, config, f"the run in {out}", ignore=resume_free)
+    last = out / "checkpoints" / "last.ckpt"
+    return last if last.is_file() else None
+
+
+def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, config: Config, out: str | Path,
+        resume: bool = False, progress: bool = True, resume_free: Iterable[str] = RESUME_FREE) -> FitResult:
+    """Train a network in the run folder ``out`` (see the module docstring).
+
+    Args:
+        build: makes the :class:`TaskModule` (called after ``seed_everything(train.seed)``, so the
+            initial weights follow the seed).
+        datamodule: the data (usually :class:`chord.train.datamodule.DataModule`).
+        config: the whole resolved experiment config, recorded in the run folder and checkpoints;
+            its ``train`` field (or itself, if it is a :class:`TrainConfig`) sets the trainer.
+        out: the run folder. resume: continue the run in ``out`` from ``checkpoints/last.ckpt``.
+        progress: progress bars (else the CSV/TensorBoard logs only).
+    Returns:
+        :class:`FitResult`.
+    Raises:
+        ConfigError: the folder holds another run, or a run of another config.
+    """
+    out = Path(out)
+    ckpt = check_run_folder(out, config, resume, resume_free)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / CONFIG_FILE) as tmp:
+        tmp.write_text(to_yaml(config))
+    train = config if isinstance(config, TrainConfig) else getattr(config, "train", None)
+    if not isinstance(train, TrainConfig):
+        raise TypeError(f"{type(config).__name__} has no `train: TrainConfig` field")
+    pl.seed_everything(train.seed, workers=True, verbose=False)
+    module = build()
+    if not isinstance(module, TaskModule):
+        raise TypeError(f"build() must return a TaskModule, got {type(module).__name__}")
+    has_val = bool(getattr(datamodule, "val_set", True))
+    monitor = train.monitor if has_val else "train/total_epoch"
+    # two callbacks: Lightning's save_last only refreshes last.ckpt when the best one changes
+    checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="best", monitor=monitor, mode="min",
+                                  save_top_k=1, auto_insert_metric_name=False, enable_version_counter=False)
+    latest = ModelCheckpoint(dirpath=out / "checkpoints", filename="last", monitor=None, save_top_k=1,
+                             every_n_epochs=1, save_on_train_epoch_end=True, enable_version_counter=False)
+    trainer = pl.Trainer(
+        accelerator=train.accelerator, devices=train.devices, num_nodes=train.num_nodes, strategy=train.strategy,
+        precision=train.precision, max_epochs=train.epochs, deterministic=True, use_distributed_sampler=False,
+        gradient_clip_val=train.grad_clip or None, log_every_n_steps=train.log_every_steps,
+        check_val_every_n_epoch=train.val_every_epochs, enable_progress_bar=progress, enable_model_summary=progress,
+        num_sanity_val_steps=0, default_root_dir=out,
+        logger=[CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard", default_hp_metric=False)],
+        callbacks=[checkpoints, latest, LearningRateMonitor(logging_interval="epoch"), _ConfigRecord(config, resume_free)],
+    )
+    resumed = None
+    if ckpt is not None:
+        import torch
+
+        resumed = int(torch.load(ckpt, map_location="cpu", weights_only=True)["epoch"]) + 1
+        log.info(f"resuming {out} from {ckpt} (epoch {resumed} done)")
+    log.info(f"training: logs in {out}/logs and {out}/tensorboard, checkpoints in {out}/checkpoints")
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt)
+    best = Path(checkpoints.best_model_path) if checkpoints.best_model_path else None
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    return FitResult(out, out / "checkpoints" / "last.ckpt", best, metrics, resumed)
