@@ -51,11 +51,13 @@ def all_presets() -> dict:
     from chord.data.generate import PRESETS as DATA
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
+    from chord.train.preceding import PRESETS as PRECEDING
 
     out = {f"data.{k}": v for k, v in DATA.items()}
     out |= {f"grasp.{k}": v for k, v in GRASP.items()}
     for name, method in METHODS.items():
         out |= {f"prior.{name}.{k}": v for k, v in method.presets.items()}
+    out |= {f"train.preceding.{k}": v for k, v in PRECEDING.items()}
     return out
 
 
@@ -344,6 +346,18 @@ def cmd_prior_build(args) -> int:
     return 0
 
 
+def cmd_train_preceding(args) -> int:
+    """``chord train preceding``: train the hand-pose and object-pose model on a dataset."""
+    from chord.train.preceding import train_preceding
+
+    experiment = _resolve_config(args)
+    result = train_preceding(args.data, args.out, experiment, resume=args.resume, progress=not args.no_progress)
+    shown = ", ".join(f"{k} {v:.4f}" for k, v in sorted(result.metrics.items()) if k.startswith("val/"))
+    print(f"trained {args.out}: last checkpoint {result.last}, best {result.best}" + (f"; {shown}" if shown else ""))
+    print(f"logs: {args.out}/logs (CSV), {args.out}/tensorboard (tensorboard --logdir {args.out}/tensorboard)")
+    return 0
+
+
 def cmd_prior_show(args) -> int:
     """``chord prior show``: render prior files side by side."""
     from chord.prior import load_prior
@@ -514,6 +528,27 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--tile", type=int, default=200, help="tile size in pixels (default: 200)")
     p.set_defaults(func=cmd_prior_show)
 
+    train = sub.add_parser("train", help="train the networks (PyTorch Lightning; resumable; CPU or many GPUs)")
+    train_sub = train.add_subparsers(dest="train_command", metavar="TRAIN_COMMAND")
+    p = train_sub.add_parser(
+        "preceding", help="train the preceding model: 21 hand keypoints and the object prior's pose",
+        description="Train the preceding model (CHORD Sec. 3.1: Integral Pose Regression of the 21 keypoints and the "
+        "wrist depth; the prior's translation from a volumetric heatmap and its FS-Net decoupled rotation) on the "
+        "train split of a chord dataset, validating on its val split. RUN gets config.yaml, checkpoints/last.ckpt "
+        "and best.ckpt, CSV and TensorBoard logs. Multi-GPU: --set train.accelerator=gpu train.devices=8 "
+        "train.strategy=ddp.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
+    p.add_argument("--out", type=Path, required=True, help="run folder (created)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
+    if full("train", "preceding"):
+        from chord.train.preceding import PRESETS as PRECEDING_PRESETS
+
+        _add_config_options(p, PRECEDING_PRESETS, "cpu", what="the experiment (PrecedingExperiment: model, augment, "
+                            "train)", example="train.epochs=10 model.backbone.depth=34 train.batch_size=32")
+    p.set_defaults(func=cmd_train_preceding)
+
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
     config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")
     p = config_sub.add_parser("list", help="every preset name, its config class and what it configures")
@@ -549,7 +584,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects", "data", "prior", "config"):
+        if args.command in ("hand", "objects", "data", "prior", "train", "config"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

@@ -20,16 +20,21 @@ class DataModule(pl.LightningDataModule):
     Args:
         train: the training dataset; val: the validation dataset or None.
         config: batch size, workers and seed; collate: the DataLoader's collate function.
+        tag_epoch: the training dataset takes epoch-tagged indices (``EpochShuffle(tag_epoch=True)``):
+            its augmentations are drawn from ``(seed, epoch, index)``.
     """
 
-    def __init__(self, train: Dataset, val: Dataset | None, config: TrainConfig, collate: Callable | None = None):
+    def __init__(self, train: Dataset, val: Dataset | None, config: TrainConfig, collate: Callable | None = None,
+                 tag_epoch: bool = False):
         super().__init__()
         self.train_set, self.val_set, self.config, self.collate = train, val, config, collate
+        self.tag_epoch = tag_epoch
 
     def _loader(self, dataset: Dataset, shuffle: bool) -> DataLoader:
         trainer = self.trainer
         rank, world = (trainer.global_rank, trainer.world_size) if trainer is not None else (0, 1)
-        sampler = EpochShuffle(len(dataset), self.config.seed, rank, world, shuffle=shuffle)
+        sampler = EpochShuffle(len(dataset), self.config.seed, rank, world, shuffle=shuffle,
+                               tag_epoch=shuffle and self.tag_epoch)
         workers = self.config.num_workers
         return DataLoader(dataset, batch_size=self.config.batch_size, sampler=sampler, num_workers=workers,
                           collate_fn=self.collate, persistent_workers=workers > 0, drop_last=False)

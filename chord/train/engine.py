@@ -28,6 +28,7 @@ train.strategy=ddp``. On a SLURM cluster launch one task per GPU, e.g.::
 from __future__ import annotations
 
 import logging
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,7 +146,10 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
         resumed = int(torch.load(ckpt, map_location="cpu", weights_only=True)["epoch"]) + 1
         log.info(f"resuming {out} from {ckpt} (epoch {resumed} done)")
     log.info(f"training: logs in {out}/logs and {out}/tensorboard, checkpoints in {out}/checkpoints")
-    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt)
+    with warnings.catch_warnings():
+        # resuming writes into the run's own checkpoint folder, on purpose
+        warnings.filterwarnings("ignore", message="Checkpoint directory .* exists and is not empty")
+        trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt)
     best = Path(checkpoints.best_model_path) if checkpoints.best_model_path else None
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     return FitResult(out, out / "checkpoints" / "last.ckpt", best, metrics, resumed)

@@ -20,14 +20,18 @@ class EpochShuffle(Sampler[int]):
     Args:
         n: dataset length; seed: the run's seed; rank, world: this process and the process count;
         shuffle: ``False`` keeps the dataset order (validation).
+        tag_epoch: yield ``epoch * n + i`` instead of ``i``, for datasets whose random
+            augmentations are drawn from ``(seed, epoch, i)`` (see :func:`untag`).
     """
 
-    def __init__(self, n: int, seed: int = 0, rank: int = 0, world: int = 1, shuffle: bool = True):
+    def __init__(self, n: int, seed: int = 0, rank: int = 0, world: int = 1, shuffle: bool = True,
+                 tag_epoch: bool = False):
         if n < 1:
             raise ValueError(f"cannot sample from an empty dataset (n={n})")
         if not 0 <= rank < world:
             raise ValueError(f"rank {rank} is not in [0, {world})")
         self.n, self.seed, self.rank, self.world, self.shuffle = n, int(seed), rank, world, shuffle
+        self.tag_epoch = tag_epoch
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -43,5 +47,12 @@ class EpochShuffle(Sampler[int]):
         else:
             order = list(range(self.n))
         total = len(self) * self.world
-        order = (order * math.ceil(total / self.n))[:total]
-        return iter(order[self.rank :: self.world])
+        order = (order * math.ceil(total / self.n))[:total][self.rank :: self.world]
+        if self.tag_epoch:
+            order = [self.epoch * self.n + i for i in order]
+        return iter(order)
+
+
+def untag(index: int, n: int) -> tuple[int, int]:
+    """``(sample index, epoch)`` of an index :class:`EpochShuffle` yields with ``tag_epoch``."""
+    return index % n, index // n

@@ -158,3 +158,15 @@ def test_ddp_with_two_cpu_processes(tmp_path):
     w_ddp, w_one = _weights(result.last)["network.fc.weight"], _weights(single.last)["network.fc.weight"]
     assert not torch.equal(w_ddp, w_one)
     assert torch.allclose(w_ddp, w_one, atol=0.5)
+
+
+def test_epoch_tagged_indices_decode_to_sample_and_epoch():
+    from chord.train.sampling import untag
+
+    s = EpochShuffle(7, seed=1, tag_epoch=True)
+    s.set_epoch(3)
+    decoded = [untag(k, 7) for k in s]
+    assert sorted(i for i, _ in decoded) == list(range(7)) and {e for _, e in decoded} == {3}
+    plain = EpochShuffle(7, seed=1)
+    plain.set_epoch(3)
+    assert [i for i, _ in decoded] == list(plain)

@@ -1,0 +1,103 @@
+"""Training the preceding model (hand keypoints + object prior pose) on chord datasets.
+
+``chord train preceding --data DIR --out RUN`` runs :func:`train_preceding`; the experiment
+is one :class:`PrecedingExperiment` (model, augmentation, training), presets ``cpu`` (the
+default, sized for a 2-core CPU) and ``paper`` (Appendix A: ResNet-34, 256^2 crops, batch 32,
+100 epochs, learning rate 1e-4 decayed to 1e-5 after 70 epochs, on a GPU).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from chord.config import Config, setting
+from chord.data.augment import AugmentConfig, augment
+from chord.data.comic import ComicDataset
+from chord.models.backbone import BackboneConfig
+from chord.models.preceding import PrecedingConfig, PrecedingModel, preceding_loss
+from chord.objects.categories import category_names
+from chord.train.config import PAPER as PAPER_TRAIN
+from chord.train.config import TrainConfig
+from chord.train.datamodule import DataModule
+from chord.train.engine import FitResult, fit
+from chord.train.module import TaskModule
+from chord.train.sampling import untag
+
+INPUT_KEYS = ("image", "K", "joints_cam", "T_cam_obj", "category_index")
+
+
+@dataclass(frozen=True)
+class PrecedingExperiment(Config):
+    """Everything that determines a preceding-model run."""
+
+    model: PrecedingConfig = setting(factory=PrecedingConfig)
+    """The network and its loss weights."""
+    augment: AugmentConfig = setting(factory=AugmentConfig)
+    """Training augmentations (validation samples are not augmented)."""
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=30, batch_size=16, lr=1e-3, lr_milestones=(20,)))
+    """Optimiser, schedule, hardware."""
+    categories: tuple[str, ...] = ()
+    """Train on these categories only (empty: every category of the dataset)."""
+
+
+PRESETS = {
+    "cpu": PrecedingExperiment(),
+    "paper": replace(PrecedingExperiment(), model=replace(PrecedingConfig(), backbone=BackboneConfig(depth=34, width=64),
+                                                         input_size=256, head_channels=256, depth_bins=64),
+                     train=PAPER_TRAIN),
+}
+"""Named experiments (``chord config show train.preceding.paper``)."""
+
+
+class PrecedingSamples(Dataset):
+    """The preceding model's view of a split: image, K, joints, object pose, category index.
+
+    With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.train.sampling.untag`) and
+    the sample is augmented with draws from ``(seed, epoch, sample)``.
+    """
+
+    def __init__(self, root: str | Path, split: str, categories: tuple[str, ...] = (),
+                 augment: AugmentConfig | None = None, seed: int = 0):
+        self.data = ComicDataset(root, split, sdf_points=0, categories=list(categories) or None)
+        if len(self.data) == 0:
+            raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
+        self.augment, self.seed = augment, seed
+        self.names = category_names()
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, k: int) -> dict:
+        i, epoch = untag(k, len(self.data)) if self.augment is not None else (k, 0)
+        sample = self.data[i]
+        if self.augment is not None:
+            sample = augment(sample, np.random.default_rng((self.seed, epoch, i)), self.augment)
+        out = {key: sample[key] for key in INPUT_KEYS[:-1]}
+        out["category_index"] = torch.tensor(self.names.index(sample["category"]))
+        out["sample_id"] = sample["sample_id"]
+        return out
+
+
+def build_module(experiment: PrecedingExperiment) -> TaskModule:
+    """The preceding network and its loss in a :class:`TaskModule`."""
+    loss = functools.partial(preceding_loss, config=experiment.model)
+    return TaskModule(PrecedingModel(experiment.model), loss, experiment.train)
+
+
+def train_preceding(data: str | Path, out: str | Path, experiment: PrecedingExperiment = PRESETS["cpu"],
+                    resume: bool = False, progress: bool = True) -> FitResult:
+    """Train on the ``train`` split of the dataset ``data`` (validating on ``val``) in the run folder ``out``."""
+    t = experiment.train
+    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed)
+    try:
+        val = PrecedingSamples(data, "val", experiment.categories)
+    except ValueError:
+        val = None
+    return fit(lambda: build_module(experiment), DataModule(train, val, t, tag_epoch=True), experiment, out,
+               resume=resume, progress=progress)

@@ -1,0 +1,39 @@
+"""`chord train preceding` on the tiny dataset: a run folder, augmented epoch-tagged samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from chord.cli import main
+from chord.train.preceding import PRESETS, PrecedingSamples
+
+TINY = ["train.epochs=2", "train.batch_size=4", "train.num_workers=0", "model.backbone.width=8", "model.input_size=64",
+        "model.head_channels=16", "model.depth_bins=8"]
+
+
+def test_samples_are_augmented_per_epoch_and_keep_the_model_inputs(tiny_dataset):
+    ds = PrecedingSamples(tiny_dataset, "train", augment=PRESETS["cpu"].augment, seed=0)
+    a, b, again = ds[0], ds[len(ds)], ds[0]  # sample 0 in epochs 0 and 1
+    assert set(a) == {"image", "K", "joints_cam", "T_cam_obj", "category_index", "sample_id"}
+    assert a["sample_id"] == b["sample_id"] and torch.equal(a["image"], again["image"])
+    assert not torch.equal(a["image"], b["image"])
+    plain = PrecedingSamples(tiny_dataset, "val")
+    assert plain[0]["category_index"].item() in (1, 2)  # box or bottle in chord's order
+    assert np.isclose(torch.linalg.det(plain[0]["T_cam_obj"][:3, :3]).item(), 1.0, atol=1e-5)
+
+
+def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "preceding", "--data", str(tiny_dataset), "--out", str(out), "--no-progress", "--set", *TINY]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert f"last checkpoint {out}/checkpoints/last.ckpt" in text and "val/total" in text
+    ck = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert ck["epoch"] == 1 and ck["chord_config"]["model"]["backbone"]["width"] == 8
+    assert main(args) == 2  # the folder holds a run
+    assert "pass --resume" in capsys.readouterr().err
+    assert main(args[:-len(TINY)] + [*TINY[1:], "train.epochs=3", "--resume"]) == 0
+    assert torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)["epoch"] == 2
+    assert main([*args, "model.depth_bins=4", "--resume"]) == 2
+    assert "model.depth_bins: 8 -> 4" in capsys.readouterr().err
