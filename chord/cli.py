@@ -358,6 +358,26 @@ def cmd_train_preceding(args) -> int:
     return 0
 
 
+def cmd_eval_preceding(args) -> int:
+    """``chord eval preceding``: keypoint, IK-hand and object-pose errors of a checkpoint on a split."""
+    from chord.bench.preceding import METRICS, evaluate_preceding, load_preceding, write_report
+
+    if args.ckpt is None:
+        raise CLIError("no shipped preceding checkpoint in this chord yet; pass --ckpt RUN/checkpoints/best.ckpt")
+    model, _ = load_preceding(args.ckpt)
+    rows, refs = evaluate_preceding(model, args.data, args.split, ik_iterations=args.ik_iterations,
+                                    progress=not args.no_progress)
+    metrics = write_report(rows, refs, args.out, {"checkpoint": str(args.ckpt), "data": str(args.data),
+                                                  "split": args.split})
+    print(f"{'':16s}" + "".join(f"{m:>16s}" for m in METRICS))
+    for name, summary in [("all", metrics["model"]["overall"]), *metrics["model"]["per_category"].items(),
+                          ("reference", metrics["reference"]["overall"])]:
+        print(f"{name:16s}" + "".join(f"{summary[m]['median']:16.1f}" if m in summary else f"{'-':>16s}"
+                                      for m in METRICS))
+    print(f"(medians; {metrics['model']['samples']} samples) wrote {args.out}/metrics.json, samples.csv, cdf.png")
+    return 0
+
+
 def cmd_prior_show(args) -> int:
     """``chord prior show``: render prior files side by side."""
     from chord.prior import load_prior
@@ -549,6 +569,24 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             "train)", example="train.epochs=10 model.backbone.depth=34 train.batch_size=32")
     p.set_defaults(func=cmd_train_preceding)
 
+    evaluate = sub.add_parser("eval", help="evaluate trained networks on a dataset split")
+    eval_sub = evaluate.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
+    p = eval_sub.add_parser(
+        "preceding", help="keypoint, IK-hand and object-pose errors of the preceding model",
+        description="Evaluate a preceding-model checkpoint on a split of a chord dataset: MPJPE (camera frame and "
+        "root-relative), the IK hand's vertex error, the symmetry-aware rotation error and the translation error of "
+        "the object prior, per category and overall, beside references from the train split (the mean hand at the "
+        "true wrist, the category's mean rotation, the mean object offset). Writes OUT/metrics.json, samples.csv "
+        "and cdf.png.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
+    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
+    p.add_argument("--ckpt", type=Path, default=None, help="checkpoint (chord train preceding's RUN/checkpoints/*.ckpt)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--ik-iterations", type=int, default=40, help="LM iterations of the IK fit (default: 40)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_eval_preceding)
+
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
     config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")
     p = config_sub.add_parser("list", help="every preset name, its config class and what it configures")
@@ -584,7 +622,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects", "data", "prior", "train", "config"):
+        if args.command in ("hand", "objects", "data", "prior", "train", "eval", "config"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

@@ -37,3 +37,18 @@ def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path
     assert torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)["epoch"] == 2
     assert main([*args, "model.depth_bins=4", "--resume"]) == 2
     assert "model.depth_bins: 8 -> 4" in capsys.readouterr().err
+    # evaluate the checkpoint: metrics per category and overall, references, samples, CDFs
+    report = tmp_path / "eval"
+    assert main(["eval", "preceding", "--data", str(tiny_dataset), "--ckpt", str(out / "checkpoints" / "last.ckpt"),
+                 "--out", str(report), "--no-progress", "--ik-iterations", "5"]) == 0
+    import json
+
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert metrics["model"]["samples"] == 4 and set(metrics["model"]["per_category"]) == {"box", "bottle"}
+    assert set(metrics["model"]["overall"]) == {"mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg",
+                                                "transl_err_mm"}
+    assert "hand_v2v_mm" not in metrics["reference"]["overall"] and metrics["reference"]["samples"] == 4
+    assert len((report / "samples.csv").read_text().splitlines()) == 5
+    assert (report / "cdf.png").stat().st_size > 10_000
+    assert main(["eval", "preceding", "--data", str(tiny_dataset), "--out", str(report)]) == 2
+    assert "pass --ckpt" in capsys.readouterr().err

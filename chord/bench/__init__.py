@@ -1,0 +1,1 @@
+"""Experiment tables and evaluations of trained networks."""

@@ -1,0 +1,190 @@
+"""Evaluating the preceding model: keypoints, IK hands and object poses on a dataset split.
+
+Metrics (camera frame, per sample, then per category and overall; DESIGN.md 4.5):
+
+* ``mpjpe_mm``: mean 21-keypoint error; ``mpjpe_rr_mm``: the same after moving both wrists
+  to the origin;
+* ``hand_v2v_mm``: mean vertex error of the hand the IK (``fit_keypoints``, optimisation)
+  fits to the estimated keypoints, against the true hand mesh;
+* ``rot_err_deg``: the symmetry-aware rotation error of the object prior
+  (:func:`chord.metrics.pose.rotation_error_deg`); ``transl_err_mm``: the error of its centre.
+
+References, computed in the same run from the TRAIN split: the mean training hand
+(wrist-relative keypoints, camera frame) placed at the true wrist; the mean training object
+rotation of the category (chordal mean, projected onto SO(3)); the mean training offset of
+the object centre from the wrist, placed at the true wrist.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chord.config import from_dict
+from chord.data.comic import ComicDataset
+from chord.hand import load_hand_model
+from chord.hand.ik import fit_keypoints
+from chord.io.atomic import atomic_path
+from chord.metrics.pose import mpjpe_mm, rotation_error_deg
+from chord.models.preceding import PrecedingModel
+from chord.objects.categories import category_names, get_category
+from chord.train.preceding import PrecedingExperiment
+
+METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg", "transl_err_mm")
+
+
+def load_preceding(path: str | Path) -> tuple[PrecedingModel, PrecedingExperiment]:
+    """The network of a ``chord train preceding`` checkpoint (``weights_only`` load), in eval mode.
+
+    Raises:
+        FileNotFoundError: no such file. ValueError: not a chord preceding checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such checkpoint")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several kinds for a bad file
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ck, dict) or "chord_config" not in ck or "state_dict" not in ck:
+        raise ValueError(f"{path}: not a chord training checkpoint")
+    experiment = from_dict(PrecedingExperiment, ck["chord_config"])
+    model = PrecedingModel(experiment.model)
+    state = {k.removeprefix("network."): v for k, v in ck["state_dict"].items()}
+    model.load_state_dict(state)
+    return model.eval(), experiment
+
+
+def _mean_rotation(R: np.ndarray) -> np.ndarray:
+    """The chordal L2 mean of (N,3,3) rotations."""
+    U, _, Vt = np.linalg.svd(R.mean(0))
+    M = U @ Vt
+    if np.linalg.det(M) < 0:
+        U[:, -1] *= -1
+        M = U @ Vt
+    return M
+
+
+def training_references(root: str | Path) -> dict:
+    """The references' statistics from the TRAIN split: mean wrist-relative keypoints (21,3),
+    mean object-centre offset from the wrist (3,), and per category the mean object rotation."""
+    ds = ComicDataset(root, "train", sdf_points=0)
+    rel, offsets, rotations = [], [], defaultdict(list)
+    for i in range(len(ds)):
+        s = ds[i]
+        joints = s["joints_cam"].double().numpy()
+        rel.append(joints - joints[:1])
+        T = s["T_cam_obj"].double().numpy()
+        offsets.append(T[:3, 3] - joints[0])
+        rotations[s["category"]].append(T[:3, :3])
+    return {"keypoints_rel": np.mean(rel, 0), "centre_offset": np.mean(offsets, 0),
+            "rotation": {c: _mean_rotation(np.stack(r)) for c, r in rotations.items()}}
+
+
+def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "test", batch_size: int = 16,
+                       ik_iterations: int = 40, progress: bool = True) -> tuple[list[dict], list[dict]]:
+    """Per-sample metrics of the model and of the references on a split (see the module docstring).
+
+    Returns:
+        (model rows, reference rows): one dict per sample with ``sample_id``, ``category`` and
+        the :data:`METRICS` (the references have no ``hand_v2v_mm``).
+    """
+    from tqdm import tqdm
+
+    splits = ("train", "val", "test") if split == "all" else (split,)
+    refs = training_references(root)
+    hand = load_hand_model()
+    names = category_names()
+    rows, ref_rows = [], []
+    for sp in splits:
+        ds = ComicDataset(root, sp, sdf_points=0)
+        loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False)
+        for batch in tqdm(loader, desc=f"eval {sp}", disable=not progress, unit="batch"):
+            batch["category_index"] = torch.tensor([names.index(c) for c in batch["category"]])
+            with torch.no_grad():
+                out = model(batch)
+            gt_joints, T = batch["joints_cam"], batch["T_cam_obj"]
+            fit = fit_keypoints(hand, out.joints_cam.double(), iterations=ik_iterations)
+            with torch.no_grad():
+                verts = hand(fit.pose, fit.shape, fit.transl).vertices.float()
+            v2v = (verts - batch["hand_verts_cam"]).norm(dim=-1).mean(-1) * 1000.0
+            rel = lambda j: j - j[:, :1]  # noqa: E731
+            ref_joints = torch.as_tensor(refs["keypoints_rel"], dtype=torch.float32) + gt_joints[:, :1]
+            ref_centre = gt_joints[:, 0] + torch.as_tensor(refs["centre_offset"], dtype=torch.float32)
+            for b, category in enumerate(batch["category"]):
+                sym = get_category(category).symmetry
+                R_ref = torch.as_tensor(refs["rotation"].get(category, np.eye(3)), dtype=torch.float32)
+                common = {"sample_id": batch["sample_id"][b], "category": category, "split": sp}
+                rows.append({**common,
+                             "mpjpe_mm": mpjpe_mm(out.joints_cam[b : b + 1], gt_joints[b : b + 1]).item(),
+                             "mpjpe_rr_mm": mpjpe_mm(rel(out.joints_cam[b : b + 1]), rel(gt_joints[b : b + 1])).item(),
+                             "hand_v2v_mm": v2v[b].item(),
+                             "rot_err_deg": rotation_error_deg(out.R_cam_obj[b : b + 1], T[b : b + 1, :3, :3], sym).item(),
+                             "transl_err_mm": (out.obj_centre_cam[b] - T[b, :3, 3]).norm().item() * 1000.0})
+                ref_rows.append({**common,
+                                 "mpjpe_mm": mpjpe_mm(ref_joints[b : b + 1], gt_joints[b : b + 1]).item(),
+                                 "mpjpe_rr_mm": mpjpe_mm(rel(ref_joints[b : b + 1]), rel(gt_joints[b : b + 1])).item(),
+                                 "rot_err_deg": rotation_error_deg(R_ref[None], T[b : b + 1, :3, :3], sym).item(),
+                                 "transl_err_mm": (ref_centre[b] - T[b, :3, 3]).norm().item() * 1000.0})
+    return rows, ref_rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    """``{"overall": {metric: {"mean", "median"}}, "per_category": {category: {...}}, "samples": n}``."""
+
+    def stats(rs):
+        out = {}
+        for m in METRICS:
+            v = [r[m] for r in rs if m in r]
+            if v:
+                out[m] = {"mean": float(np.mean(v)), "median": float(np.median(v))}
+        return out
+
+    cats = sorted({r["category"] for r in rows})
+    return {"samples": len(rows), "overall": stats(rows),
+            "per_category": {c: stats([r for r in rows if r["category"] == c]) for c in cats}}
+
+
+def cdf_plot(rows: list[dict], ref_rows: list[dict], path: Path) -> None:
+    """Error CDFs of the model (solid) and the references (dashed), one panel per metric."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("mpjpe_rr_mm", "root-relative MPJPE (mm)"), ("hand_v2v_mm", "IK hand vertices (mm)"),
+              ("rot_err_deg", "rotation error (deg, symmetry-aware)"), ("transl_err_mm", "translation error (mm)")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
+    for ax, (metric, label) in zip(axes, panels, strict=True):
+        for rs, style, name in ((rows, "-", "model"), (ref_rows, "--", "reference")):
+            v = np.sort([r[metric] for r in rs if metric in r])
+            if len(v):
+                ax.plot(v, np.arange(1, len(v) + 1) / len(v), style, label=name)
+        ax.set_xlabel(label)
+        ax.set_ylabel("fraction of samples")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def write_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: dict) -> dict:
+    """Write ``metrics.json``, ``samples.csv`` and ``cdf.png`` into ``out``; returns the metrics."""
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = {**meta, "model": summarise(rows), "reference": summarise(ref_rows)}
+    with atomic_path(out / "metrics.json") as tmp:
+        tmp.write_text(json.dumps(metrics, indent=1))
+    with atomic_path(out / "samples.csv") as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["sample_id", "split", "category", *METRICS, *[f"ref_{m}" for m in METRICS]])
+        writer.writeheader()
+        for r, ref in zip(rows, ref_rows, strict=True):
+            writer.writerow({**r, **{f"ref_{m}": ref[m] for m in METRICS if m in ref}})
+    cdf_plot(rows, ref_rows, out / "cdf.png")
+    return metrics
