@@ -363,7 +363,12 @@ def cmd_eval_preceding(args) -> int:
     from chord.bench.preceding import METRICS, evaluate_preceding, load_preceding, write_report
 
     if args.ckpt is None:
-        raise CLIError("no shipped preceding checkpoint in this chord yet; pass --ckpt RUN/checkpoints/best.ckpt")
+        from chord.io.weights import shipped_weights
+
+        try:
+            args.ckpt = shipped_weights("preceding")
+        except FileNotFoundError as e:
+            raise CLIError(f"{e}; pass --ckpt RUN/checkpoints/best.ckpt") from None
     model, _ = load_preceding(args.ckpt)
     rows, refs = evaluate_preceding(model, args.data, args.split, ik_iterations=args.ik_iterations,
                                     progress=not args.no_progress)
@@ -581,7 +586,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     )
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
     p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
-    p.add_argument("--ckpt", type=Path, default=None, help="checkpoint (chord train preceding's RUN/checkpoints/*.ckpt)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="checkpoint (chord train preceding's RUN/checkpoints/*.ckpt; default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--ik-iterations", type=int, default=40, help="LM iterations of the IK fit (default: 40)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from chord.data import comic_format as fmt
+from chord.io.checksum import sha256_file
 
 
 @dataclass
@@ -80,11 +81,11 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
     # checksums
     sums_path = root / "SHA256SUMS"
     if verify_checksums and sums_path.is_file():
-        if manifest.get("sha256sums") != fmt.sha256_file(sums_path):
+        if manifest.get("sha256sums") != sha256_file(sums_path):
             problems.append(f"{sums_path}: does not match the checksum recorded in manifest.json")
         for line in sums_path.read_text().splitlines():
             digest, _, rel = line.partition("  ")
-            if (root / rel).is_file() and fmt.sha256_file(root / rel) != digest:
+            if (root / rel).is_file() and sha256_file(root / rel) != digest:
                 problems.append(f"{root / rel}: checksum mismatch (file changed or corrupt)")
     elif verify_checksums:
         problems.append(f"{sums_path}: missing file")

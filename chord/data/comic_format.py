@@ -16,7 +16,6 @@ renamed, so a file either is complete or does not exist.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -121,14 +120,6 @@ def read_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray
     if missing:
         raise ValueError(f"{path}: missing keys {missing}")
     return data
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -33,6 +33,7 @@ from chord.data import comic_format as fmt
 from chord.data.views import View, ViewSettings, propose_view, visibility_ok
 from chord.grasp.synthesis import FAST_GRASPS, GraspSettings
 from chord.io.atomic import atomic_path
+from chord.io.checksum import sha256_file
 from chord.objects.categories import category_names, get_category
 
 RENDERERS = ("fast", "blender")
@@ -506,12 +507,12 @@ def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progres
         _run(todo, workers, bar)
     elapsed = time.time() - start
     all_files = [p for kind in ("instances", "grasps", "samples") for p in files[kind]]
-    sums = "".join(f"{fmt.sha256_file(root / p)}  {p}\n" for p in all_files)
+    sums = "".join(f"{sha256_file(root / p)}  {p}\n" for p in all_files)
     with atomic_path(root / "SHA256SUMS") as tmp:
         tmp.write_text(sums)
     manifest.update(
         status="complete",
-        sha256sums=fmt.sha256_file(root / "SHA256SUMS"),
+        sha256sums=sha256_file(root / "SHA256SUMS"),
         seconds_last_run=round(elapsed, 1),
     )
     fmt.write_json(manifest_path, manifest)
