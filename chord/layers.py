@@ -19,7 +19,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("train",),  # the training engine
     ("bench",),  # the experiment tables
     ("viz",),  # pictures: contact sheets, overlays, reports
-    ("presets", "cli"),  # the named presets users pick, the ``chord`` command
+    ("cli",),  # the ``chord`` command (and its table of named presets)
 )
 
 
