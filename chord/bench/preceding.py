@@ -30,6 +30,7 @@ from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
 from chord.hand.ik import fit_keypoints
 from chord.io.atomic import atomic_path
+from chord.io.torch_file import read_torch_file
 from chord.metrics.pose import mpjpe_mm, rotation_error_deg
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import category_names, get_category
@@ -47,10 +48,7 @@ def load_preceding(path: str | Path) -> tuple[PrecedingModel, PrecedingExperimen
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    ck = read_torch_file(path, "checkpoint")
     if not isinstance(ck, dict) or "chord_config" not in ck or "state_dict" not in ck:
         raise ValueError(f"{path}: not a chord training checkpoint")
     experiment = from_dict(PrecedingExperiment, ck["chord_config"])

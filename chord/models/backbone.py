@@ -14,6 +14,7 @@ from torch import nn
 from torchvision.models import resnet
 
 from chord.config import Config, setting
+from chord.io.torch_file import read_torch_file
 
 _SPECS = {18: (resnet.BasicBlock, [2, 2, 2, 2]), 34: (resnet.BasicBlock, [3, 4, 6, 3]),
           50: (resnet.Bottleneck, [3, 4, 6, 3])}
@@ -71,10 +72,7 @@ class ResNetBackbone(nn.Module):
         """
         if config.width != 64:
             raise ValueError(f"backbone.weights needs backbone.width=64 (torchvision's), got {config.width}")
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as e:  # torch raises several kinds for a bad file
-            raise ValueError(f"{path}: not a readable torchvision checkpoint ({type(e).__name__}: {e})") from None
+        state = read_torch_file(path, "torchvision checkpoint")
         names = {"conv1": "stem.0", "bn1": "stem.1", "layer1": "stages.0", "layer2": "stages.1", "layer3": "stages.2",
                  "layer4": "stages.3"}
         mapped = {}

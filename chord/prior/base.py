@@ -23,6 +23,7 @@ import torch
 import trimesh
 
 from chord.io.atomic import atomic_path
+from chord.io.torch_file import read_torch_file
 
 PRIOR_FORMAT = "chord-prior"
 PRIOR_VERSION = 1
@@ -73,17 +74,6 @@ def save_prior(path: str | Path, method: str, category: str, mesh: trimesh.Trime
     with atomic_path(path) as tmp:
         torch.save(data, tmp)
     return path
-
-
-def read_torch_file(path: str | Path, what: str):
-    """``torch.load(path, weights_only=True)`` on the CPU; any failure is a ValueError naming the file.
-
-    ``what`` says what the file should have been (``"chord prior file"``, ``"DIT checkpoint"``).
-    """
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several kinds for a bad file
-        raise ValueError(f"{path}: not a readable {what} ({type(e).__name__}: {e})") from None
 
 
 def read_prior_file(path: str | Path) -> dict:

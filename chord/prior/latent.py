@@ -36,7 +36,7 @@ from torch import nn
 from chord.config import Config, require_same, to_dict
 from chord.geometry.marching import extract_mesh_fitted
 from chord.io.atomic import atomic_path
-from chord.prior.base import read_torch_file
+from chord.io.torch_file import read_torch_file
 from chord.prior.data import ShapeSet
 
 EVAL_BATCH = 65536  # points per network call when evaluating

@@ -60,8 +60,7 @@ def _run(cfg: ToyConfig, out, resume=False, val=True):
 
 
 def _weights(path):
-    state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
-    return {k: v for k, v in state.items()}
+    return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
 
 
 def test_fit_drives_the_loss_down_and_writes_the_run_folder(tmp_path):
