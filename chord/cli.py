@@ -51,6 +51,8 @@ def all_presets() -> dict:
     from chord.data.generate import PRESETS as DATA
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
+    from chord.bench.preceding import PRESETS as EVAL_PRECEDING
+    from chord.train.iknet import PRESETS as IKNET
     from chord.train.preceding import PRESETS as PRECEDING
 
     out = {f"data.{k}": v for k, v in DATA.items()}
@@ -58,6 +60,8 @@ def all_presets() -> dict:
     for name, method in METHODS.items():
         out |= {f"prior.{name}.{k}": v for k, v in method.presets.items()}
     out |= {f"train.preceding.{k}": v for k, v in PRECEDING.items()}
+    out |= {f"train.iknet.{k}": v for k, v in IKNET.items()}
+    out |= {f"eval.preceding.{k}": v for k, v in EVAL_PRECEDING.items()}
     return out
 
 
@@ -358,28 +362,57 @@ def cmd_train_preceding(args) -> int:
     return 0
 
 
+def _weights_file(given: Path | None, name: str, flag: str) -> Path:
+    """``given``, or the shipped weights ``name`` (SHA-256 checked)."""
+    if given is not None:
+        return given
+    from chord.io.weights import shipped_weights
+
+    try:
+        return shipped_weights(name)
+    except FileNotFoundError as e:
+        raise CLIError(f"{e}; pass {flag}") from None
+
+
+def cmd_train_iknet(args) -> int:
+    """``chord train iknet``: train IKNet on random hands (and a dataset's grasp poses)."""
+    from chord.train.iknet import train_iknet
+
+    experiment = _resolve_config(args)
+    result = train_iknet(args.out, experiment, data=args.data, resume=args.resume, progress=not args.no_progress)
+    shown = ", ".join(f"{k} {v:.5f}" for k, v in sorted(result.metrics.items()) if k.startswith("val/"))
+    print(f"trained {args.out}: last checkpoint {result.last}, best {result.best}" + (f"; {shown}" if shown else ""))
+    print(f"logs: {args.out}/logs (CSV), {args.out}/tensorboard (tensorboard --logdir {args.out}/tensorboard)")
+    return 0
+
+
 def cmd_eval_preceding(args) -> int:
     """``chord eval preceding``: keypoint, IK-hand and object-pose errors of a checkpoint on a split."""
     from chord.bench.preceding import METRICS, evaluate_preceding, load_preceding, write_report
 
-    if args.ckpt is None:
-        from chord.io.weights import shipped_weights
+    config = _resolve_config(args)
+    ckpt = _weights_file(args.ckpt, "preceding", "--ckpt RUN/checkpoints/best.ckpt")
+    model, _ = load_preceding(ckpt)
+    iknet, iknet_file = None, None
+    if config.hand_pose.ik == "iknet":
+        from chord.hand import load_hand_model
+        from chord.models.iknet import load_iknet
 
-        try:
-            args.ckpt = shipped_weights("preceding")
-        except FileNotFoundError as e:
-            raise CLIError(f"{e}; pass --ckpt RUN/checkpoints/best.ckpt") from None
-    model, _ = load_preceding(args.ckpt)
-    rows, refs = evaluate_preceding(model, args.data, args.split, ik_iterations=args.ik_iterations,
-                                    progress=not args.no_progress)
-    metrics = write_report(rows, refs, args.out, {"checkpoint": str(args.ckpt), "data": str(args.data),
-                                                  "split": args.split})
+        iknet_file = _weights_file(args.iknet, "iknet", "--iknet RUN/checkpoints/best.ckpt")
+        iknet = load_iknet(iknet_file, load_hand_model())
+    rows, refs, timing = evaluate_preceding(model, args.data, args.split, config, iknet, progress=not args.no_progress)
+    from chord.config import to_dict
+
+    metrics = write_report(rows, refs, args.out, {"checkpoint": str(ckpt), "iknet": iknet_file and str(iknet_file),
+                                                  "data": str(args.data), "split": args.split,
+                                                  "config": to_dict(config), **timing})
     print(f"{'':16s}" + "".join(f"{m:>16s}" for m in METRICS))
     for name, summary in [("all", metrics["model"]["overall"]), *metrics["model"]["per_category"].items(),
                           ("reference", metrics["reference"]["overall"])]:
         print(f"{name:16s}" + "".join(f"{summary[m]['median']:16.1f}" if m in summary else f"{'-':>16s}"
                                       for m in METRICS))
-    print(f"(medians; {metrics['model']['samples']} samples) wrote {args.out}/metrics.json, samples.csv, cdf.png")
+    print(f"(medians; {metrics['model']['samples']} samples; IK {timing['ik']}: {timing['ik_ms_per_hand']:.2f} ms per "
+          f"hand) wrote {args.out}/metrics.json, samples.csv, cdf.png")
     return 0
 
 
@@ -574,6 +607,25 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             "train)", example="train.epochs=10 model.backbone.depth=34 train.batch_size=32")
     p.set_defaults(func=cmd_train_preceding)
 
+    p = train_sub.add_parser(
+        "iknet", help="train IKNet: 21 keypoints -> hand pose and shape in one pass",
+        description="Train IKNet (chord.models.iknet: an MLP refining the analytic IK, in the palm frame) on random "
+        "hands within the joint limits and, with --data, jittered copies of the train split's grasp poses; the input "
+        "keypoints get Gaussian noise, the loss compares the posed hand with the clean keypoints. RUN gets "
+        "config.yaml, checkpoints/last.ckpt and best.ckpt, CSV and TensorBoard logs.",
+    )
+    p.add_argument("--data", type=Path, default=None, help="chord dataset whose train-split grasp poses join the "
+                   "random hands (optional)")
+    p.add_argument("--out", type=Path, required=True, help="run folder (created)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
+    if full("train", "iknet"):
+        from chord.train.iknet import PRESETS as IKNET_PRESETS
+
+        _add_config_options(p, IKNET_PRESETS, "cpu", what="the experiment (IKNetExperiment: model, train, hands, "
+                            "noise)", example="train.epochs=10 hands=8192 noise_mm=0")
+    p.set_defaults(func=cmd_train_iknet)
+
     evaluate = sub.add_parser("eval", help="evaluate trained networks on a dataset split")
     eval_sub = evaluate.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
     p = eval_sub.add_parser(
@@ -589,8 +641,15 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--ckpt", type=Path, default=None,
                    help="checkpoint (chord train preceding's RUN/checkpoints/*.ckpt; default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--ik-iterations", type=int, default=40, help="LM iterations of the IK fit (default: 40)")
+    p.add_argument("--iknet", type=Path, default=None,
+                   help="IKNet checkpoint for --set hand_pose.ik=iknet (chord train iknet's RUN/checkpoints/*.ckpt; "
+                   "default: the shipped one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if full("eval", "preceding"):
+        from chord.bench.preceding import PRESETS as EVAL_PRESETS
+
+        _add_config_options(p, EVAL_PRESETS, "default", what="the evaluation (PrecedingEvalConfig: hand_pose, "
+                            "batch_size)", example="hand_pose.ik=iknet hand_pose.iterations=20")
     p.set_defaults(func=cmd_eval_preceding)
 
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")

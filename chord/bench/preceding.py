@@ -4,8 +4,9 @@ Metrics (camera frame, per sample, then per category and overall; DESIGN.md 4.5)
 
 * ``mpjpe_mm``: mean 21-keypoint error; ``mpjpe_rr_mm``: the same after moving both wrists
   to the origin;
-* ``hand_v2v_mm``: mean vertex error of the hand the IK (``fit_keypoints``, optimisation)
-  fits to the estimated keypoints, against the true hand mesh;
+* ``hand_v2v_mm``: mean vertex error of the hand that the IK turns the estimated keypoints
+  into (``hand_pose.ik``: ``optim``, the LM fit ``fit_keypoints``, or ``iknet``), against the
+  true hand mesh; the IK's time per hand goes into the report;
 * ``rot_err_deg``: the symmetry-aware rotation error of the object prior
   (:func:`chord.metrics.pose.rotation_error_deg`); ``transl_err_mm``: the error of its centre.
 
@@ -19,19 +20,21 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from chord.config import from_dict
+from chord.config import Config, from_dict, setting
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
-from chord.hand.ik import fit_keypoints
 from chord.io.atomic import atomic_path
-from chord.io.torch_file import read_torch_file
+from chord.io.weights import read_checkpoint
 from chord.metrics.pose import mpjpe_mm, rotation_error_deg
+from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import category_names, get_category
 from chord.train.preceding import PrecedingExperiment
@@ -39,22 +42,34 @@ from chord.train.preceding import PrecedingExperiment
 METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg", "transl_err_mm")
 
 
+@dataclass(frozen=True)
+class PrecedingEvalConfig(Config):
+    """How ``chord eval preceding`` turns the model's outputs into the reported estimates."""
+
+    hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
+    """Keypoints -> hand: which IK and its settings."""
+    batch_size: int = setting(16, ge=1)
+    """Samples per forward pass (and per batched IK call)."""
+
+
+PRESETS = {"default": PrecedingEvalConfig()}
+"""Named evaluation settings (``chord config show eval.preceding.default``)."""
+
+
 def load_preceding(path: str | Path) -> tuple[PrecedingModel, PrecedingExperiment]:
-    """The network of a ``chord train preceding`` checkpoint (``weights_only`` load), in eval mode.
+    """The network of a ``chord train preceding`` checkpoint (or exported weights), in eval mode.
 
     Raises:
-        FileNotFoundError: no such file. ValueError: not a chord preceding checkpoint.
+        FileNotFoundError: no such file. ValueError: not a preceding checkpoint, or weights
+        that do not fit its config.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    ck = read_torch_file(path, "checkpoint")
-    if not isinstance(ck, dict) or "chord_config" not in ck or "state_dict" not in ck:
-        raise ValueError(f"{path}: not a chord training checkpoint")
-    experiment = from_dict(PrecedingExperiment, ck["chord_config"])
+    config, state = read_checkpoint(path, "preceding", required=("model", "augment"))
+    experiment = from_dict(PrecedingExperiment, config)
     model = PrecedingModel(experiment.model)
-    state = {k.removeprefix("network."): v for k, v in ck["state_dict"].items()}
-    model.load_state_dict(state)
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"{path}: the weights do not fit the checkpoint's config ({str(e).splitlines()[0]})") from None
     return model.eval(), experiment
 
 
@@ -84,13 +99,18 @@ def training_references(root: str | Path) -> dict:
             "rotation": {c: _mean_rotation(np.stack(r)) for c, r in rotations.items()}}
 
 
-def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "test", batch_size: int = 16,
-                       ik_iterations: int = 40, progress: bool = True) -> tuple[list[dict], list[dict]]:
+def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "test",
+                       config: PrecedingEvalConfig = PrecedingEvalConfig(), iknet: IKNet | None = None,
+                       progress: bool = True) -> tuple[list[dict], list[dict], dict]:
     """Per-sample metrics of the model and of the references on a split (see the module docstring).
 
+    Args:
+        model: the preceding network (eval mode); root: the dataset; split: a split or ``"all"``.
+        config: the IK (``hand_pose``) and batch size; iknet: the IKNet for ``hand_pose.ik=iknet``.
     Returns:
-        (model rows, reference rows): one dict per sample with ``sample_id``, ``category`` and
-        the :data:`METRICS` (the references have no ``hand_v2v_mm``).
+        (model rows, reference rows, timing): one dict per sample with ``sample_id``,
+        ``category`` and the :data:`METRICS` (the references have no ``hand_v2v_mm``);
+        timing ``{"ik", "ik_ms_per_hand"}`` (wall time of the batched IK calls, this CPU).
     """
     from tqdm import tqdm
 
@@ -99,15 +119,18 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
     hand = load_hand_model()
     names = category_names()
     rows, ref_rows = [], []
+    ik_seconds = 0.0
     for sp in splits:
         ds = ComicDataset(root, sp, sdf_points=0)
-        loader = torch.utils.data.DataLoader(ds, batch_size=batch_size, shuffle=False)
+        loader = torch.utils.data.DataLoader(ds, batch_size=config.batch_size, shuffle=False)
         for batch in tqdm(loader, desc=f"eval {sp}", disable=not progress, unit="batch"):
             batch["category_index"] = torch.tensor([names.index(c) for c in batch["category"]])
             with torch.no_grad():
                 out = model(batch)
             gt_joints, T = batch["joints_cam"], batch["T_cam_obj"]
-            fit = fit_keypoints(hand, out.joints_cam.double(), iterations=ik_iterations)
+            start = time.perf_counter()
+            fit = keypoints_to_hand(out.joints_cam.double(), hand, config.hand_pose, iknet)
+            ik_seconds += time.perf_counter() - start
             with torch.no_grad():
                 verts = hand(fit.pose, fit.shape, fit.transl).vertices.float()
             v2v = (verts - batch["hand_verts_cam"]).norm(dim=-1).mean(-1) * 1000.0
@@ -129,7 +152,8 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
                                  "mpjpe_rr_mm": mpjpe_mm(rel(ref_joints[b : b + 1]), rel(gt_joints[b : b + 1])).item(),
                                  "rot_err_deg": rotation_error_deg(R_ref[None], T[b : b + 1, :3, :3], sym).item(),
                                  "transl_err_mm": (ref_centre[b] - T[b, :3, 3]).norm().item() * 1000.0})
-    return rows, ref_rows
+    timing = {"ik": config.hand_pose.ik, "ik_ms_per_hand": 1000.0 * ik_seconds / max(1, len(rows))}
+    return rows, ref_rows, timing
 
 
 def summarise(rows: list[dict]) -> dict:

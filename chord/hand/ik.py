@@ -81,18 +81,29 @@ def _rotation_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.where(s > 1e-9, axis / s.clamp_min(1e-12) * angle, torch.zeros_like(axis))
 
 
-def initial_guess(hand, target: torch.Tensor, limits: JointLimits) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Analytic initial root rotation (B,3,3), finger angles (B,15,3) and translation (B,3)."""
+def rest_keypoints(hand, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """The 21 OpenPose-order keypoints (21,3) of the hand's zero pose and mean shape (rest frame, m)."""
+    with torch.no_grad():
+        eye = torch.eye(3, dtype=dtype, device=hand.v_template.device).expand(1, 16, 3, 3)
+        zeros = torch.zeros(1, hand.num_betas, dtype=dtype, device=hand.v_template.device)
+        return hand.keypoints_from_rotations(eye, zeros, zeros[:, :3])[0]
+
+
+def initial_guess(rest: torch.Tensor, target: torch.Tensor, limits: JointLimits) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Analytic IK: root rotation (B,3,3), finger angles (B,15,3) and translation (B,3).
+
+    Args:
+        rest: (21,3) the model's rest keypoints (:func:`rest_keypoints`), OpenPose order.
+        target: (B,21,3) target keypoints, OpenPose order.
+        limits: the joint limits (frames and boxes of the finger angles).
+    """
     B, dtype = target.shape[0], target.dtype
-    shape0 = torch.zeros(B, hand.num_betas, dtype=dtype, device=target.device)
-    rest_j = hand.rest_joints(shape0)  # (B,16,3)
-    rest_tips = hand.v_template[hand.tip_vertex_ids].to(dtype).expand(B, 5, 3)
-    rest_kp = J.mano_tips_to_openpose(torch.cat([rest_j, rest_tips], 1))
+    rest_kp = rest.to(dtype).expand(B, 21, 3)
     R_root, transl = kabsch(rest_kp[:, list(_PALM_OPENPOSE)], target[:, list(_PALM_OPENPOSE)])
-    wrist = rest_j[:, 0]
+    wrist = rest_kp[:, 0]
     transl = transl - (wrist - (R_root @ wrist.unsqueeze(-1)).squeeze(-1))  # the root rotates about the wrist
     target_mt = J.openpose_to_mano_tips(target)  # MANO+tips order
-    rest_mt = torch.cat([rest_j, rest_tips], 1)
+    rest_mt = J.openpose_to_mano_tips(rest_kp)
     global_R = [R_root] + [None] * 15
     local = torch.zeros(B, 16, 3, dtype=dtype, device=target.device)
     lo, hi = limits.lower.to(dtype), limits.upper.to(dtype)
@@ -153,7 +164,7 @@ def fit_keypoints(
     nb = hand.num_betas
 
     with torch.no_grad():
-        R0, angles0, transl0 = initial_guess(hand, target, limits)
+        R0, angles0, transl0 = initial_guess(rest_keypoints(hand), target, limits)
     if hand.use_pca:
         # least-squares PCA coefficients of the initial finger pose
         init_full = anatomical_to_pose(torch.cat([torch.zeros_like(angles0[:, :1]), angles0], 1), limits)[:, 1:]

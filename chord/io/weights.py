@@ -51,3 +51,55 @@ def shipped_weights(name: str, directory: str | Path = WEIGHTS_DIR) -> Path:
         raise ValueError(f"{path}: SHA-256 {actual[:16]}... does not match the manifest's {entry['sha256'][:16]}...; "
                          "the file is corrupt or was replaced")
     return path
+
+
+def read_checkpoint(path: str | Path, kind: str, required: tuple[str, ...] = ()) -> tuple[dict, dict]:
+    """The ``(chord config dict, network state_dict)`` of a training checkpoint or exported weights.
+
+    Reads with ``weights_only=True``; the state is returned in float32 with the engine's
+    ``network.`` prefix removed.
+
+    Args:
+        path: a ``chord train`` checkpoint (``RUN/checkpoints/*.ckpt``) or :func:`export_weights` output.
+        kind: what it should be (``"preceding"``, ``"iknet"``), for the error messages.
+        required: top-level config keys that a checkpoint of this kind has.
+    Raises:
+        FileNotFoundError: no such file. ValueError: unreadable, not a chord checkpoint, or of another kind.
+    """
+    import torch
+
+    from chord.io.torch_file import read_torch_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such checkpoint")
+    ck = read_torch_file(path, f"{kind} checkpoint")
+    if not isinstance(ck, dict) or not isinstance(ck.get("chord_config"), dict) or "state_dict" not in ck:
+        raise ValueError(f"{path}: not a chord training checkpoint")
+    config = ck["chord_config"]
+    missing = [k for k in required if k not in config]
+    if missing or ck.get("kind", kind) != kind:
+        raise ValueError(f"{path}: not a chord {kind} checkpoint (its config lacks {missing or 'nothing'}, "
+                         f"kind {ck.get('kind', 'unknown')!r})")
+    state = {k.removeprefix("network."): v.float() if torch.is_floating_point(v) else v
+             for k, v in ck["state_dict"].items()}
+    return config, state
+
+
+def export_weights(checkpoint: str | Path, out: str | Path, kind: str, half: bool = False) -> Path:
+    """Write a checkpoint's network weights and config only (no optimiser state), optionally as float16.
+
+    The file (``{"kind", "chord_config", "state_dict"}``) is written atomically and loads with
+    ``torch.load(..., weights_only=True)``; :func:`read_checkpoint` reads it like the checkpoint.
+    """
+    import torch
+
+    from chord.io.atomic import atomic_path
+
+    config, state = read_checkpoint(checkpoint, kind)
+    if half:
+        state = {k: v.half() if torch.is_floating_point(v) else v for k, v in state.items()}
+    out = Path(out)
+    with atomic_path(out) as tmp:
+        torch.save({"kind": kind, "chord_config": config, "state_dict": state}, tmp)
+    return out

@@ -40,7 +40,7 @@ def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path
     # evaluate the checkpoint: metrics per category and overall, references, samples, CDFs
     report = tmp_path / "eval"
     assert main(["eval", "preceding", "--data", str(tiny_dataset), "--ckpt", str(out / "checkpoints" / "last.ckpt"),
-                 "--out", str(report), "--no-progress", "--ik-iterations", "5"]) == 0
+                 "--out", str(report), "--no-progress", "--set", "hand_pose.iterations=5"]) == 0
     import json
 
     metrics = json.loads((report / "metrics.json").read_text())
@@ -50,5 +50,7 @@ def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path
     assert "hand_v2v_mm" not in metrics["reference"]["overall"] and metrics["reference"]["samples"] == 4
     assert len((report / "samples.csv").read_text().splitlines()) == 5
     assert (report / "cdf.png").stat().st_size > 10_000
+    assert metrics["ik"] == "optim" and metrics["ik_ms_per_hand"] > 0
+    assert metrics["config"]["hand_pose"] == {"ik": "optim", "iterations": 5}
     assert main(["eval", "preceding", "--data", str(tiny_dataset), "--out", str(report)]) == 2
     assert "pass --ckpt" in capsys.readouterr().err
