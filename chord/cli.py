@@ -48,10 +48,10 @@ def all_presets() -> dict:
     Each component owns its presets (a ``PRESETS`` mapping beside its config); this is the one
     table of their public names.
     """
+    from chord.bench.preceding import PRESETS as EVAL_PRECEDING
     from chord.data.generate import PRESETS as DATA
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
-    from chord.bench.preceding import PRESETS as EVAL_PRECEDING
     from chord.train.iknet import PRESETS as IKNET
     from chord.train.preceding import PRESETS as PRECEDING
 

@@ -27,8 +27,13 @@ from chord.data import comic_format as fmt
 from chord.data.generate import config_of_manifest
 from chord.geometry.rotations import matrix_to_axis_angle, random_rotations
 from chord.hand import load_hand_model
-from chord.hand.limits import (anatomical_to_pose, clamp_to_limits, joint_limits, pose_to_anatomical,
-                               sample_plausible_poses)
+from chord.hand.limits import (
+    anatomical_to_pose,
+    clamp_to_limits,
+    joint_limits,
+    pose_to_anatomical,
+    sample_plausible_poses,
+)
 from chord.models.iknet import IKNet, IKNetConfig, hand_keypoints, iknet_loss
 from chord.train.config import TrainConfig
 from chord.train.datamodule import DataModule

@@ -6,8 +6,16 @@ import pytest
 import torch
 
 from chord.hand import load_hand_model
-from chord.models.iknet import (HandPoseConfig, IKNet, IKNetConfig, check_hand, iknet_loss, keypoints_to_hand,
-                                normalise_keypoints, synthetic_hands)
+from chord.models.iknet import (
+    HandPoseConfig,
+    IKNet,
+    IKNetConfig,
+    check_hand,
+    iknet_loss,
+    keypoints_to_hand,
+    normalise_keypoints,
+    synthetic_hands,
+)
 
 
 def test_normalised_keypoints_are_scale_free():
