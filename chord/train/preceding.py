@@ -40,10 +40,12 @@ class PrecedingExperiment(Config):
     """The network and its loss weights."""
     augment: AugmentConfig = setting(factory=AugmentConfig)
     """Training augmentations (validation samples are not augmented)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=30, batch_size=16, lr=1e-3, lr_milestones=(20,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=24, batch_size=16, lr=1e-3, lr_milestones=(18,)))
     """Optimiser, schedule, hardware."""
     categories: tuple[str, ...] = ()
     """Train on these categories only (empty: every category of the dataset)."""
+    cache: bool = True
+    """Hold the training and validation samples' images and labels in memory (read once)."""
 
 
 PRESETS = {
@@ -59,23 +61,36 @@ class PrecedingSamples(Dataset):
     """The preceding model's view of a split: image, K, joints, object pose, category index.
 
     With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.train.sampling.untag`) and
-    the sample is augmented with draws from ``(seed, epoch, sample)``.
+    the sample is augmented with draws from ``(seed, epoch, sample)``. With ``cache`` the
+    fields it needs (image as uint8, K, joints, object pose, category) are read once into
+    memory (about 0.2 MB per 256^2 sample) instead of decoding every sample file each epoch.
     """
 
     def __init__(self, root: str | Path, split: str, categories: tuple[str, ...] = (),
-                 augment: AugmentConfig | None = None, seed: int = 0):
+                 augment: AugmentConfig | None = None, seed: int = 0, cache: bool = False):
         self.data = ComicDataset(root, split, sdf_points=0, categories=list(categories) or None)
         if len(self.data) == 0:
             raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
         self.augment, self.seed = augment, seed
         self.names = category_names()
+        self.cached = [self._plain(i, uint8=True) for i in range(len(self.data))] if cache else None
+
+    def _plain(self, i: int, uint8: bool = False) -> dict:
+        sample = self.data[i]
+        out = {key: sample[key] for key in ("K", "joints_cam", "T_cam_obj", "category", "sample_id")}
+        out["image"] = (sample["image"] * 255.0).round().to(torch.uint8) if uint8 else sample["image"]
+        return out
 
     def __len__(self) -> int:
         return len(self.data)
 
     def __getitem__(self, k: int) -> dict:
         i, epoch = untag(k, len(self.data)) if self.augment is not None else (k, 0)
-        sample = self.data[i]
+        if self.cached is not None:
+            sample = dict(self.cached[i])
+            sample["image"] = sample["image"].float() / 255.0
+        else:
+            sample = self._plain(i)
         if self.augment is not None:
             sample = augment(sample, np.random.default_rng((self.seed, epoch, i)), self.augment)
         out = {key: sample[key] for key in INPUT_KEYS[:-1]}
@@ -94,9 +109,9 @@ def train_preceding(data: str | Path, out: str | Path, experiment: PrecedingExpe
                     resume: bool = False, progress: bool = True) -> FitResult:
     """Train on the ``train`` split of the dataset ``data`` (validating on ``val``) in the run folder ``out``."""
     t = experiment.train
-    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed)
+    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache)
     try:
-        val = PrecedingSamples(data, "val", experiment.categories)
+        val = PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache)
     except ValueError:
         val = None
     return fit(lambda: build_module(experiment), DataModule(train, val, t, tag_epoch=True), experiment, out,

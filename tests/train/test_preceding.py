@@ -18,6 +18,9 @@ def test_samples_are_augmented_per_epoch_and_keep_the_model_inputs(tiny_dataset)
     assert set(a) == {"image", "K", "joints_cam", "T_cam_obj", "category_index", "sample_id"}
     assert a["sample_id"] == b["sample_id"] and torch.equal(a["image"], again["image"])
     assert not torch.equal(a["image"], b["image"])
+    cached = PrecedingSamples(tiny_dataset, "train", augment=PRESETS["cpu"].augment, seed=0, cache=True)
+    for key in ("image", "K", "joints_cam", "T_cam_obj", "category_index"):
+        assert torch.equal(cached[len(ds)][key], b[key])  # the in-memory copy gives the same samples
     plain = PrecedingSamples(tiny_dataset, "val")
     assert plain[0]["category_index"].item() in (1, 2)  # box or bottle in chord's order
     assert np.isclose(torch.linalg.det(plain[0]["T_cam_obj"][:3, :3]).item(), 1.0, atol=1e-5)
