@@ -2,7 +2,7 @@
 
 Manifest format::
 
-    {"weights": [{"name": "preceding", "file": "preceding.ckpt", "sha256": "...", "config": {...},
+    {"weights": [{"name": "preceding", "file": "preceding.pt", "kind": "preceding", "sha256": "...", "config": {...},
                   "data_command": "...", "training": {"seconds": ..., "hardware": "..."},
                   "test_metrics": {...}}]}
 
@@ -20,9 +20,9 @@ from chord.io.checksum import sha256_file
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 
 
-def read_manifest(directory: str | Path = WEIGHTS_DIR) -> list[dict]:
-    """The manifest's entries (an empty list when chord ships no weights)."""
-    path = Path(directory) / "manifest.json"
+def read_manifest(directory: str | Path | None = None) -> list[dict]:
+    """The manifest's entries in ``directory`` (default :data:`WEIGHTS_DIR`; an empty list when it ships none)."""
+    path = Path(directory or WEIGHTS_DIR) / "manifest.json"
     if not path.is_file():
         return []
     try:
@@ -32,7 +32,7 @@ def read_manifest(directory: str | Path = WEIGHTS_DIR) -> list[dict]:
     return list(entries)
 
 
-def shipped_weights(name: str, directory: str | Path = WEIGHTS_DIR) -> Path:
+def shipped_weights(name: str, directory: str | Path | None = None) -> Path:
     """The path of the shipped weights ``name``, its SHA-256 checked against the manifest.
 
     Raises:
@@ -43,7 +43,7 @@ def shipped_weights(name: str, directory: str | Path = WEIGHTS_DIR) -> Path:
     if name not in entries:
         raise FileNotFoundError(f"this chord ships no {name!r} weights (shipped: {sorted(entries) or 'none'})")
     entry = entries[name]
-    path = Path(directory) / entry["file"]
+    path = Path(directory or WEIGHTS_DIR) / entry["file"]
     if not path.is_file():
         raise FileNotFoundError(f"{path}: the manifest lists it but the file is missing")
     actual = sha256_file(path)

@@ -6,6 +6,10 @@ import numpy as np
 import torch
 
 from chord.cli import main
+from chord.config import to_dict
+from chord.hand import load_hand_model
+from chord.models.iknet import IKNet, IKNetConfig
+from chord.train.iknet import IKNetExperiment
 from chord.train.preceding import PRESETS, PrecedingSamples
 
 TINY = ["train.epochs=2", "train.batch_size=4", "train.num_workers=0", "model.backbone.width=8", "model.input_size=64",
@@ -26,7 +30,7 @@ def test_samples_are_augmented_per_epoch_and_keep_the_model_inputs(tiny_dataset)
     assert np.isclose(torch.linalg.det(plain[0]["T_cam_obj"][:3, :3]).item(), 1.0, atol=1e-5)
 
 
-def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path, capsys):
+def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     args = ["train", "preceding", "--data", str(tiny_dataset), "--out", str(out), "--no-progress", "--set", *TINY]
     assert main(args) == 0
@@ -55,5 +59,22 @@ def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path
     assert (report / "cdf.png").stat().st_size > 10_000
     assert metrics["ik"] == "optim" and metrics["ik_ms_per_hand"] > 0
     assert metrics["config"]["hand_pose"] == {"ik": "optim", "iterations": 5}
+    # the same with IKNet as the IK (an untrained one: the analytic IK it starts from)
+    iknet = tmp_path / "iknet.pt"
+    experiment = IKNetExperiment(model=IKNetConfig(width=16, layers=1))
+    torch.save({"kind": "iknet", "chord_config": to_dict(experiment),
+                "state_dict": IKNet(experiment.model, load_hand_model()).state_dict()}, iknet)
+    assert main(["eval", "preceding", "--data", str(tiny_dataset), "--ckpt", str(out / "checkpoints" / "last.ckpt"),
+                 "--out", str(tmp_path / "eval-iknet"), "--no-progress", "--iknet", str(iknet),
+                 "--set", "hand_pose.ik=iknet"]) == 0
+    with_iknet = json.loads((tmp_path / "eval-iknet" / "metrics.json").read_text())
+    assert with_iknet["ik"] == "iknet" and with_iknet["iknet"] == str(iknet)
+    # the keypoints are the same; only the IK hand differs
+    assert with_iknet["model"]["overall"]["mpjpe_mm"] == metrics["model"]["overall"]["mpjpe_mm"]
+    assert with_iknet["model"]["overall"]["hand_v2v_mm"] != metrics["model"]["overall"]["hand_v2v_mm"]
+    assert main(["eval", "preceding", "--data", str(tiny_dataset), "--out", str(report),
+                 "--ckpt", str(iknet)]) == 2
+    assert "not a chord preceding checkpoint" in capsys.readouterr().err
+    monkeypatch.setattr("chord.io.weights.WEIGHTS_DIR", tmp_path / "no-weights")
     assert main(["eval", "preceding", "--data", str(tiny_dataset), "--out", str(report)]) == 2
-    assert "pass --ckpt" in capsys.readouterr().err
+    assert "ships no 'preceding' weights" in capsys.readouterr().err
