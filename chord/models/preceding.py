@@ -32,7 +32,7 @@ from torch import nn
 from chord.config import Config, ConfigError, setting
 from chord.geometry.rotations import rotation_from_axes
 from chord.models.backbone import BackboneConfig, ResNetBackbone
-from chord.models.integral import VolumetricHead, soft_argmax_3d
+from chord.models.integral import VolumetricHead, heatmap_divergence, integrate
 from chord.objects.categories import category_names, get_category
 
 N_JOINTS = 21
@@ -64,6 +64,12 @@ class PrecedingConfig(Config):
     """Weight of the L1 on their normalised relative depths."""
     w_root: float = setting(1.0, ge=0)
     """Weight of the L1 on the wrist's log-depth."""
+    pyramid_head: bool = True
+    """Add the backbone's stride-16/8/4 stages into the heatmap head's upsamplings (else IPR's plain deconvolutions)."""
+    w_heatmap: float = setting(1.0, ge=0)
+    """Weight of DSNT's Jensen-Shannon heatmap regulariser (Gaussians of heatmap_sigma bins at the targets)."""
+    heatmap_sigma: float = setting(1.0, gt=0)
+    """Width (bins) of the regulariser's target Gaussians."""
     w_rotation: float = setting(1.0, ge=0)
     """Weight of the symmetry-aware L1 on the object's rotation axes."""
 
@@ -89,6 +95,10 @@ class PrecedingOutput:
     obj_centre_cam: torch.Tensor
     axes: torch.Tensor
     R_cam_obj: torch.Tensor
+    p_xy: torch.Tensor | None = None
+    """(B,22,H,W) the image-plane marginals of the heatmaps' softmax (for the heatmap loss)."""
+    p_z: torch.Tensor | None = None
+    """(B,22,D) their depth marginals."""
 
 
 def reference_depth(K: torch.Tensor, size: tuple[int, int], extent: float) -> torch.Tensor:
@@ -125,7 +135,8 @@ class PrecedingModel(nn.Module):
         self.config = config
         self.backbone = ResNetBackbone(config.backbone)
         c5 = self.backbone.channels[-1]
-        self.volumes = VolumetricHead(c5, N_JOINTS + 1, config.depth_bins, config.head_channels)
+        skips = tuple(self.backbone.channels[-2::-1]) if config.pyramid_head else ()
+        self.volumes = VolumetricHead(c5, N_JOINTS + 1, config.depth_bins, config.head_channels, skip_channels=skips)
         self.root = nn.Sequential(nn.Linear(c5, 128), nn.ReLU(inplace=True), nn.Linear(128, 1))
         self.categories = nn.Embedding(len(category_names()), config.category_embedding)
         self.rotation = nn.Sequential(nn.Linear(c5 + config.category_embedding, 256), nn.ReLU(inplace=True),
@@ -142,14 +153,15 @@ class PrecedingModel(nn.Module):
         size = tuple(image.shape[-2:])
         s = self.config.input_size
         x = F.interpolate(image, size=(s, s), mode="bilinear", antialias=True, align_corners=False)
-        c5 = self.backbone((x - self.mean) / self.std)[-1]
-        uvz = soft_argmax_3d(self.volumes(c5))
+        stages = self.backbone((x - self.mean) / self.std)
+        c5 = stages[-1]
+        uvz, p_xy, p_z = integrate(self.volumes(stages))
         pooled = c5.mean(dim=(2, 3))
         log_root = torch.log(reference_depth(K, size, self.config.root_extent)) + self.root(pooled).squeeze(-1)
         points = lift(uvz, log_root.exp(), K, size, self.config.depth_range)
         axes = self.rotation(torch.cat([pooled, self.categories(batch["category_index"])], dim=-1)).view(-1, 2, 3)
         return PrecedingOutput(uvz, log_root, points[:, :N_JOINTS], points[:, N_JOINTS],
-                               axes, rotation_from_axes(axes[:, 0], axes[:, 1]))
+                               axes, rotation_from_axes(axes[:, 0], axes[:, 1]), p_xy, p_z)
 
 
 @functools.cache
@@ -194,5 +206,8 @@ def preceding_loss(out: PrecedingOutput, batch: dict, config: PrecedingConfig) -
         "rotation": rotation_loss(out.axes, T[:, :3, :3], batch["category_index"]).mean(),
     }
     weights = {"uv": config.w_uv, "depth": config.w_depth, "root": config.w_root, "rotation": config.w_rotation}
+    if config.w_heatmap > 0 and out.p_xy is not None:
+        terms["heatmap"] = heatmap_divergence(out.p_xy, out.p_z, target, config.heatmap_sigma).mean()
+        weights["heatmap"] = config.w_heatmap
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms

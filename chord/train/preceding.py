@@ -40,7 +40,7 @@ class PrecedingExperiment(Config):
     """The network and its loss weights."""
     augment: AugmentConfig = setting(factory=AugmentConfig)
     """Training augmentations (validation samples are not augmented)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=24, batch_size=16, lr=1e-3, lr_milestones=(18,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=26, batch_size=16, lr=1e-3, lr_milestones=(20,)))
     """Optimiser, schedule, hardware."""
     categories: tuple[str, ...] = ()
     """Train on these categories only (empty: every category of the dataset)."""

@@ -111,6 +111,7 @@ def test_model_outputs_and_a_tiny_overfit_on_four_samples():
         preceding_loss(model(batch), batch, cfg)["total"].backward()
         opt.step()
     last = preceding_loss(model(batch), batch, cfg)
-    assert set(last) == {"uv", "depth", "root", "rotation", "total"}
+    assert set(last) == {"uv", "depth", "root", "rotation", "heatmap", "total"}
+    assert last["uv"].item() < first["uv"].item()
     assert last["total"].item() < 0.3 * first["total"].item()
     assert np.isfinite(last["total"].item())
