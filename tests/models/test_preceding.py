@@ -8,7 +8,7 @@ import torch
 
 from chord.geometry.rotations import axis_angle_to_matrix, random_rotations
 from chord.models.backbone import BackboneConfig, ResNetBackbone
-from chord.models.integral import soft_argmax_3d
+from chord.models.integral import VolumetricHead, heatmap_divergence, integrate, soft_argmax_3d
 from chord.models.preceding import (
     PrecedingConfig,
     PrecedingModel,
@@ -56,6 +56,34 @@ def test_soft_argmax_recovers_a_synthetic_peak():
     out = soft_argmax_3d(heat)
     torch.testing.assert_close(out[0, 0], torch.tensor([7.5 / W, 3.5 / H, 5.5 / D]), atol=1e-5, rtol=0)
     torch.testing.assert_close(out[0, 1], torch.tensor([4.5 / W, 10.5 / H, 2.5 / D]), atol=2e-3, rtol=0)
+
+
+def test_heatmap_divergence_is_zero_at_the_target_gaussian_and_grows_away_from_it():
+    D, H, W = 8, 16, 12
+    z, y, x = torch.meshgrid(torch.arange(D), torch.arange(H), torch.arange(W), indexing="ij")
+    target = torch.tensor([[[4.5 / W, 10.5 / H, 2.5 / D]]])
+    at = (-((x - 4.0) ** 2 + (y - 10.0) ** 2 + (z - 2.0) ** 2) / 2.0)[None, None]  # the sigma=1 Gaussian there
+    off = (-((x - 8.0) ** 2 + (y - 3.0) ** 2 + (z - 6.0) ** 2) / 2.0)[None, None]
+    _, p_xy, p_z = integrate(at)
+    assert p_xy.shape == (1, 1, H, W) and p_z.shape == (1, 1, D)
+    torch.testing.assert_close(p_xy.sum((-1, -2)), torch.ones(1, 1))
+    assert heatmap_divergence(p_xy, p_z, target).item() < 1e-6
+    uniform = integrate(torch.zeros(1, 1, D, H, W))
+    far = integrate(off)
+    d_uniform = heatmap_divergence(uniform[1], uniform[2], target).item()
+    d_far = heatmap_divergence(far[1], far[2], target).item()
+    assert 0.3 < d_uniform < d_far <= 2 * np.log(2) + 1e-6  # JS is bounded by log 2 per marginal
+
+
+def test_pyramid_head_adds_the_finer_stages():
+    head = VolumetricHead(64, points=3, depth_bins=4, channels=8, skip_channels=(32, 16, 8)).eval()  # BN: fixed statistics
+    stages = [torch.randn(2, 8, 32, 32), torch.randn(2, 16, 16, 16), torch.randn(2, 32, 8, 8), torch.randn(2, 64, 4, 4)]
+    out = head(stages)
+    assert out.shape == (2, 3, 4, 32, 32)
+    changed = [s.clone() for s in stages]
+    changed[0][:, :, :8, :8] += 5.0  # only the stride-4 stage, top-left corner
+    diff = (head(changed) - out).abs().sum((0, 1, 2))
+    assert diff[:8, :8].min() > 0 and diff[16:, 16:].max() == 0  # a local effect through the skip
 
 
 def test_lift_and_normalise_are_inverse():
