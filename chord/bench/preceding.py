@@ -29,6 +29,7 @@ import numpy as np
 import torch
 
 from chord.config import Config, from_dict, setting
+from chord.data.augment import hand_crop
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
 from chord.io.atomic import atomic_path
@@ -124,6 +125,12 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
         ds = ComicDataset(root, sp, sdf_points=0)
         loader = torch.utils.data.DataLoader(ds, batch_size=config.batch_size, shuffle=False)
         for batch in tqdm(loader, desc=f"eval {sp}", disable=not progress, unit="batch"):
+            if model.config.crop_expand > 0:  # the crop around the hand the model was trained on
+                crops = [hand_crop({"image": im, "K": k, "joints_cam": j}, model.config.input_size,
+                                   model.config.crop_expand) for im, k, j in zip(batch["image"], batch["K"],
+                                                                                  batch["joints_cam"], strict=True)]
+                batch["image"] = torch.stack([c["image"] for c in crops])
+                batch["K"] = torch.stack([c["K"] for c in crops])
             batch["category_index"] = torch.tensor([names.index(c) for c in batch["category"]])
             with torch.no_grad():
                 out = model(batch)

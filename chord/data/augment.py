@@ -26,6 +26,8 @@ import torch.nn.functional as F
 from chord.config import Config, setting
 from chord.objects.symmetry import rotation_about
 
+PIXEL_MAPS = ("obj_depth", "hand_depth", "obj_normal", "hand_normal", "obj_mask", "hand_mask", "visible")
+"""A sample's per-pixel maps besides the image (stale after a crop)."""
 KEPT = ("image", "K", "joints_cam", "T_cam_obj", "category", "instance_id", "grasp_id", "sample_id")
 """The sample keys an augmented sample keeps (the others would be stale)."""
 
@@ -69,16 +71,44 @@ def draw_warp(K: np.ndarray, size: tuple[int, int], rng: np.random.Generator, co
     return R, S
 
 
-def warp_image(image: torch.Tensor, H_new_old: np.ndarray) -> torch.Tensor:
+def warp_image(image: torch.Tensor, H_new_old: np.ndarray, out_size: tuple[int, int] | None = None) -> torch.Tensor:
     """Resample (C,H,W) so that old pixel ``p`` lands at ``H_new_old p`` (homogeneous pixel
-    coordinates, pixel centres at +0.5); bilinear, zeros outside."""
+    coordinates, pixel centres at +0.5); bilinear, zeros outside; output (C, *out_size) (default (H,W))."""
     C, Hh, Ww = image.shape
+    oh, ow = out_size or (Hh, Ww)
     inv = np.linalg.inv(H_new_old)
-    ys, xs = np.meshgrid(np.arange(Hh) + 0.5, np.arange(Ww) + 0.5, indexing="ij")
+    ys, xs = np.meshgrid(np.arange(oh) + 0.5, np.arange(ow) + 0.5, indexing="ij")
     p = np.stack([xs, ys, np.ones_like(xs)], -1) @ inv.T
     src = p[..., :2] / p[..., 2:]
     grid = torch.from_numpy(np.stack([src[..., 0] / Ww * 2 - 1, src[..., 1] / Hh * 2 - 1], -1)).float()
     return F.grid_sample(image[None], grid[None], mode="bilinear", padding_mode="zeros", align_corners=False)[0]
+
+
+def hand_box(joints_cam: torch.Tensor, K: torch.Tensor, expand: float, min_side: float = 32.0) -> np.ndarray:
+    """The square crop box around the hand: ``(x0, y0, side)`` pixels, centred on the box of the
+    21 projected keypoints, ``expand`` times its longer side (at least ``min_side``)."""
+    uvw = joints_cam.double().numpy() @ K.double().numpy().T
+    uv = uvw[:, :2] / uvw[:, 2:]
+    lo, hi = uv.min(0), uv.max(0)
+    side = max(expand * float((hi - lo).max()), min_side)
+    centre = 0.5 * (lo + hi)
+    return np.array([centre[0] - side / 2, centre[1] - side / 2, side])
+
+
+def hand_crop(sample: dict, size: int, expand: float) -> dict:
+    """A copy of ``sample`` whose image is the ``size``^2 crop around the hand (:func:`hand_box`).
+
+    Only the intrinsics change, ``K' = S K`` with ``S`` the crop's scale and shift, so every
+    camera-frame label stays valid; the other pixel maps (depth, normals, masks) are dropped.
+    The box comes from the true keypoints, as evaluation protocols give the hand's box.
+    """
+    x0, y0, side = hand_box(sample["joints_cam"], sample["K"], expand)
+    s = size / side
+    S = np.array([[s, 0, -s * x0], [0, s, -s * y0], [0, 0, 1.0]])
+    out = {k: v for k, v in sample.items() if k not in PIXEL_MAPS}
+    out["image"] = warp_image(sample["image"], S, (size, size))
+    out["K"] = torch.from_numpy(S @ sample["K"].double().numpy()).float()
+    return out
 
 
 def colour_jitter(image: torch.Tensor, rng: np.random.Generator, config: AugmentConfig) -> torch.Tensor:

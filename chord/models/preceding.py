@@ -64,6 +64,9 @@ class PrecedingConfig(Config):
     """Weight of the L1 on their normalised relative depths."""
     w_root: float = setting(1.0, ge=0)
     """Weight of the L1 on the wrist's log-depth."""
+    crop_expand: float = setting(1.5, ge=0)
+    """The input is the input_size^2 crop around the hand's keypoint box, this many times its side
+    (chord.data.augment.hand_crop; CHORD's models take images cropped around the hand); 0: the whole image."""
     pyramid_head: bool = True
     """Add the backbone's stride-16/8/4 stages into the heatmap head's upsamplings (else IPR's plain deconvolutions)."""
     w_heatmap: float = setting(1.0, ge=0)

@@ -17,7 +17,7 @@ import torch
 from torch.utils.data import Dataset
 
 from chord.config import Config, setting
-from chord.data.augment import AugmentConfig, augment
+from chord.data.augment import AugmentConfig, augment, hand_crop
 from chord.data.comic import ComicDataset
 from chord.models.backbone import BackboneConfig
 from chord.models.preceding import PrecedingConfig, PrecedingModel, preceding_loss
@@ -60,23 +60,27 @@ PRESETS = {
 class PrecedingSamples(Dataset):
     """The preceding model's view of a split: image, K, joints, object pose, category index.
 
-    With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.train.sampling.untag`) and
+    With ``crop = (size, expand)`` the image is the crop around the hand
+    (:func:`chord.data.augment.hand_crop`). With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.train.sampling.untag`) and
     the sample is augmented with draws from ``(seed, epoch, sample)``. With ``cache`` the
     fields it needs (image as uint8, K, joints, object pose, category) are read once into
     memory (about 0.2 MB per 256^2 sample) instead of decoding every sample file each epoch.
     """
 
     def __init__(self, root: str | Path, split: str, categories: tuple[str, ...] = (),
-                 augment: AugmentConfig | None = None, seed: int = 0, cache: bool = False):
+                 augment: AugmentConfig | None = None, seed: int = 0, cache: bool = False,
+                 crop: tuple[int, float] | None = None):
         self.data = ComicDataset(root, split, sdf_points=0, categories=list(categories) or None)
         if len(self.data) == 0:
             raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
-        self.augment, self.seed = augment, seed
+        self.augment, self.seed, self.crop = augment, seed, crop
         self.names = category_names()
         self.cached = [self._plain(i, uint8=True) for i in range(len(self.data))] if cache else None
 
     def _plain(self, i: int, uint8: bool = False) -> dict:
         sample = self.data[i]
+        if self.crop is not None:
+            sample = hand_crop(sample, *self.crop)
         out = {key: sample[key] for key in ("K", "joints_cam", "T_cam_obj", "category", "sample_id")}
         out["image"] = (sample["image"] * 255.0).round().to(torch.uint8) if uint8 else sample["image"]
         return out
@@ -109,9 +113,11 @@ def train_preceding(data: str | Path, out: str | Path, experiment: PrecedingExpe
                     resume: bool = False, progress: bool = True) -> FitResult:
     """Train on the ``train`` split of the dataset ``data`` (validating on ``val``) in the run folder ``out``."""
     t = experiment.train
-    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache)
+    m = experiment.model
+    crop = (m.input_size, m.crop_expand) if m.crop_expand > 0 else None
+    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache, crop)
     try:
-        val = PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache)
+        val = PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache, crop=crop)
     except ValueError:
         val = None
     return fit(lambda: build_module(experiment), DataModule(train, val, t, tag_epoch=True), experiment, out,
