@@ -56,3 +56,24 @@ def test_colour_jitter_keeps_the_range_and_the_draws_are_seeded():
     c = augment(sample, np.random.default_rng(4))
     assert torch.equal(a["image"], b["image"]) and not torch.equal(a["image"], c["image"])
     assert a["image"].min() >= 0 and a["image"].max() <= 1
+
+
+def test_the_hand_crop_centres_the_keypoints_and_its_image_follows_them():
+    from chord.data.augment import hand_box, hand_crop
+
+    K = torch.tensor([[180.0, 0, 40.0], [0, 180.0, 55.0], [0, 0, 1]])
+    joints = torch.tensor([0.0, 0.0, 0.5]) + torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.02, 0.01], [-0.04, 0.05, -0.02]])
+    uv = _project(joints, K)
+    sample = {"image": _blob_image(uv), "K": K, "joints_cam": joints, "hand_mask": torch.zeros(96, 96),
+              "sample_id": "s"}
+    x0, y0, side = hand_box(joints, K, expand=1.5)
+    span = (uv.max(0).values - uv.min(0).values).max().item()
+    assert np.isclose(side, 1.5 * span) and np.isclose(x0 + side / 2, 0.5 * (uv[:, 0].min() + uv[:, 0].max()).item())
+    crop = hand_crop(sample, size=64, expand=1.5)
+    assert crop["image"].shape == (3, 64, 64) and "hand_mask" not in crop and crop["sample_id"] == "s"
+    uv_crop = _project(joints, crop["K"])
+    torch.testing.assert_close(uv_crop, (uv - torch.tensor([x0, y0], dtype=torch.float32)) * float(64 / side), atol=1e-3, rtol=0)
+    lo, hi = uv_crop.min(0).values, uv_crop.max(0).values
+    torch.testing.assert_close((lo + hi) / 2, torch.tensor([32.0, 32.0]), atol=1e-3, rtol=0)  # centred
+    for u, v in uv_crop:  # each blob lands where K' projects its point
+        assert crop["image"][0, int(v), int(u)] > 0.5
