@@ -58,9 +58,10 @@ class PrecedingConfig(Config):
     """Metres whose image fills the crop at the reference depth k of the wrist-depth regression."""
     category_embedding: int = setting(16, ge=1)
     """Width of the learned category embedding fed to the rotation head."""
-    w_uv: float = setting(1.0, ge=0)
-    """Weight of the L1 on the keypoints' and object centre's normalised image coordinates."""
-    w_depth: float = setting(1.0, ge=0)
+    w_uv: float = setting(10.0, ge=0)
+    """Weight of the L1 on the keypoints' and object centre's normalised image coordinates (10: these
+    terms are about 0.1 against the rotation term's 3, and localisation must drive the from-scratch encoder)."""
+    w_depth: float = setting(10.0, ge=0)
     """Weight of the L1 on their normalised relative depths."""
     w_root: float = setting(1.0, ge=0)
     """Weight of the L1 on the wrist's log-depth."""
