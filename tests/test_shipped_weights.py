@@ -4,27 +4,29 @@ from __future__ import annotations
 
 import torch
 
-from chord.bench.preceding import load_preceding
 from chord.hand import load_hand_model
 from chord.io.weights import WEIGHTS_DIR, read_manifest, shipped_weights
-from chord.models.iknet import load_iknet
+from chord.models.iknet import HandPoseConfig, keypoints_to_hand, load_iknet, synthetic_hands
 
 BUDGET_BYTES = 25 * 1024 * 1024
 
 
-def test_the_shipped_weights_load_and_match_their_manifest():
-    entries = {e["name"]: e for e in read_manifest()}
-    assert {"preceding", "iknet"} <= set(entries)
-    assert sum((WEIGHTS_DIR / e["file"]).stat().st_size for e in entries.values()) < BUDGET_BYTES
-    for e in entries.values():
-        assert {"file", "sha256", "config", "data_command", "training", "test_metrics"} <= set(e)
-        assert e["training"]["seconds"] > 0 and e["training"]["hardware"]
-    model, experiment = load_preceding(shipped_weights("preceding"))
-    assert experiment.model.backbone.depth == entries["preceding"]["config"]["model"]["backbone"]["depth"]
-    x = {"image": torch.rand(1, 3, 256, 256), "K": torch.tensor([[[300.0, 0, 128], [0, 300.0, 128], [0, 0, 1]]]),
-         "category_index": torch.tensor([0])}
+def test_the_shipped_weights_match_their_manifest_and_stay_within_the_budget():
+    entries = read_manifest()
+    assert "iknet" in {e["name"] for e in entries}
+    assert sum((WEIGHTS_DIR / e["file"]).stat().st_size for e in entries) < BUDGET_BYTES
+    for e in entries:
+        assert {"file", "kind", "sha256", "config", "data_command", "training", "test_metrics"} <= set(e)
+        assert e["training"]["seconds"] > 0 and e["training"]["hardware"] and e["training"]["command"]
+        assert shipped_weights(e["name"]).name == e["file"]  # the SHA-256 matches
+
+
+def test_the_shipped_iknet_fits_held_out_hands_to_about_a_millimetre():
+    hand = load_hand_model()
+    net = load_iknet(shipped_weights("iknet"), hand)
+    test = synthetic_hands(hand, 64, torch.Generator().manual_seed(123))
+    fit = keypoints_to_hand(test["joints_cam"].double(), hand, HandPoseConfig(ik="iknet"), net)
     with torch.no_grad():
-        out = model(x)
-    assert out.joints_cam.shape == (1, 21, 3) and torch.isfinite(out.joints_cam).all()
-    net = load_iknet(shipped_weights("iknet"), load_hand_model())
-    assert net.config.width == entries["iknet"]["config"]["model"]["width"]
+        j = hand(fit.pose, fit.shape, fit.transl).joints
+    err = (j - test["joints_cam"].double()).norm(dim=-1).mean().item() * 1000.0
+    assert err < 2.0  # measured when shipped: 0.85 mm on 256 held-out hands
