@@ -65,6 +65,13 @@ def all_presets() -> dict:
     return out
 
 
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """``--out``, ``--resume`` and ``--no-progress`` of every ``chord train`` command."""
+    p.add_argument("--out", type=Path, required=True, help="run folder (created)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
+
+
 def _flag_value_text(value) -> str:
     return ",".join(str(v) for v in value) if isinstance(value, tuple) else str(value)
 
@@ -350,15 +357,20 @@ def cmd_prior_build(args) -> int:
     return 0
 
 
+def _print_run(args, result, digits: int = 4) -> None:
+    """Where a ``chord train`` run left its checkpoints and logs, with its final validation losses."""
+    shown = ", ".join(f"{k} {v:.{digits}f}" for k, v in sorted(result.metrics.items()) if k.startswith("val/"))
+    print(f"trained {args.out}: last checkpoint {result.last}, best {result.best}" + (f"; {shown}" if shown else ""))
+    print(f"logs: {args.out}/logs (CSV), {args.out}/tensorboard (tensorboard --logdir {args.out}/tensorboard)")
+
+
 def cmd_train_preceding(args) -> int:
     """``chord train preceding``: train the hand-pose and object-pose model on a dataset."""
     from chord.train.preceding import train_preceding
 
     experiment = _resolve_config(args)
-    result = train_preceding(args.data, args.out, experiment, resume=args.resume, progress=not args.no_progress)
-    shown = ", ".join(f"{k} {v:.4f}" for k, v in sorted(result.metrics.items()) if k.startswith("val/"))
-    print(f"trained {args.out}: last checkpoint {result.last}, best {result.best}" + (f"; {shown}" if shown else ""))
-    print(f"logs: {args.out}/logs (CSV), {args.out}/tensorboard (tensorboard --logdir {args.out}/tensorboard)")
+    _print_run(args, train_preceding(args.data, args.out, experiment, resume=args.resume,
+                                     progress=not args.no_progress))
     return 0
 
 
@@ -379,10 +391,8 @@ def cmd_train_iknet(args) -> int:
     from chord.train.iknet import train_iknet
 
     experiment = _resolve_config(args)
-    result = train_iknet(args.out, experiment, data=args.data, resume=args.resume, progress=not args.no_progress)
-    shown = ", ".join(f"{k} {v:.5f}" for k, v in sorted(result.metrics.items()) if k.startswith("val/"))
-    print(f"trained {args.out}: last checkpoint {result.last}, best {result.best}" + (f"; {shown}" if shown else ""))
-    print(f"logs: {args.out}/logs (CSV), {args.out}/tensorboard (tensorboard --logdir {args.out}/tensorboard)")
+    _print_run(args, train_iknet(args.out, experiment, data=args.data, resume=args.resume,
+                                 progress=not args.no_progress), digits=5)
     return 0
 
 
@@ -597,9 +607,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "train.strategy=ddp.",
     )
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
-    p.add_argument("--out", type=Path, required=True, help="run folder (created)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
+    _add_run_options(p)
     if full("train", "preceding"):
         from chord.train.preceding import PRESETS as PRECEDING_PRESETS
 
@@ -616,9 +624,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     )
     p.add_argument("--data", type=Path, default=None, help="chord dataset whose train-split grasp poses join the "
                    "random hands (optional)")
-    p.add_argument("--out", type=Path, required=True, help="run folder (created)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
+    _add_run_options(p)
     if full("train", "iknet"):
         from chord.train.iknet import PRESETS as IKNET_PRESETS
 

@@ -22,9 +22,7 @@ from pathlib import Path
 
 from chord.io.atomic import atomic_path
 from chord.io.checksum import sha256_file
-from chord.io.weights import WEIGHTS_DIR, export_weights, read_checkpoint, read_manifest
-
-BUDGET_BYTES = 25 * 1024 * 1024
+from chord.io.weights import BUDGET_BYTES, WEIGHTS_DIR, export_weights, read_checkpoint, read_manifest
 
 
 def main() -> int:

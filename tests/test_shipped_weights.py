@@ -5,10 +5,8 @@ from __future__ import annotations
 import torch
 
 from chord.hand import load_hand_model
-from chord.io.weights import WEIGHTS_DIR, read_manifest, shipped_weights
+from chord.io.weights import BUDGET_BYTES, WEIGHTS_DIR, read_manifest, shipped_weights
 from chord.models.iknet import HandPoseConfig, keypoints_to_hand, load_iknet, synthetic_hands
-
-BUDGET_BYTES = 25 * 1024 * 1024
 
 
 def test_the_shipped_weights_match_their_manifest_and_stay_within_the_budget():

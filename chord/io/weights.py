@@ -18,6 +18,8 @@ from pathlib import Path
 from chord.io.checksum import sha256_file
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
+BUDGET_BYTES = 25 * 1024 * 1024
+"""All shipped weights together stay under this (every version stays in the repository's history)."""
 
 
 def read_manifest(directory: str | Path | None = None) -> list[dict]:

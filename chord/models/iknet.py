@@ -135,6 +135,13 @@ class IKNet(nn.Module):
         return IKOutput(pose, R, angles, out[:, 51:])
 
 
+def posed_keypoints(hand, rotations: torch.Tensor, shape: torch.Tensor) -> torch.Tensor:
+    """The hand's 21 keypoints (B,21,3) for joint rotations (B,16,3,3) and shapes (B,10), no translation."""
+    dtype = hand.v_template.dtype
+    zeros = torch.zeros(len(shape), 3, dtype=dtype, device=shape.device)
+    return hand.keypoints_from_rotations(rotations.to(dtype), shape.to(dtype), zeros)
+
+
 def check_hand(net: IKNet, hand) -> None:
     """Raise ValueError unless ``hand`` is the model ``net`` was trained for (same rest keypoints, full pose)."""
     if hand.use_pca:
@@ -153,9 +160,7 @@ def iknet_loss(out: IKOutput, batch: dict, hand, config: IKNetConfig) -> dict[st
     with ``batch["pose"]`` (B,16,3) the finger angles are supervised too.
     """
     hand = hand.to(out.pose.device)
-    dtype = hand.v_template.dtype
-    zeros = torch.zeros(len(out.shape), 3, dtype=dtype, device=out.pose.device)
-    posed = hand.keypoints_from_rotations(out.rotations.to(dtype), out.shape.to(dtype), zeros)
+    posed = posed_keypoints(hand, out.rotations, out.shape)
     target = batch.get("joints_true", batch["joints_cam"])
     pred = posed - posed[:, _WRIST : _WRIST + 1]
     rel = target - target[:, _WRIST : _WRIST + 1]
@@ -191,8 +196,7 @@ def keypoints_to_hand(joints: torch.Tensor, hand, config: HandPoseConfig = HandP
         out = iknet({"joints_cam": joints.float()})
         dtype = hand.v_template.dtype
         shape = out.shape.to(dtype)
-        zeros = torch.zeros(len(shape), 3, dtype=dtype, device=shape.device)
-        posed = hand.keypoints_from_rotations(out.rotations.to(dtype), shape, zeros)
+        posed = posed_keypoints(hand, out.rotations, shape)
         transl = joints[:, _WRIST].to(dtype) - posed[:, _WRIST]
         kp = posed + transl[:, None]
         residual = (kp - joints.to(dtype)).norm(dim=-1).mean(1)
@@ -214,13 +218,10 @@ def synthetic_hands(hand, n: int, generator: torch.Generator, shape_clip: float 
 
 def hand_keypoints(hand, pose: torch.Tensor, shape: torch.Tensor) -> dict[str, torch.Tensor]:
     """Wrist-relative keypoints ``{"joints_cam": (N,21,3)}`` of full poses (N,16,3) and shapes (N,10), in chunks."""
-    dtype = hand.v_template.dtype
     out = []
     with torch.no_grad():
         for i in range(0, len(pose), 4096):
-            R = axis_angle_to_matrix(pose[i : i + 4096].to(dtype))
-            s = shape[i : i + 4096].to(dtype)
-            kp = hand.keypoints_from_rotations(R, s, torch.zeros(len(s), 3, dtype=dtype))
+            kp = posed_keypoints(hand, axis_angle_to_matrix(pose[i : i + 4096]), shape[i : i + 4096])
             out.append(kp - kp[:, :1])
     return {"joints_cam": torch.cat(out).float()}
 
