@@ -34,12 +34,10 @@ import trimesh
 from torch import nn
 
 from chord.config import Config, require_same, to_dict
-from chord.geometry.marching import extract_mesh_fitted
+from chord.geometry.marching import POINT_BATCH, extract_mesh_fitted
 from chord.io.atomic import atomic_path
 from chord.io.torch_file import read_torch_file
 from chord.prior.data import ShapeSet
-
-EVAL_BATCH = 65536  # points per network call when evaluating
 
 
 def check_samples(what: str, points, sdf, min_samples: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -232,8 +230,8 @@ def level_set_mesh(normalised_sdf: Callable[[torch.Tensor], torch.Tensor], scale
 
 
 def batched(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-    """``fn`` over (N,3) points in chunks of :data:`EVAL_BATCH` (N,) -> (N,)."""
-    out = [fn(c) for c in x.split(EVAL_BATCH)]
+    """``fn`` over (N,3) points in chunks of :data:`POINT_BATCH` (N,) -> (N,)."""
+    out = [fn(c) for c in x.split(POINT_BATCH)]
     return torch.cat(out) if out else x.new_zeros(0)
 
 

@@ -45,3 +45,43 @@ def test_a_fitted_grid_resolves_a_blade_that_one_cubic_grid_steps_over():
     assert sphere.volume == pytest.approx(4 / 3 * np.pi * 0.04**3, rel=0.01)
     with pytest.raises(ValueError, match="no 0.0 level set"):
         extract_mesh_fitted(lambda p: np.ones(len(p)), [0] * 3, [1] * 3, 8)
+
+
+def _torus_sdf(R: float, r: float):
+    def sdf(p: np.ndarray) -> np.ndarray:
+        q = np.stack([np.linalg.norm(p[:, [0, 2]], axis=1) - R, p[:, 1]], 1)
+        return np.linalg.norm(q, axis=1) - r
+
+    return sdf
+
+
+@pytest.mark.parametrize("name,sdf,lo,hi", [
+    ("sphere", lambda p: np.linalg.norm(p - [0.01, 0, 0], axis=1) - 0.04, [-0.05] * 3, [0.06] * 3),
+    ("torus", _torus_sdf(0.05, 0.012), [-0.07] * 3, [0.07] * 3),
+    ("plate", _box_sdf(np.array([0.06, 0.004, 0.05])), [-0.08] * 3, [0.08] * 3),
+])
+def test_coarse_to_fine_equals_the_dense_grid_mesh(name, sdf, lo, hi):
+    from chord.geometry.marching import extract_mesh_coarse_to_fine, mesh_from_grid
+
+    calls = []
+    counted = lambda p: calls.append(len(p)) or sdf(p)  # noqa: E731
+    out = extract_mesh_coarse_to_fine(counted, lo, hi, coarse=16, levels=2, margin=0.5)
+    assert out.cells == 64 and sum(calls) == out.queries
+    step = (np.max(hi) - np.min(lo)) / 64
+    assert out.step == pytest.approx(step)
+    dense_values, _ = evaluate_grid(sdf, lo, np.asarray(lo) + 64 * step, 65)
+    dense = mesh_from_grid(dense_values, np.asarray(lo, float), step)
+    assert out.mesh is not None and len(out.mesh.vertices) == len(dense.vertices)
+    assert np.allclose(np.sort(out.mesh.vertices, axis=0), np.sort(dense.vertices, axis=0), atol=1e-12)
+    assert out.mesh.volume == pytest.approx(dense.volume, rel=1e-9)
+    assert out.queries < out.dense_queries / 3  # the surface band only
+
+
+def test_coarse_to_fine_without_a_surface_returns_no_mesh():
+    from chord.geometry.marching import extract_mesh_coarse_to_fine, surface_cells
+
+    out = extract_mesh_coarse_to_fine(lambda p: np.ones(len(p)), [0] * 3, [1] * 3, coarse=8, levels=1)
+    assert out.mesh is None and out.queries == 9**3  # nothing near a surface: no refinement queries
+    values = np.broadcast_to(np.arange(3.0)[:, None, None] - 0.5, (3, 3, 3))  # x - 0.5: crosses the first cells
+    assert surface_cells(values, step=1.0, margin=0.0)[:, 0, 0].tolist() == [True, False]
+    assert surface_cells(values, step=1.0, margin=0.5)[:, 0, 0].tolist() == [True, True]  # 0.5 <= 0.5 * sqrt(3)
