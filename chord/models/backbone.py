@@ -10,11 +10,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torchvision.models import resnet
 
 from chord.config import Config, setting
 from chord.io.torch_file import read_torch_file
+
+IMAGE_MEAN = (0.485, 0.456, 0.406)
+IMAGE_STD = (0.229, 0.224, 0.225)
+"""Per-channel normalisation of [0,1] RGB before the encoder (torchvision's, kept for local checkpoints)."""
 
 _SPECS = {18: (resnet.BasicBlock, [2, 2, 2, 2]), 34: (resnet.BasicBlock, [3, 4, 6, 3]),
           50: (resnet.Bottleneck, [3, 4, 6, 3])}
@@ -61,6 +66,8 @@ class ResNetBackbone(nn.Module):
         self.stem = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool)
         self.stages = nn.ModuleList([net.layer1, net.layer2, net.layer3, net.layer4])
         self.channels = [w * 2**i * block.expansion for i in range(4)]
+        self.register_buffer("mean", torch.tensor(IMAGE_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGE_STD).view(1, 3, 1, 1), persistent=False)
         if config.weights:
             self.load_torchvision(config.weights, config)
 
@@ -84,6 +91,11 @@ class ResNetBackbone(nn.Module):
         if missing or unexpected:
             raise ValueError(f"{path}: not a resnet{config.depth} checkpoint (missing {missing[:3]}, "
                              f"unexpected {unexpected[:3]})")
+
+    def encode_image(self, image: torch.Tensor, size: int) -> list[torch.Tensor]:
+        """(B,3,H,W) RGB in [0,1], resized to ``size``^2 (antialiased) and normalised -> the four stages."""
+        x = F.interpolate(image, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
+        return self((x - self.mean) / self.std)
 
     def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
         x = self.stem(image)

@@ -36,8 +36,6 @@ from chord.models.integral import VolumetricHead, heatmap_divergence, integrate
 from chord.objects.categories import category_names, get_category
 
 N_JOINTS = 21
-_MEAN = (0.485, 0.456, 0.406)
-_STD = (0.229, 0.224, 0.225)
 
 
 @dataclass(frozen=True)
@@ -145,8 +143,6 @@ class PrecedingModel(nn.Module):
         self.categories = nn.Embedding(len(category_names()), config.category_embedding)
         self.rotation = nn.Sequential(nn.Linear(c5 + config.category_embedding, 256), nn.ReLU(inplace=True),
                                       nn.Linear(256, 6))
-        self.register_buffer("mean", torch.tensor(_MEAN).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(_STD).view(1, 3, 1, 1), persistent=False)
         with torch.no_grad():  # start at the reference depth and the identity rotation
             self.root[-1].weight.mul_(0.01)
             self.root[-1].bias.zero_()
@@ -155,9 +151,7 @@ class PrecedingModel(nn.Module):
     def forward(self, batch: dict) -> PrecedingOutput:
         image, K = batch["image"], batch["K"]
         size = tuple(image.shape[-2:])
-        s = self.config.input_size
-        x = F.interpolate(image, size=(s, s), mode="bilinear", antialias=True, align_corners=False)
-        stages = self.backbone((x - self.mean) / self.std)
+        stages = self.backbone.encode_image(image, self.config.input_size)
         c5 = stages[-1]
         uvz, p_xy, p_z = integrate(self.volumes(stages))
         pooled = c5.mean(dim=(2, 3))

@@ -1,0 +1,69 @@
+"""Per-query-point features of G_S (CHORD Sec. 3.3): pixel-aligned samples of images and maps.
+
+Every function takes query points in the camera frame (OpenCV, metres) and the intrinsics
+of the image they are projected into. Pixel ``(u, v)`` follows chord's convention (pixel
+``i`` spans ``[i, i+1)``, its centre at ``i + 0.5``), which is exactly
+``grid_sample(..., align_corners=False)`` at ``2 u / W - 1``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+DEPTH_SCALE = 0.1
+"""Metres per unit of the appearance depth features (``(map depth - point z) / DEPTH_SCALE``)."""
+
+
+def project_normalised(points_cam: torch.Tensor, K: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """(B,N,3) camera points, (B,3,3) K of an image of ``size`` (H, W) -> (B,N,2) grid_sample coordinates.
+
+    Points behind the camera (z <= 1 mm) are sent outside the image (coordinate 2: sampled as 0).
+    """
+    H, W = size
+    z = points_cam[..., 2]
+    zc = z.clamp_min(1e-3)
+    u = K[:, None, 0, 0] * points_cam[..., 0] / zc + K[:, None, 0, 2]
+    v = K[:, None, 1, 1] * points_cam[..., 1] / zc + K[:, None, 1, 2]
+    grid = torch.stack([2 * u / W - 1, 2 * v / H - 1], dim=-1)
+    return torch.where((z > 1e-3)[..., None], grid, torch.full_like(grid, 2.0))
+
+
+def sample_maps(maps: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """Bilinear samples of (B,C,H,W) maps at (B,N,2) grid coordinates -> (B,N,C); 0 outside the image."""
+    out = F.grid_sample(maps, grid[:, :, None], mode="bilinear", padding_mode="zeros", align_corners=False)
+    return out[..., 0].transpose(1, 2)
+
+
+def image_features(pyramid: list[torch.Tensor], grid: torch.Tensor) -> torch.Tensor:
+    """The backbone's feature maps (each (B,C_i,h_i,w_i), one image frame) sampled at (B,N,2) -> (B,N,sum C_i)."""
+    return torch.cat([sample_maps(level, grid) for level in pyramid], dim=-1)
+
+
+def appearance_features(points_cam: torch.Tensor, K: torch.Tensor, hand_depth: torch.Tensor, hand_normal: torch.Tensor,
+                        obj_depth: torch.Tensor, obj_normal: torch.Tensor) -> torch.Tensor:
+    """CHORD's appearance-aware feature (Eq. 2): the hand's and the object's normal and depth maps at pi(x).
+
+    Args:
+        points_cam: (B,N,3); K: (B,3,3) of the maps' image.
+        hand_depth, obj_depth: (B,H,W) camera z (m), 0 where empty.
+        hand_normal, obj_normal: (B,3,H,W) unit camera-frame normals, 0 where empty.
+    Returns:
+        (B,N,8) ``[n_hand (3), n_obj (3), d_hand, d_obj]``. A normal is the bilinear sample (0
+        off the surface). A depth feature is ``(D(pi(x)) - z) / DEPTH_SCALE``: where the point
+        lies relative to the visible surface along its ray (positive: in front of it), with
+        ``D`` the mean depth of the covered pixels around pi(x); 0 where the map is empty there.
+    """
+    size = tuple(hand_depth.shape[-2:])
+    grid = project_normalised(points_cam, K, size)
+    z = points_cam[..., 2]
+
+    def depth_feature(depth: torch.Tensor) -> torch.Tensor:
+        covered = (depth > 0).to(depth.dtype)
+        sampled = sample_maps(torch.stack([depth, covered], dim=1), grid)  # (B,N,2)
+        weight = sampled[..., 1]
+        mean_depth = sampled[..., 0] / weight.clamp_min(1e-6)
+        return torch.where(weight > 0.5, (mean_depth - z) / DEPTH_SCALE, torch.zeros_like(z))
+
+    normals = sample_maps(torch.cat([hand_normal, obj_normal], dim=1), grid)
+    return torch.cat([normals, depth_feature(hand_depth)[..., None], depth_feature(obj_depth)[..., None]], dim=-1)

@@ -1,0 +1,252 @@
+"""G_S, CHORD's object-prior guided 3D deformation (Sec. 3.3, Appendix A): an implicit network.
+
+For a query point x (camera frame) it concatenates the enabled feature streams
+
+=============== ===== ==============================================================
+stream          width what
+=============== ===== ==============================================================
+points          6     x relative to the prior's centre (camera axes) and x~, x in the
+                      prior's canonical frame (``inv(T_cam_prior) x``), both / point_scale
+image           16    the backbone's four pyramid levels sampled at pi(x), mapped to 16
+appearance      8     hand and object normal and depth maps at pi(x) (features.py)
+shape           16    the prior-anchored latent codes' diffused volume at x~ (shape_codes.py)
+pose            48    x in the hand's 16 joint frames, / point_scale
+=============== ===== ==============================================================
+
+and a DeepSDF-style decoder (5 fully connected layers, the input concatenated again before
+the third) predicts the signed distance to the object (metres, negative inside). A stream
+switched off is absent: the decoder's input is the sum of the enabled widths (94 with all
+on). AlignSDF_C is points + image, iHOI_C adds pose, CHORD adds appearance and shape (the
+presets in :data:`VARIANTS`).
+
+Batches carry (camera frame, metres): ``image`` (B,3,H,W) in [0,1] and its ``K`` (B,3,3),
+``T_cam_prior`` (B,4,4) the prior's pose, ``hand_transforms`` (B,16,4,4) ``T_cam_joint`` of
+the hand (MANO joint order), the maps ``hand_depth``/``obj_depth`` (B,H,W) and
+``hand_normal``/``obj_normal`` (B,3,H,W) in the image's frame, ``category_index`` (B,), and
+``points_cam`` (B,N,3) the queries (``sdf`` (B,N) their targets, for the loss).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+import trimesh
+from torch import nn
+
+from chord.config import Config, setting
+from chord.geometry import invert_transform
+from chord.hand.pose_features import points_in_joint_frames
+from chord.models.backbone import BackboneConfig, ResNetBackbone
+from chord.models.features import appearance_features, image_features, project_normalised
+from chord.models.shape_codes import ShapeCodeVolume
+from chord.objects.categories import category_names
+
+STREAM_WIDTHS = {"points": 6, "appearance": 8, "pose": 48}
+"""Fixed widths of the streams that are not learned mappings (image and shape widths are settings)."""
+
+
+@dataclass(frozen=True)
+class GSConfig(Config):
+    """G_S: the feature streams, their switches, the decoder and the loss."""
+
+    use_points: bool = True
+    """The points stream: x (relative to the prior's centre) and x in the prior's canonical frame (6)."""
+    use_image: bool = True
+    """The image stream: pixel-aligned backbone features."""
+    use_appearance: bool = True
+    """The appearance stream: hand and object depth and normal maps at pi(x) (8)."""
+    use_shape: bool = True
+    """The shape stream: the prior-anchored latent codes' volume at canonical x."""
+    use_pose: bool = True
+    """The pose stream: x in the hand's 16 joint frames (48)."""
+    backbone: BackboneConfig = setting(factory=lambda: BackboneConfig(depth=18, width=16))
+    """The image encoder of the image stream (the paper: ResNet-34/50)."""
+    input_size: int = setting(128, ge=32)
+    """Side the image is resized to before the encoder (a multiple of 32)."""
+    image_dim: int = setting(16, ge=1)
+    """Width the sampled pyramid features are mapped to (the paper's 16)."""
+    shape_dim: int = setting(16, ge=1)
+    """Width of the shape feature (the paper's 16)."""
+    code_dim: int = setting(16, ge=1)
+    """Width of each anchored latent code."""
+    anchors: int = setting(1024, ge=4)
+    """Latent codes per category, on points spread over the prior's surface."""
+    shape_resolution: int = setting(32, ge=4)
+    """Voxels per axis of the shape volume (even)."""
+    shape_channels: int = setting(16, ge=4)
+    """Width of the 3D convolution network that diffuses the codes."""
+    cube_margin: float = setting(1.3, ge=1.0)
+    """The shape volume's cube is the prior's bounding cube grown by this factor."""
+    width: int = setting(256, ge=8)
+    """Width of the decoder's hidden layers (the paper's DeepSDF decoder: 512)."""
+    point_scale: float = setting(0.1, gt=0)
+    """Metres per unit of the point and pose streams' coordinates."""
+    clamp: float = setting(0.02, gt=0)
+    """Clamp (m) of the clamped L1 loss (DeepSDF's delta); predictions are metres."""
+
+    def input_width(self) -> int:
+        """The decoder's input width: the sum of the enabled streams' widths."""
+        return (STREAM_WIDTHS["points"] * self.use_points + self.image_dim * self.use_image
+                + STREAM_WIDTHS["appearance"] * self.use_appearance + self.shape_dim * self.use_shape
+                + STREAM_WIDTHS["pose"] * self.use_pose)
+
+    def check(self) -> None:
+        from chord.config import ConfigError
+
+        if self.input_width() == 0:
+            raise ConfigError("use_points", "every feature stream is off; G_S needs at least one")
+        if self.input_size % 32:
+            raise ConfigError("input_size", f"must be a multiple of 32, got {self.input_size}")
+        if self.shape_resolution % 2:
+            raise ConfigError("shape_resolution", f"must be even, got {self.shape_resolution}")
+
+
+_STREAMS_OFF = dict(use_points=True, use_image=True, use_appearance=False, use_shape=False, use_pose=False)
+VARIANTS = {
+    "chord": GSConfig(),
+    "alignsdf_c": replace(GSConfig(), **_STREAMS_OFF),
+    "ihoi_c": replace(GSConfig(), **{**_STREAMS_OFF, "use_pose": True}),
+}
+"""The paper's rows as configurations of this one model (supplementary Sec. B.1)."""
+
+
+@dataclass
+class PriorFrames:
+    """What G_S keeps of the category priors: per category (chord's order) anchor points on the
+    prior surface and the cube of its shape volume, canonical frame, metres.
+
+    Attributes: anchors (C,A,3); cube_lo (C,3); cube_side (C,).
+    """
+
+    anchors: torch.Tensor
+    cube_lo: torch.Tensor
+    cube_side: torch.Tensor
+
+
+def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float, seed: int = 0) -> PriorFrames:
+    """Anchor points (``anchors`` per category, spread evenly over the surface) and volume cubes of the
+    priors of every category of chord.
+
+    Raises:
+        ValueError: a category without a prior mesh.
+    """
+    names = category_names()
+    missing = [n for n in names if n not in meshes]
+    if missing:
+        raise ValueError(f"G_S needs a prior mesh for every category; missing: {', '.join(missing)}")
+    pts, lo, side = [], [], []
+    for i, name in enumerate(names):
+        mesh = meshes[name]
+        p, _ = trimesh.sample.sample_surface_even(mesh, anchors, seed=seed + i)
+        if len(p) < anchors:  # even sampling may return fewer: top up with plain area sampling
+            extra, _ = trimesh.sample.sample_surface(mesh, anchors - len(p), seed=seed + i)
+            p = np.concatenate([p, extra])
+        bounds = np.asarray(mesh.bounds, float)
+        centre, half = bounds.mean(0), (bounds[1] - bounds[0]).max() / 2 * margin
+        pts.append(p[:anchors])
+        lo.append(centre - half)
+        side.append(2 * half)
+    return PriorFrames(torch.tensor(np.stack(pts), dtype=torch.float32), torch.tensor(np.stack(lo), dtype=torch.float32),
+                       torch.tensor(side, dtype=torch.float32))
+
+
+class SDFDecoder(nn.Module):
+    """DeepSDF's decoder shape: 5 fully connected layers, the input joined again before the third.
+
+    ``forward(x (...,in)) -> (...,)``; ReLU between layers, a linear output.
+    """
+
+    def __init__(self, in_dim: int, width: int):
+        super().__init__()
+        self.l1, self.l2 = nn.Linear(in_dim, width), nn.Linear(width, width)
+        self.l3, self.l4 = nn.Linear(width + in_dim, width), nn.Linear(width, width)
+        self.l5 = nn.Linear(width, 1)
+        self.in_dim = in_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.l2(torch.relu(self.l1(x))))
+        h = torch.relu(self.l4(torch.relu(self.l3(torch.cat([h, x], dim=-1)))))
+        return self.l5(h).squeeze(-1)
+
+
+@dataclass
+class GSContext:
+    """Everything about one batch of images that does not depend on the query points."""
+
+    K: torch.Tensor
+    size: tuple[int, int]
+    T_prior_cam: torch.Tensor
+    prior_centre: torch.Tensor
+    category_index: torch.Tensor
+    pyramid: list[torch.Tensor] | None = None
+    hand_transforms: torch.Tensor | None = None
+    maps: tuple[torch.Tensor, ...] | None = None
+    volumes: torch.Tensor | None = None
+
+
+class ChordSDF(nn.Module):
+    """G_S (see the module docstring). ``forward(batch) -> (B,N)`` signed distances (m)."""
+
+    def __init__(self, config: GSConfig, frames: PriorFrames):
+        super().__init__()
+        self.config = config
+        c = config
+        if c.use_image:
+            self.backbone = ResNetBackbone(c.backbone)
+            self.image_map = nn.Linear(sum(self.backbone.channels), c.image_dim)
+        if c.use_shape:
+            self.shape = ShapeCodeVolume(frames.anchors, frames.cube_lo, frames.cube_side, c.code_dim, c.shape_dim,
+                                         c.shape_resolution, c.shape_channels)
+        self.decoder = SDFDecoder(c.input_width(), c.width)
+
+    def encode(self, batch: dict) -> GSContext:
+        """The per-image part: pyramid features, shape volumes, frames (call once, query many points)."""
+        c, K, image = self.config, batch["K"], batch["image"]
+        T_cam_prior = batch["T_cam_prior"]
+        ctx = GSContext(K=K, size=tuple(image.shape[-2:]), T_prior_cam=invert_transform(T_cam_prior),
+                        prior_centre=T_cam_prior[:, :3, 3], category_index=batch["category_index"])
+        if c.use_image:
+            ctx.pyramid = self.backbone.encode_image(image, c.input_size)
+        if c.use_pose:
+            ctx.hand_transforms = batch["hand_transforms"]
+        if c.use_appearance:
+            ctx.maps = (batch["hand_depth"], batch["hand_normal"], batch["obj_depth"], batch["obj_normal"])
+        if c.use_shape:
+            present, inverse = torch.unique(ctx.category_index, return_inverse=True)
+            ctx.volumes = self.shape.volumes(present)[inverse]
+        return ctx
+
+    def features(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:
+        """(B,N,3) camera-frame queries -> (B,N,input_width) the enabled streams, in the table's order."""
+        c = self.config
+        R, t = ctx.T_prior_cam[:, None, :3, :3], ctx.T_prior_cam[:, None, :3, 3]
+        points_can = (R @ points_cam[..., None]).squeeze(-1) + t
+        parts = []
+        if c.use_points:
+            parts += [(points_cam - ctx.prior_centre[:, None]) / c.point_scale, points_can / c.point_scale]
+        if c.use_image:
+            grid = project_normalised(points_cam, ctx.K, ctx.size)
+            parts.append(self.image_map(image_features(ctx.pyramid, grid)))
+        if c.use_appearance:
+            parts.append(appearance_features(points_cam, ctx.K, *ctx.maps))
+        if c.use_shape:
+            parts.append(self.shape.sample(ctx.volumes, points_can, ctx.category_index))
+        if c.use_pose:
+            parts.append(points_in_joint_frames(points_cam, ctx.hand_transforms) / c.point_scale)
+        return torch.cat(parts, dim=-1)
+
+    def query(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:
+        """(B,N,3) camera-frame queries -> (B,N) signed distances (m)."""
+        return self.decoder(self.features(ctx, points_cam)) * self.config.point_scale
+
+    def forward(self, batch: dict) -> torch.Tensor:
+        return self.query(self.encode(batch), batch["points_cam"])
+
+
+def gs_loss(pred: torch.Tensor, batch: dict, config: GSConfig) -> dict[str, torch.Tensor]:
+    """DeepSDF's clamped L1, in units of the clamp: ``mean |clamp(pred) - clamp(sdf)| / clamp`` (``"total"``, ``"sdf"``)."""
+    d = config.clamp
+    loss = (pred.clamp(-d, d) - batch["sdf"].clamp(-d, d)).abs().mean() / d
+    return {"total": loss, "sdf": loss}

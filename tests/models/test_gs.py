@@ -1,0 +1,150 @@
+"""G_S: its feature streams on hand-made cases, the switches, and an overfit on one object."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from chord.geometry.rotations import axis_angle_to_matrix
+from chord.models.features import appearance_features, project_normalised, sample_maps
+from chord.models.gs import VARIANTS, ChordSDF, GSConfig, gs_loss, prior_frames
+from chord.models.shape_codes import ShapeCodeVolume
+from chord.objects.categories import category_names
+
+K = torch.tensor([[[100.0, 0, 32], [0, 100.0, 24], [0, 0, 1]]])
+
+
+def _pixel_point(u: float, v: float, z: float) -> torch.Tensor:
+    """The camera point at depth z that projects to pixel position (u, v)."""
+    return torch.tensor([(u - 32) * z / 100, (v - 24) * z / 100, z])
+
+
+def test_a_point_projecting_to_a_pixel_centre_samples_that_pixel():
+    maps = torch.arange(48 * 64, dtype=torch.float32).reshape(1, 1, 48, 64)
+    p = _pixel_point(10.5, 7.5, 0.4)[None, None]  # the centre of row 7, column 10
+    grid = project_normalised(p, K, (48, 64))
+    assert sample_maps(maps, grid).item() == pytest.approx(7 * 64 + 10)
+    behind = torch.tensor([[[0.0, 0.0, -0.1]]])
+    assert sample_maps(maps + 1, project_normalised(behind, K, (48, 64))).item() == 0.0
+
+
+def test_appearance_feature_equals_the_map_values_at_a_pixel():
+    H, W = 48, 64
+    hand_depth, obj_depth = torch.zeros(1, H, W), torch.zeros(1, H, W)
+    hand_n, obj_n = torch.zeros(1, 3, H, W), torch.zeros(1, 3, H, W)
+    hand_depth[0, 5:10, 8:14] = 0.45
+    hand_n[0, :, 5:10, 8:14] = torch.tensor([0.0, 0.6, -0.8])[:, None, None]
+    obj_depth[0, 7, 10] = 0.5
+    obj_n[0, :, 7, 10] = torch.tensor([0.0, 0.0, -1.0])
+    f = appearance_features(_pixel_point(10.5, 7.5, 0.4)[None, None], K, hand_depth, hand_n, obj_depth, obj_n)[0, 0]
+    assert f.shape == (8,)
+    assert torch.allclose(f[:6], torch.tensor([0.0, 0.6, -0.8, 0.0, 0.0, -1.0]))
+    assert f[6].item() == pytest.approx((0.45 - 0.4) / 0.1, abs=1e-5)  # the point lies 5 cm in front of the hand
+    assert f[7].item() == pytest.approx((0.5 - 0.4) / 0.1, abs=1e-5)
+    off = appearance_features(_pixel_point(40.5, 30.5, 0.4)[None, None], K, hand_depth, hand_n, obj_depth, obj_n)
+    assert torch.equal(off, torch.zeros(1, 1, 8))  # empty maps there
+
+
+def test_shape_volume_scatters_codes_to_their_voxels_and_samples_them_back():
+    anchors = torch.tensor([[[0.01, 0.02, 0.03], [-0.05, 0.0, 0.04]]])
+    vol = ShapeCodeVolume(anchors, cube_lo=torch.tensor([[-0.08, -0.08, -0.08]]), cube_side=torch.tensor([0.16]),
+                          code_dim=4, out_dim=3, resolution=8)
+    grid = vol.scatter(torch.tensor([0]))
+    assert grid.shape == (1, 4, 8, 8, 8)
+    ix = vol.voxel_index(anchors, torch.tensor([0]))[0]
+    assert ix.tolist() == [[4, 5, 5], [1, 4, 6]]  # floor((p + 0.08) / 0.02)
+    assert torch.allclose(grid[0, :, 4, 5, 5], vol.codes[0, 0]) and torch.allclose(grid[0, :, 1, 4, 6], vol.codes[0, 1])
+    assert (grid.abs().sum(1) > 0).sum() == 2
+    # sampling at a voxel centre returns that voxel of the volume, in (ix, iy, iz) order
+    volumes = torch.randn(1, 3, 8, 8, 8)
+    centre = torch.tensor([[[-0.08 + 0.02 * 2.5, -0.08 + 0.02 * 6.5, -0.08 + 0.02 * 1.5]]])
+    assert torch.allclose(vol.sample(volumes, centre, torch.tensor([0]))[0, 0], volumes[0, :, 2, 6, 1], atol=1e-6)
+    outside = torch.tensor([[[0.5, 0.0, 0.0]]])
+    assert torch.equal(vol.sample(volumes, outside, torch.tensor([0])), torch.zeros(1, 1, 3))
+
+
+def _frames(anchors: int = 64):
+    meshes = {name: trimesh.creation.box(extents=[0.06 + 0.01 * i, 0.1, 0.05]) for i, name in enumerate(category_names())}
+    return prior_frames(meshes, anchors=anchors, margin=1.3)
+
+
+def _batch(B: int = 2, N: int = 50, H: int = 64) -> dict:
+    g = torch.Generator().manual_seed(0)
+    T = torch.eye(4).repeat(B, 1, 1)
+    T[:, :3, :3] = axis_angle_to_matrix(torch.randn(B, 3, generator=g) * 0.5)
+    T[:, :3, 3] = torch.tensor([0.0, 0.0, 0.45])
+    hand = torch.eye(4).repeat(B, 16, 1, 1)
+    hand[..., :3, 3] = torch.randn(B, 16, 3, generator=g) * 0.03 + torch.tensor([0.0, 0.0, 0.45])
+    Kb = torch.tensor([[200.0, 0, H / 2], [0, 200.0, H / 2], [0, 0, 1]]).repeat(B, 1, 1)
+    return {"image": torch.rand(B, 3, H, H, generator=g), "K": Kb, "T_cam_prior": T, "hand_transforms": hand,
+            "hand_depth": torch.rand(B, H, H, generator=g), "hand_normal": torch.randn(B, 3, H, H, generator=g),
+            "obj_depth": torch.rand(B, H, H, generator=g), "obj_normal": torch.randn(B, 3, H, H, generator=g),
+            "category_index": torch.tensor([0, 3])[:B],
+            "points_cam": torch.randn(B, N, 3, generator=g) * 0.05 + torch.tensor([0.0, 0.0, 0.45]),
+            "sdf": torch.randn(B, N, generator=g) * 0.01}
+
+
+def test_feature_widths_follow_the_switches():
+    frames = _frames()
+    batch = _batch()
+    assert GSConfig().input_width() == 94  # the paper's 94-d input
+    for name, config, width in [("chord", VARIANTS["chord"], 94), ("alignsdf_c", VARIANTS["alignsdf_c"], 22),
+                                ("ihoi_c", VARIANTS["ihoi_c"], 70),
+                                ("no shape", replace(GSConfig(), use_shape=False), 78),
+                                ("no image", replace(GSConfig(), use_image=False), 78)]:
+        net = ChordSDF(replace(config, input_size=64), frames)
+        assert net.decoder.in_dim == width, name
+        assert net.features(net.encode(batch), batch["points_cam"]).shape == (2, 50, width), name
+        assert hasattr(net, "backbone") == config.use_image and hasattr(net, "shape") == config.use_shape
+    with pytest.raises(ValueError, match="every feature stream is off"):
+        GSConfig(use_points=False, use_image=False, use_appearance=False, use_shape=False, use_pose=False)
+
+
+def test_points_and_pose_streams_on_hand_made_frames():
+    frames = _frames()
+    batch = _batch(B=1, N=1)
+    net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_appearance=False, use_shape=False), frames)
+    T = batch["T_cam_prior"][0]
+    on_prior = torch.tensor([0.02, -0.03, 0.01])
+    x = (T[:3, :3] @ on_prior + T[:3, 3])[None, None]  # a point of the posed prior
+    f = net.features(net.encode(batch), x)[0, 0]
+    assert torch.allclose(f[3:6] * 0.1, on_prior, atol=1e-6)  # the canonical x is that point on the prior
+    joint = batch["hand_transforms"][0, 5, :3, 3][None, None]  # a joint's own origin
+    f = net.features(net.encode(batch), joint)[0, 0]
+    assert torch.allclose(f[6 + 15 : 6 + 18], torch.zeros(3), atol=1e-6)  # is zero in that joint's frame
+
+
+def test_prior_frames_need_every_category():
+    with pytest.raises(ValueError, match="missing: bottle"):
+        prior_frames({"mug": trimesh.creation.box()}, anchors=8, margin=1.2)
+    f = _frames(anchors=32)
+    assert f.anchors.shape == (6, 32, 3) and f.cube_side[0].item() == pytest.approx(0.1 * 1.3, rel=1e-5)
+
+
+def test_overfit_one_object_reaches_a_small_sdf_error():
+    torch.manual_seed(0)
+    frames = _frames()
+    batch = _batch(B=1, N=512)
+    R, t = batch["T_cam_prior"][0, :3, :3], batch["T_cam_prior"][0, :3, 3]
+    g = torch.Generator().manual_seed(1)
+    can = (torch.rand(512, 3, generator=g) - 0.5) * 0.12
+    batch["points_cam"] = (can @ R.T + t)[None]
+    batch["sdf"] = (can.norm(dim=-1) - 0.04)[None]  # a 4 cm sphere at the prior's centre
+    config = replace(GSConfig(), input_size=64, width=64, clamp=0.05, use_image=False,  # BatchNorm at B=1 is noise
+                     shape_resolution=8)
+    net = ChordSDF(config, frames)
+    opt = torch.optim.Adam(net.parameters(), lr=2e-3)
+    for _ in range(300):
+        loss = gs_loss(net(batch), batch, config)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    net.eval()
+    with torch.no_grad():
+        err = (net(batch) - batch["sdf"]).abs().mean().item()
+    assert err < 2e-3  # under 2 mm mean error on a shape with SDF values up to 6 cm
+    assert np.isfinite(err)
