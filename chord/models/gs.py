@@ -117,27 +117,34 @@ class PriorFrames:
     """What G_S keeps of the category priors: per category (chord's order) anchor points on the
     prior surface and the cube of its shape volume, canonical frame, metres.
 
-    Attributes: anchors (C,A,3); cube_lo (C,3); cube_side (C,).
+    Attributes: anchors (C,A,3); cube_lo (C,3); cube_side (C,); known (C,) bool: the categories
+    that had a prior (the others hold placeholders and cannot be reconstructed).
     """
 
     anchors: torch.Tensor
     cube_lo: torch.Tensor
     cube_side: torch.Tensor
+    known: torch.Tensor
 
 
 def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float, seed: int = 0) -> PriorFrames:
-    """Anchor points (``anchors`` per category, spread evenly over the surface) and volume cubes of the
-    priors of every category of chord.
+    """Anchor points (``anchors`` per category, spread evenly over the surface) and volume cubes of
+    the given priors, in the order of :func:`chord.objects.categories.category_names`.
 
     Raises:
-        ValueError: a category without a prior mesh.
+        ValueError: no prior at all, or a name that is no category.
     """
     names = category_names()
-    missing = [n for n in names if n not in meshes]
-    if missing:
-        raise ValueError(f"G_S needs a prior mesh for every category; missing: {', '.join(missing)}")
+    unknown = sorted(set(meshes) - set(names))
+    if unknown or not meshes:
+        raise ValueError(f"G_S needs priors of chord's categories {names}; got {sorted(meshes)}")
     pts, lo, side = [], [], []
     for i, name in enumerate(names):
+        if name not in meshes:
+            pts.append(np.zeros((anchors, 3)))
+            lo.append(-np.ones(3) / 2)
+            side.append(1.0)
+            continue
         mesh = meshes[name]
         p, _ = trimesh.sample.sample_surface_even(mesh, anchors, seed=seed + i)
         if len(p) < anchors:  # even sampling may return fewer: top up with plain area sampling
@@ -148,8 +155,8 @@ def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float
         pts.append(p[:anchors])
         lo.append(centre - half)
         side.append(2 * half)
-    return PriorFrames(torch.tensor(np.stack(pts), dtype=torch.float32), torch.tensor(np.stack(lo), dtype=torch.float32),
-                       torch.tensor(side, dtype=torch.float32))
+    f32 = lambda x: torch.tensor(np.asarray(x), dtype=torch.float32)  # noqa: E731
+    return PriorFrames(f32(np.stack(pts)), f32(np.stack(lo)), f32(side), torch.tensor([n in meshes for n in names]))
 
 
 class SDFDecoder(nn.Module):
@@ -200,6 +207,7 @@ class ChordSDF(nn.Module):
             self.shape = ShapeCodeVolume(frames.anchors, frames.cube_lo, frames.cube_side, c.code_dim, c.shape_dim,
                                          c.shape_resolution, c.shape_channels)
         self.decoder = SDFDecoder(c.input_width(), c.width)
+        self.register_buffer("known_categories", frames.known.clone())
 
     def encode(self, batch: dict) -> GSContext:
         """The per-image part: pyramid features, shape volumes, frames (call once, query many points)."""

@@ -99,3 +99,24 @@ def read_prior_file(path: str | Path) -> dict:
     if missing:
         raise ValueError(f"{path}: prior file lacks {missing}")
     return data
+
+
+def prior_meshes(folder: str | Path, method: str, categories: list[str] | tuple[str, ...]) -> dict[str, trimesh.Trimesh]:
+    """The prior surfaces ``FOLDER/<category>_<method>.prior`` of ``categories`` (canonical frame, metres).
+
+    Raises:
+        FileNotFoundError: a category's file is missing (the message says how to build it).
+        ValueError: a file that is not a prior, or a prior of another method or category.
+    """
+    out = {}
+    for category in categories:
+        path = Path(folder) / f"{category}_{method}.prior"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no {method} prior of {category}; build it with `chord prior build "
+                                    f"--category {category} --method {method} --data DIR --out {path}`")
+        data = read_prior_file(path)
+        if data["method"] != method or data["category"] != category:
+            raise ValueError(f"{path}: holds the {data['method']} prior of {data['category']}, "
+                             f"not the {method} prior of {category}")
+        out[category] = trimesh.Trimesh(data["vertices"].numpy(), data["faces"].numpy(), process=False)
+    return out

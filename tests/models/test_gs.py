@@ -118,9 +118,11 @@ def test_points_and_pose_streams_on_hand_made_frames():
     assert torch.allclose(f[6 + 15 : 6 + 18], torch.zeros(3), atol=1e-6)  # is zero in that joint's frame
 
 
-def test_prior_frames_need_every_category():
-    with pytest.raises(ValueError, match="missing: bottle"):
-        prior_frames({"mug": trimesh.creation.box()}, anchors=8, margin=1.2)
+def test_prior_frames_mark_the_categories_without_a_prior():
+    one = prior_frames({"box": trimesh.creation.box(extents=[0.1, 0.2, 0.1])}, anchors=8, margin=1.2)
+    assert one.known.tolist() == [name == "box" for name in category_names()]
+    with pytest.raises(ValueError, match="got \\['cup'\\]"):
+        prior_frames({"cup": trimesh.creation.box()}, anchors=8, margin=1.2)
     f = _frames(anchors=32)
     assert f.anchors.shape == (6, 32, 3) and f.cube_side[0].item() == pytest.approx(0.1 * 1.3, rel=1e-5)
 

@@ -1,0 +1,200 @@
+"""Training CHORD's deformation networks in the paper's stages: G_N, then G_S (Appendix A).
+
+``chord train chord --data DIR --priors DIR --out RUN [--stage gn|gs|all]`` runs
+:func:`train_chord`. The preceding models train on their own (``chord train preceding``);
+G_N and G_S train on perturbed ground-truth poses (:mod:`chord.train.chord_data`), so the
+two stages are independent and each is its own resumable run folder::
+
+    RUN/gn/   G_N's run (config.yaml, checkpoints/, logs/, tensorboard/)
+    RUN/gs/   G_S's run
+
+Presets: ``cpu`` (the default; trains the shipped networks on a 2-core CPU) and ``paper``
+(Appendix A: ResNet-34, 256^2 images, batch 32, 100 epochs, learning rate 1e-4 decayed to
+1e-5 after 70 epochs, the paper's decoder width 512 and pix2pixHD's generator size; a GPU).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from torch import nn
+
+from chord.config import Config, setting
+from chord.data.augment import AugmentConfig
+from chord.hand import load_hand_model
+from chord.models.backbone import BackboneConfig
+from chord.models.gn import GNConfig, NormalDepthNet, PerceptualLoss, gn_loss
+from chord.models.gs import ChordSDF, GSConfig, gs_loss, prior_frames
+from chord.prior.base import prior_meshes
+from chord.recon.inputs import PriorRenderer
+from chord.train.chord_data import ChordSamples
+from chord.train.config import PAPER as PAPER_TRAIN
+from chord.train.config import TrainConfig
+from chord.train.datamodule import DataModule
+from chord.train.engine import FitResult, fit
+from chord.train.module import TaskModule
+from chord.train.perturb import PerturbConfig
+
+STAGES = ("gn", "gs")
+
+
+@dataclass(frozen=True)
+class ChordDataConfig(Config):
+    """What both stages train on."""
+
+    priors: str = ""
+    """Folder of the category priors, ``<category>_<prior_method>.prior`` (chord prior build)."""
+    prior_method: str = setting("dit", choices=("voxel", "deepsdf", "dit"))
+    """Which prior files to use (the paper's best: dit)."""
+    image_size: int = setting(128, ge=16)
+    """Side of the networks' images and maps (the dataset's side divided by an integer)."""
+    sdf_points: int = setting(1024, ge=1)
+    """SDF samples per G_S training item (drawn afresh every epoch)."""
+    variants: int = setting(1, ge=1)
+    """Perturbation draws per sample, rendered once (epoch e uses draw e % variants)."""
+    perturb: PerturbConfig = setting(factory=PerturbConfig)
+    """Sizes of the pose perturbations."""
+    augment: AugmentConfig = setting(factory=lambda: AugmentConfig(scale=0.0, shift=0.0, rotation_deg=0.0))
+    """Colour jitter of the training images (geometric augmentations would stale the rendered maps: off)."""
+    categories: tuple[str, ...] = ()
+    """Train on these categories only (empty: every category of the dataset)."""
+
+
+@dataclass(frozen=True)
+class GNTraining(Config):
+    """G_N's network and training."""
+
+    model: GNConfig = setting(factory=GNConfig)
+    """The network and its loss."""
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=20, batch_size=16, lr=1e-3, lr_milestones=(15,)))
+    """Optimiser, schedule, hardware."""
+
+
+@dataclass(frozen=True)
+class GSTraining(Config):
+    """G_S's network and training."""
+
+    model: GSConfig = setting(factory=lambda: GSConfig(shape_resolution=24))
+    """The network and its loss."""
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=20, batch_size=16, lr=5e-4, lr_milestones=(15,)))
+    """Optimiser, schedule, hardware."""
+
+
+@dataclass(frozen=True)
+class ChordExperiment(Config):
+    """Everything that determines a CHORD training run (both stages)."""
+
+    data: ChordDataConfig = setting(factory=ChordDataConfig)
+    """The training data of both stages."""
+    gn: GNTraining = setting(factory=GNTraining)
+    """Stage 1: G_N."""
+    gs: GSTraining = setting(factory=GSTraining)
+    """Stage 2: G_S."""
+
+
+@dataclass(frozen=True)
+class StageExperiment(Config):
+    """One stage's run: what its run folder records (and checks on resume)."""
+
+    stage: str = setting("gn", choices=STAGES)
+    """Which network: gn | gs."""
+    data: ChordDataConfig = setting(factory=ChordDataConfig)
+    """The training data."""
+    gn: GNConfig = setting(factory=GNConfig)
+    """G_N's settings (stage gn)."""
+    gs: GSConfig = setting(factory=GSConfig)
+    """G_S's settings (stage gs)."""
+    train: TrainConfig = setting(factory=TrainConfig)
+    """The stage's training."""
+
+
+_PAPER_TRAIN = replace(PAPER_TRAIN, num_workers=4)
+PRESETS = {
+    "cpu": ChordExperiment(),
+    "paper": ChordExperiment(
+        data=replace(ChordDataConfig(), image_size=256, sdf_points=2048, variants=4),
+        gn=GNTraining(model=replace(GNConfig(), input_size=256, channels=64, downsamples=4, blocks=9), train=_PAPER_TRAIN),
+        gs=GSTraining(model=replace(GSConfig(), backbone=BackboneConfig(depth=34, width=64), input_size=256, width=512,
+                                    shape_resolution=32, shape_channels=32), train=_PAPER_TRAIN)),
+}
+"""Named experiments (``chord config show train.chord.paper``)."""
+
+
+def stage_experiment(experiment: ChordExperiment, stage: str) -> StageExperiment:
+    """The part of ``experiment`` that one stage's run depends on."""
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}; choose one of {STAGES}")
+    part = experiment.gn if stage == "gn" else experiment.gs
+    other = {"gs": GSConfig()} if stage == "gn" else {"gn": GNConfig()}  # the other network's settings: defaults
+    return StageExperiment(stage=stage, data=experiment.data, train=part.train, **{stage: part.model}, **other)
+
+
+class GNLoss(nn.Module):
+    """G_N's loss with its (optional, frozen) perceptual network; not part of the checkpoint."""
+
+    def __init__(self, config: GNConfig):
+        super().__init__()
+        self.config = config
+        vgg = PerceptualLoss(config.perceptual_weights) if config.perceptual_weights else None
+        object.__setattr__(self, "_vgg", vgg)  # unregistered: the checkpoint holds G_N only
+
+    def forward(self, out, batch):
+        vgg = self._vgg.to(out.raw.device) if self._vgg is not None else None
+        return gn_loss(out, batch, self.config, vgg)
+
+
+def load_priors(data: ChordDataConfig, categories) -> dict:
+    """The prior meshes of ``categories`` from ``data.priors``."""
+    if not data.priors:
+        raise ValueError("no priors folder: pass --priors DIR (or --set data.priors=DIR) holding "
+                         f"<category>_{data.prior_method}.prior files")
+    return prior_meshes(data.priors, data.prior_method, list(categories))
+
+
+def dataset_categories(root: str | Path, wanted: tuple[str, ...]) -> list[str]:
+    """The categories a training run covers: ``wanted``, else every category of the dataset."""
+    from chord.data import comic_format as fmt
+
+    have = list(fmt.read_manifest(Path(root))["config"]["categories"])
+    missing = [c for c in wanted if c not in have]
+    if missing:
+        raise ValueError(f"{root}: the dataset has no {', '.join(missing)} (it has {', '.join(have)})")
+    return list(wanted) or have
+
+
+def build_network(stage: StageExperiment, meshes: dict) -> nn.Module:
+    """The stage's plain network (G_S anchors its codes on the priors ``meshes``)."""
+    if stage.stage == "gn":
+        return NormalDepthNet(stage.gn)
+    return ChordSDF(stage.gs, prior_frames(meshes, stage.gs.anchors, stage.gs.cube_margin, seed=stage.train.seed))
+
+
+def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,
+                progress: bool = True) -> FitResult:
+    """Train one stage on the ``train`` split of ``data`` (validating on ``val``) in the run folder ``out``."""
+    d, t = stage.data, stage.train
+    categories = dataset_categories(data, d.categories)
+    meshes = load_priors(d, categories)
+    renderer, hand = PriorRenderer(meshes), load_hand_model("open")
+    common = dict(stage=stage.stage, size=d.image_size, priors=renderer, hand=hand, perturb=d.perturb,
+                  variants=d.variants, sdf_points=d.sdf_points, seed=t.seed, categories=tuple(categories),
+                  progress=progress)
+    train = ChordSamples(data, "train", augment=d.augment, **common)
+    try:
+        val = ChordSamples(data, "val", **{**common, "variants": 1})
+    except ValueError:
+        val = None
+    loss = GNLoss(stage.gn) if stage.stage == "gn" else functools.partial(gs_loss, config=stage.gs)
+    return fit(lambda: TaskModule(build_network(stage, meshes), loss, t), DataModule(train, val, t, tag_epoch=True),
+               stage, out, resume=resume, progress=progress)
+
+
+def train_chord(data: str | Path, out: str | Path, experiment: ChordExperiment = PRESETS["cpu"], stage: str = "all",
+                resume: bool = False, progress: bool = True) -> dict[str, FitResult]:
+    """Train G_N and/or G_S (``stage`` gn | gs | all) into ``out/gn`` and ``out/gs``."""
+    stages = STAGES if stage == "all" else (stage,)
+    if any(s not in STAGES for s in stages):
+        raise ValueError(f"unknown stage {stage!r}; choose gn, gs or all")
+    return {s: train_stage(data, Path(out) / s, stage_experiment(experiment, s), resume, progress) for s in stages}

@@ -1,0 +1,140 @@
+"""The training samples of G_N and G_S: a split of a chord dataset at the networks' resolution,
+with perturbed poses and the maps rendered from them, computed once and held in memory.
+
+Per sample and per perturbation ``variant`` (drawn from ``(seed, variant, sample)``):
+
+* the prior at a perturbed pose ``T_cam_prior`` and the hand at a perturbed pose (its joint
+  transforms ``hand_transforms``), both rendered into depth and normal maps
+  (:func:`chord.recon.inputs.render_pose_maps`) at ``size``^2 with the downsampled K;
+* the ground truth, block-averaged to ``size``: the image, the object's depth and normal maps.
+
+Epoch ``e`` uses variant ``e % variants``, so no epoch waits on the renderer. G_N learns
+``(image, hand maps, prior maps) -> object maps``; G_S learns the SDF at the instance's stored
+SDF samples (``sdf_points`` per sample, drawn afresh from ``(seed, epoch, sample)``) from the
+image, the perturbed poses, the rendered hand maps and the ground-truth object maps (the
+paper's "ground truths with perturbation"; at test time the object maps come from G_N).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.data import Dataset
+from tqdm import tqdm
+
+from chord.data.augment import AugmentConfig, colour_jitter
+from chord.data.comic import ComicDataset
+from chord.data.sample import subsample_sdf
+from chord.hand import HandModel
+from chord.objects.categories import category_names
+from chord.recon.inputs import PriorRenderer, render_pose_maps
+from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
+from chord.train.sampling import untag
+
+GN_KEYS = ("image", "z_ref", "hand_depth", "hand_normal", "prior_depth", "prior_normal", "obj_depth", "obj_normal")
+GS_KEYS = ("image", "K", "T_cam_prior", "hand_transforms", "hand_depth", "hand_normal", "obj_depth", "obj_normal",
+           "category_index", "points_cam", "sdf")
+
+
+def downsample_maps(depth: torch.Tensor, normal: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Block averages of (H,W) depth and (3,H,W) normal maps over ``factor``^2 pixels, over the
+    covered pixels only; a block at least half covered keeps the (renormalised) mean, others are empty."""
+    if factor == 1:
+        return depth, normal
+    covered = (depth > 0).float()
+    cover = F.avg_pool2d(covered[None, None], factor)[0, 0]
+    d = F.avg_pool2d((depth * covered)[None, None], factor)[0, 0] / cover.clamp_min(1e-6)
+    n = F.avg_pool2d(normal[None] * covered, factor)[0]
+    n = n / n.norm(dim=0, keepdim=True).clamp_min(1e-6)
+    keep = cover >= 0.5
+    return torch.where(keep, d, torch.zeros_like(d)), torch.where(keep[None], n, torch.zeros_like(n))
+
+
+class ChordSamples(Dataset):
+    """One split as G_N (``stage="gn"``) or G_S (``stage="gs"``) training samples (see the module docstring).
+
+    Args:
+        root: the dataset; split: "train" | "val" | "test"; stage: "gn" | "gs".
+        size: side of the networks' images (the dataset's side divided by an integer).
+        priors: the category priors' renderer; hand: the hand model of the dataset.
+        perturb: the pose perturbations; variants: perturbation draws per sample.
+        sdf_points: SDF samples per G_S item. seed: seeds every draw.
+        augment: colour jitter of training images (None: none); with it, index ``k`` is
+            epoch-tagged (:func:`chord.train.sampling.untag`).
+        categories: a subset of the dataset's categories (empty: all).
+    """
+
+    def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
+                 perturb: PerturbConfig = PerturbConfig(), variants: int = 1, sdf_points: int = 1024, seed: int = 0,
+                 augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True):
+        if stage not in ("gn", "gs"):
+            raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
+        self.data = ComicDataset(root, split, sdf_points=0, categories=list(categories) or None, instance_cache=1)
+        if len(self.data) == 0:
+            raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
+        self.stage, self.size, self.variants, self.sdf_points = stage, size, variants, sdf_points
+        self.seed, self.augment = seed, augment
+        self.names = category_names()
+        self.items = [self._prepare(i, priors, hand, perturb) for i in
+                      tqdm(range(len(self.data)), desc=f"preparing {split} ({stage})", disable=not progress, unit="sample")]
+        self.sdf_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        if stage == "gs":
+            for iid in self.data.instance_ids:
+                inst = self.data._instance(iid)
+                self.sdf_banks[iid] = (inst["sdf_points"].astype(np.float32), inst["sdf"].astype(np.float32))
+
+    def _prepare(self, i: int, priors: PriorRenderer, hand: HandModel, perturb: PerturbConfig) -> dict:
+        s = self.data[i]
+        H = s["image"].shape[-1]
+        if H % self.size:
+            raise ValueError(f"the dataset's {H}^2 images cannot be reduced to {self.size}^2 by an integer factor")
+        f = H // self.size
+        K = s["K"].double().numpy().copy()
+        K[:2] /= f  # block averaging: pixel centres map as u' = u / f
+        obj_depth, obj_normal = downsample_maps(s["obj_depth"], s["obj_normal"], f)
+        item = {"image": (F.avg_pool2d(s["image"][None], f)[0] * 255).round().to(torch.uint8), "K": torch.from_numpy(K).float(),
+                "obj_depth": obj_depth.half(), "obj_normal": obj_normal.half(), "T_cam_obj": s["T_cam_obj"],
+                "category_index": torch.tensor(self.names.index(s["category"])), "instance_id": s["instance_id"],
+                "sample_id": s["sample_id"], "variants": []}
+        faces = hand.faces.numpy()
+        for v in range(self.variants):
+            rng = np.random.default_rng((self.seed, v, i))
+            T = perturb_object(s["T_cam_obj"].double().numpy(), rng, perturb)
+            pose, transl = perturb_hand(s["hand_pose"].double().numpy(), s["hand_transl"].double().numpy(), rng, perturb)
+            with torch.no_grad():
+                out = hand(torch.from_numpy(pose).float()[None], s["hand_shape"][None], torch.from_numpy(transl).float()[None])
+            maps = render_pose_maps(out.vertices[0].numpy(), faces, priors, s["category"], T, K, (self.size, self.size))
+            item["variants"].append({
+                "T_cam_prior": torch.from_numpy(T).float(), "hand_transforms": out.transforms[0],
+                "hand_depth": torch.from_numpy(maps.hand_depth).half(), "hand_normal": torch.from_numpy(maps.hand_normal).half(),
+                "prior_depth": torch.from_numpy(maps.prior_depth).half(),
+                "prior_normal": torch.from_numpy(maps.prior_normal).half()})
+        return item
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, k: int) -> dict:
+        i, epoch = untag(k, len(self.items)) if self.augment is not None else (k, 0)
+        item = self.items[i]
+        var = item["variants"][epoch % self.variants]
+        image = item["image"].float() / 255.0
+        if self.augment is not None:
+            image = colour_jitter(image, np.random.default_rng((self.seed, epoch, i, 1)), self.augment)
+        out = {"image": image, "obj_depth": item["obj_depth"].float(), "obj_normal": item["obj_normal"].float(),
+               "hand_depth": var["hand_depth"].float(), "hand_normal": var["hand_normal"].float(),
+               "sample_id": item["sample_id"]}
+        if self.stage == "gn":
+            out.update(z_ref=var["T_cam_prior"][2, 3], prior_depth=var["prior_depth"].float(),
+                       prior_normal=var["prior_normal"].float())
+            return out
+        pts, sdf = subsample_sdf(*self.sdf_banks[item["instance_id"]], self.sdf_points,
+                                 np.random.default_rng((self.seed, epoch, i, 2)))
+        T = item["T_cam_obj"]
+        out.update(K=item["K"], T_cam_prior=var["T_cam_prior"], hand_transforms=var["hand_transforms"],
+                   category_index=item["category_index"],
+                   points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
+        return out

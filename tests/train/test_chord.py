@@ -1,0 +1,89 @@
+"""Training G_N and G_S: the samples (perturbed poses, rendered maps), both stages, resume."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from chord.data.comic import ComicDataset
+from chord.hand import load_hand_model
+from chord.prior.base import prior_meshes, save_prior
+from chord.recon.inputs import PriorRenderer
+from chord.train.chord import PRESETS, ChordExperiment, stage_experiment, train_chord
+from chord.train.chord_data import ChordSamples, downsample_maps
+from chord.train.perturb import PerturbConfig
+
+
+@pytest.fixture(scope="module")
+def priors(tmp_path_factory):
+    """Hand-made 'priors' of the tiny dataset's categories (a box and a cylinder)."""
+    folder = tmp_path_factory.mktemp("priors")
+    save_prior(folder / "box_dit.prior", "dit", "box", trimesh.creation.box(extents=[0.08, 0.12, 0.05]), {}, {})
+    save_prior(folder / "bottle_dit.prior", "dit", "bottle", trimesh.creation.cylinder(radius=0.03, height=0.2), {}, {})
+    return folder
+
+
+def test_prior_meshes_read_by_category_and_method(priors):
+    meshes = prior_meshes(priors, "dit", ["box"])
+    assert np.allclose(meshes["box"].extents, [0.08, 0.12, 0.05])
+    with pytest.raises(FileNotFoundError, match="no voxel prior of box; build it with `chord prior build"):
+        prior_meshes(priors, "voxel", ["box"])
+
+
+def test_block_average_of_maps_keeps_half_covered_blocks():
+    depth = torch.zeros(4, 4)
+    depth[:2, :2] = torch.tensor([[0.4, 0.6], [0.0, 0.0]])  # half covered: kept, mean of the covered
+    depth[2, 2] = 0.5  # a quarter covered: empty
+    normal = torch.zeros(3, 4, 4)
+    normal[2][depth > 0] = -1.0
+    d, n = downsample_maps(depth, normal, 2)
+    assert torch.allclose(d, torch.tensor([[0.5, 0.0], [0.0, 0.0]]))
+    assert torch.allclose(n[:, 0, 0], torch.tensor([0.0, 0.0, -1.0])) and n[:, 1, 1].abs().sum() == 0
+
+
+def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, priors):
+    meshes = prior_meshes(priors, "dit", ["box", "bottle"])
+    none = PerturbConfig(rotation_deg=0, translation_mm=0, hand_pose_rad=0, hand_translation_mm=0)
+    hand = load_hand_model("open")
+    ds = ChordSamples(tiny_dataset, "train", "gs", 64, PriorRenderer(meshes), hand, none, sdf_points=64, progress=False)
+    raw = ComicDataset(tiny_dataset, "train", sdf_points=0)[0]
+    item = ds[0]
+    assert set(item) >= {"image", "K", "T_cam_prior", "hand_transforms", "points_cam", "sdf", "obj_depth"}
+    assert torch.allclose(item["T_cam_prior"], raw["T_cam_obj"])
+    both = (item["hand_depth"] > 0) & (raw["hand_depth"] > 0)
+    assert (item["hand_depth"] > 0).eq(raw["hand_depth"] > 0).float().mean() > 0.995  # the hand re-rendered
+    assert torch.allclose(item["hand_depth"][both], raw["hand_depth"][both], atol=5e-4)  # float16 storage (half an ulp at 0.5 m)
+    assert item["points_cam"].shape == (64, 3) and item["sdf"].shape == (64,)
+    inst = ds.data._instance(raw["instance_id"])  # the SDF samples are the instance's, moved into the camera
+    T = raw["T_cam_obj"].double().numpy()
+    pts_obj = (item["points_cam"].double().numpy() - T[:3, 3]) @ T[:3, :3]
+    d, j = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(inst["sdf_points"]).query(pts_obj)
+    assert d.max() < 1e-5 and np.allclose(inst["sdf"][j], item["sdf"].numpy(), atol=1e-6)
+    gn = ChordSamples(tiny_dataset, "train", "gn", 32, PriorRenderer(meshes), hand, PerturbConfig(), progress=False)
+    g = gn[0]
+    assert g["prior_depth"].shape == (32, 32) and g["prior_normal"].shape == (3, 32, 32)
+    assert g["z_ref"] == pytest.approx(raw["T_cam_obj"][2, 3].item(), abs=0.03)  # perturbed by ~5 mm
+    assert not torch.equal(g["prior_depth"], torch.zeros(32, 32))
+
+
+def test_both_stages_train_and_resume(tiny_dataset, priors, tmp_path):
+    e = PRESETS["cpu"]
+    tiny_train = replace(e.gn.train, epochs=1, batch_size=2, num_workers=0)
+    e = ChordExperiment(
+        data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
+        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=tiny_train),
+        gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
+                                       shape_channels=4), train=tiny_train))
+    runs = train_chord(tiny_dataset, tmp_path / "run", e, progress=False)
+    assert set(runs) == {"gn", "gs"}
+    for s in ("gn", "gs"):
+        assert (tmp_path / "run" / s / "checkpoints" / "last.ckpt").is_file()
+        assert np.isfinite(runs[s].metrics["train/total_epoch"])
+    longer = replace(e, gs=replace(e.gs, train=replace(tiny_train, epochs=2)))
+    again = train_chord(tiny_dataset, tmp_path / "run", longer, stage="gs", resume=True, progress=False)
+    assert again["gs"].resumed_from_epoch == 1
+    assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
