@@ -68,7 +68,7 @@ class ChordSamples(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
-                 perturb: PerturbConfig = PerturbConfig(), variants: int = 1, sdf_points: int = 1024, seed: int = 0,
+                 perturb: PerturbConfig | None = None, variants: int = 1, sdf_points: int = 1024, seed: int = 0,
                  augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True):
         if stage not in ("gn", "gs"):
             raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
@@ -78,6 +78,7 @@ class ChordSamples(Dataset):
         self.stage, self.size, self.variants, self.sdf_points = stage, size, variants, sdf_points
         self.seed, self.augment = seed, augment
         self.names = category_names()
+        perturb = perturb if perturb is not None else PerturbConfig()
         self.items = [self._prepare(i, priors, hand, perturb) for i in
                       tqdm(range(len(self.data)), desc=f"preparing {split} ({stage})", disable=not progress, unit="sample")]
         self.sdf_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
