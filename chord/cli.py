@@ -7,6 +7,7 @@ import logging
 import os
 import platform
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -52,6 +53,7 @@ def all_presets() -> dict:
     from chord.data.generate import PRESETS as DATA
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
+    from chord.train.chord import PRESETS as CHORD
     from chord.train.iknet import PRESETS as IKNET
     from chord.train.preceding import PRESETS as PRECEDING
 
@@ -61,6 +63,7 @@ def all_presets() -> dict:
         out |= {f"prior.{name}.{k}": v for k, v in method.presets.items()}
     out |= {f"train.preceding.{k}": v for k, v in PRECEDING.items()}
     out |= {f"train.iknet.{k}": v for k, v in IKNET.items()}
+    out |= {f"train.chord.{k}": v for k, v in CHORD.items()}
     out |= {f"eval.preceding.{k}": v for k, v in EVAL_PRECEDING.items()}
     return out
 
@@ -386,6 +389,20 @@ def _weights_file(given: Path | None, name: str, flag: str) -> Path:
         raise CLIError(f"{e}; pass {flag}") from None
 
 
+def cmd_train_chord(args) -> int:
+    """``chord train chord``: train G_N and/or G_S on a dataset, each stage its own run folder."""
+    from chord.train.chord import train_chord
+
+    experiment = _resolve_config(args)
+    if args.priors is not None:
+        experiment = replace(experiment, data=replace(experiment.data, priors=str(args.priors)))
+    results = train_chord(args.data, args.out, experiment, stage=args.stage, resume=args.resume,
+                          progress=not args.no_progress)
+    for stage, result in results.items():
+        _print_run(argparse.Namespace(out=args.out / stage), result)
+    return 0
+
+
 def cmd_train_iknet(args) -> int:
     """``chord train iknet``: train IKNet on random hands (and a dataset's grasp poses)."""
     from chord.train.iknet import train_iknet
@@ -614,6 +631,27 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         _add_config_options(p, PRECEDING_PRESETS, "cpu", what="the experiment (PrecedingExperiment: model, augment, "
                             "train)", example="train.epochs=10 model.backbone.depth=34 train.batch_size=32")
     p.set_defaults(func=cmd_train_preceding)
+
+    p = train_sub.add_parser(
+        "chord", help="train CHORD's G_N (2D deformation) and G_S (3D deformation) in stages",
+        description="Train CHORD's deformation networks (Sec. 3.2-3.3, Appendix A) on the train split of a chord "
+        "dataset, validating on its val split: G_N (image + rendered hand and prior maps -> object depth and normal "
+        "maps) into RUN/gn, then G_S (the implicit network) into RUN/gs. Both train on perturbed ground-truth poses "
+        "(data.perturb.*), so the stages are independent; each is resumable. The category priors come from --priors "
+        "(chord prior build files <category>_<method>.prior).",
+    )
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
+    p.add_argument("--priors", type=Path, default=None,
+                   help="folder of <category>_<data.prior_method>.prior files (sets data.priors)")
+    p.add_argument("--stage", choices=("gn", "gs", "all"), default="all",
+                   help="which network to train: gn, gs or all (both, in order; default)")
+    _add_run_options(p)
+    if full("train", "chord"):
+        from chord.train.chord import PRESETS as CHORD_PRESETS
+
+        _add_config_options(p, CHORD_PRESETS, "cpu", what="the experiment (ChordExperiment: data, gn, gs)",
+                            example="gs.model.width=512 gs.train.epochs=50 data.prior_method=voxel")
+    p.set_defaults(func=cmd_train_chord)
 
     p = train_sub.add_parser(
         "iknet", help="train IKNet: 21 keypoints -> hand pose and shape in one pass",
