@@ -49,10 +49,12 @@ def all_presets() -> dict:
     Each component owns its presets (a ``PRESETS`` mapping beside its config); this is the one
     table of their public names.
     """
+    from chord.bench.chord import PRESETS as EVAL_CHORD
     from chord.bench.preceding import PRESETS as EVAL_PRECEDING
     from chord.data.generate import PRESETS as DATA
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
+    from chord.recon.pipeline import PRESETS as RECON
     from chord.train.chord import PRESETS as CHORD
     from chord.train.iknet import PRESETS as IKNET
     from chord.train.preceding import PRESETS as PRECEDING
@@ -65,6 +67,8 @@ def all_presets() -> dict:
     out |= {f"train.iknet.{k}": v for k, v in IKNET.items()}
     out |= {f"train.chord.{k}": v for k, v in CHORD.items()}
     out |= {f"eval.preceding.{k}": v for k, v in EVAL_PRECEDING.items()}
+    out |= {f"eval.chord.{k}": v for k, v in EVAL_CHORD.items()}
+    out |= {f"recon.{k}": v for k, v in RECON.items()}
     return out
 
 
@@ -415,11 +419,12 @@ def cmd_train_iknet(args) -> int:
 
 def cmd_eval_preceding(args) -> int:
     """``chord eval preceding``: keypoint, IK-hand and object-pose errors of a checkpoint on a split."""
-    from chord.bench.preceding import METRICS, evaluate_preceding, load_preceding, write_report
+    from chord.bench.preceding import METRICS, evaluate_preceding, write_report
+    from chord.recon.models import load_preceding
 
     config = _resolve_config(args)
     ckpt = _weights_file(args.ckpt, "preceding", "--ckpt RUN/checkpoints/best.ckpt")
-    model, _ = load_preceding(ckpt)
+    model = load_preceding(ckpt)
     iknet, iknet_file = None, None
     if config.hand_pose.ik == "iknet":
         from chord.hand import load_hand_model
@@ -440,6 +445,151 @@ def cmd_eval_preceding(args) -> int:
                                       for m in METRICS))
     print(f"(medians; {metrics['model']['samples']} samples; IK {timing['ik']}: {timing['ik_ms_per_hand']:.2f} ms per "
           f"hand) wrote {args.out}/metrics.json, samples.csv, cdf.png")
+    return 0
+
+
+DEFAULT_FOCAL = 3.2
+"""Focal length of an image of unknown intrinsics, in units of its side (the median of the training crops')."""
+
+
+def _chord_models(args):
+    """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints) with their priors (``--priors``)."""
+    from chord.recon.models import load_chord
+
+    if args.ckpt is None:
+        raise CLIError("no CHORD weights are shipped yet; pass --ckpt RUN (a `chord train chord --out RUN` folder)")
+    pick = lambda stage: next((p for p in (args.ckpt / stage / "checkpoints" / "best.ckpt",  # noqa: E731
+                                          args.ckpt / stage / "checkpoints" / "last.ckpt") if p.is_file()),
+                              args.ckpt / stage / "checkpoints" / "best.ckpt")
+    return load_chord(pick("gn"), pick("gs"), args.priors)
+
+
+def _read_image(path: Path):
+    """A photo or rendered image as (3,S,S) float in [0,1], padded to a square S (bottom/right), and its size."""
+    import numpy as np
+    import torch
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            rgb = np.asarray(im.convert("RGB"))
+    except (FileNotFoundError, UnidentifiedImageError, OSError) as e:
+        raise CLIError(f"{path}: not a readable image ({type(e).__name__})") from None
+    H, W = rgb.shape[:2]
+    side = max(H, W)
+    square = np.zeros((side, side, 3), np.uint8)
+    square[:H, :W] = rgb
+    return torch.from_numpy(square).permute(2, 0, 1).float() / 255.0, (W, H)
+
+
+def _read_json_array(path: Path, key: str, shape: tuple[int, ...]):
+    import json
+
+    import numpy as np
+
+    try:
+        value = np.asarray(json.loads(Path(path).read_text())[key], dtype=np.float64)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise CLIError(f"{path}: needs a JSON object with {key!r} ({type(e).__name__}: {e})") from None
+    if value.shape != shape:
+        raise CLIError(f"{path}: {key!r} must have shape {list(shape)}, got {list(value.shape)}")
+    return value
+
+
+def cmd_reconstruct(args) -> int:
+    """``chord reconstruct``: the whole pipeline on one image."""
+    import torch
+    import trimesh
+
+    from chord.hand import load_hand_model
+    from chord.objects.categories import category_names
+    from chord.recon.pipeline import Estimate, Reconstructor, estimate_from_image, hand_estimate
+
+    if args.category not in category_names():
+        raise CLIError(f"unknown category {args.category!r}; choose one of {', '.join(category_names())}")
+    config = _resolve_config(args)
+    image, (W, H) = _read_image(args.image)
+    if args.K is not None:
+        try:
+            fx, fy, cx, cy = (float(v) for v in args.K.split(","))
+        except ValueError:
+            raise CLIError(f"--K wants fx,fy,cx,cy (pixels), got {args.K!r}") from None
+    else:
+        fx = fy = DEFAULT_FOCAL * max(W, H)
+        cx, cy = W / 2, H / 2
+    K = torch.tensor([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    models = _chord_models(args)
+    if args.category not in models.priors:
+        raise CLIError(f"the weights know no {args.category!r} (they have {', '.join(models.categories)})")
+    hand = load_hand_model()
+    given_hand = None
+    if args.hand is not None:
+        given_hand = hand_estimate(hand, _read_json_array(args.hand, "hand_pose", (16, 3)),
+                                    _read_json_array(args.hand, "hand_shape", (10,)),
+                                    _read_json_array(args.hand, "hand_transl", (3,)))
+    T_given = _read_json_array(args.object_pose, "T_cam_obj", (4, 4)) if args.object_pose is not None else None
+    if given_hand is None or T_given is None:
+        from chord.recon.models import load_preceding
+
+        preceding = load_preceding(_weights_file(args.preceding, "preceding", "--preceding RUN/checkpoints/best.ckpt"))
+        iknet = None
+        if config.hand_pose.ik == "iknet":
+            from chord.models.iknet import load_iknet
+
+            iknet = load_iknet(_weights_file(None, "iknet", "--set hand_pose.ik=optim"), hand)
+        est = estimate_from_image(preceding, image, K, args.category, hand, config, iknet)
+        if given_hand is not None:
+            est = Estimate(category=args.category, T_cam_prior=est.T_cam_prior, **given_hand)
+        if T_given is not None:
+            est.T_cam_prior = T_given
+    else:
+        est = Estimate(category=args.category, T_cam_prior=T_given, **given_hand)
+    rec = Reconstructor(models, hand, config).reconstruct(image, K, est)
+    if rec.mesh is None:
+        print(f"chord: {args.image}: {rec.message}; wrote no mesh", file=sys.stderr)
+        return 1
+    from chord.viz.recon import write_reconstruction
+
+    cropped = image[:, :H, :W]
+    written = write_reconstruction(args.out, cropped, K, rec.mesh, trimesh.Trimesh(est.hand_vertices, hand.faces.numpy(),
+                                                                                  process=False))
+    t = sum(rec.seconds.values())
+    print(f"reconstructed a {args.category} ({len(rec.mesh.vertices)} vertices, {rec.queries} SDF queries, "
+          f"{t:.2f} s): wrote {', '.join(p.name for p in written)} to {args.out}")
+    return 0
+
+
+def cmd_eval_chord(args) -> int:
+    """``chord eval chord``: reconstruct a split and score it against the ground truth."""
+    from chord.bench.chord import evaluate_chord, mean_table, write_chord_report
+    from chord.config import to_dict
+    from chord.hand import load_hand_model
+    from chord.recon.pipeline import Reconstructor
+    from chord.viz.contact_sheet import save_image_atomic
+    from chord.viz.recon import reconstruction_sheet
+
+    config = _resolve_config(args)
+    models = _chord_models(args)
+    hand = load_hand_model()
+    preceding = iknet = None
+    if config.pose == "est":
+        from chord.recon.models import load_preceding
+
+        preceding = load_preceding(_weights_file(args.preceding, "preceding", "--preceding RUN/checkpoints/best.ckpt"))
+        if config.recon.hand_pose.ik == "iknet":
+            from chord.models.iknet import load_iknet
+
+            iknet = load_iknet(_weights_file(None, "iknet", "--set recon.hand_pose.ik=optim"), hand)
+    rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, args.data, args.split, config,
+                                         preceding, iknet, meshes_dir=args.out / "meshes", progress=not args.no_progress)
+    metrics = write_chord_report(rows, refs, args.out, {"ckpt": str(args.ckpt), "data": str(args.data),
+                                                        "split": args.split, "config": to_dict(config)})
+    picks = results[:: max(1, len(results) // 12)][:12]
+    items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
+    save_image_atomic(reconstruction_sheet(items), args.out / "contact_sheet.png")
+    print(mean_table(metrics))
+    print(f"({metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; pose {config.pose}) "
+          f"wrote {args.out}/metrics.json, samples.csv, meshes/, contact_sheet.png")
     return 0
 
 
@@ -670,6 +820,35 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             "noise)", example="train.epochs=10 hands=8192 noise_mm=0")
     p.set_defaults(func=cmd_train_iknet)
 
+    p = sub.add_parser(
+        "reconstruct", help="reconstruct the hand-held object of one image: meshes, overlay, two views",
+        description="The whole CHORD pipeline on one image of a hand holding an object of a known category: the "
+        "hand and the object prior's pose from the preceding models (unless --hand / --object-pose give them), the "
+        "hand and prior maps, G_N, G_S and coarse-to-fine marching cubes. Writes OUT/object.ply and .obj, "
+        "hand.ply and .obj (camera frame, metres), overlay.png and two_views.png. An image where no surface is "
+        f"found writes no mesh and exits with status 1. Without --K the camera has focal length {DEFAULT_FOCAL} x "
+        "the image side and its principal point at the centre.",
+    )
+    p.add_argument("image", type=Path, help="the image (PNG, JPEG, ...; non-square images are padded to a square)")
+    p.add_argument("--category", required=True, help="the object's category: mug, bottle, box, knife, camera, "
+                   "trigger_sprayer")
+    p.add_argument("--K", default=None, help="intrinsics fx,fy,cx,cy in pixels (default: see above)")
+    p.add_argument("--hand", type=Path, default=None,
+                   help="JSON with hand_pose (16x3 axis-angle), hand_shape (10) and hand_transl (3): the hand to use")
+    p.add_argument("--object-pose", type=Path, default=None, help="JSON with T_cam_obj (4x4): the prior's pose to use")
+    p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
+    p.add_argument("--priors", type=Path, default=None,
+                   help="folder of the prior files (default: the one G_S was trained with)")
+    p.add_argument("--preceding", type=Path, default=None,
+                   help="preceding-model checkpoint (default: the shipped one)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    if full("reconstruct"):
+        from chord.recon.pipeline import PRESETS as RECON_PRESETS
+
+        _add_config_options(p, RECON_PRESETS, "default", what="the extraction and IK (ReconConfig)",
+                            example="levels=2 hand_pose.ik=iknet")
+    p.set_defaults(func=cmd_reconstruct)
+
     evaluate = sub.add_parser("eval", help="evaluate trained networks on a dataset split")
     eval_sub = evaluate.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
     p = eval_sub.add_parser(
@@ -695,6 +874,31 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         _add_config_options(p, EVAL_PRESETS, "default", what="the evaluation (PrecedingEvalConfig: hand_pose, "
                             "batch_size)", example="hand_pose.ik=iknet hand_pose.iterations=20")
     p.set_defaults(func=cmd_eval_preceding)
+
+    p = eval_sub.add_parser(
+        "chord", help="reconstruct a split with CHORD and score it: Chamfer, F-score, penetration",
+        description="Reconstruct every sample of a split of a chord dataset (G_N, then G_S with coarse-to-fine "
+        "extraction) from ground-truth (--set pose=gt, the paper's +GT.pose) or estimated poses (pose=est: the "
+        "preceding model on the crop around the true keypoints, then the IK). Scores each mesh in the camera frame: "
+        "Chamfer distance (mm^2; the paper's tables use 10 mm^2), F-score at 5 and 10 mm (30,000 surface samples), "
+        "penetration depth (cm) and intersection volume (cm^3, 0.5 cm voxels) with the hand used, beside the prior "
+        "placed at the same pose. Writes OUT/metrics.json, samples.csv, meshes/ and contact_sheet.png.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
+    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
+    p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
+    p.add_argument("--priors", type=Path, default=None,
+                   help="folder of the prior files (default: the one G_S was trained with)")
+    p.add_argument("--preceding", type=Path, default=None,
+                   help="preceding-model checkpoint for pose=est (default: the shipped one)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    if full("eval", "chord"):
+        from chord.bench.chord import PRESETS as EVAL_CHORD_PRESETS
+
+        _add_config_options(p, EVAL_CHORD_PRESETS, "gt", what="the evaluation (ChordEvalConfig: pose, recon, limit)",
+                            example="pose=est recon.levels=2 limit=24")
+    p.set_defaults(func=cmd_eval_chord)
 
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
     config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")

@@ -18,8 +18,6 @@ the object centre from the wrist, placed at the true wrist.
 
 from __future__ import annotations
 
-import csv
-import json
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -28,17 +26,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from chord.config import Config, from_dict, setting
+from chord.bench.report import summarise, write_csv, write_json
+from chord.config import Config, setting
 from chord.data.augment import hand_crop
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
 from chord.io.atomic import atomic_path
-from chord.io.weights import read_checkpoint
 from chord.metrics.pose import mpjpe_mm, rotation_error_deg
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import category_names, get_category
-from chord.train.preceding import PrecedingExperiment
 
 METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg", "transl_err_mm")
 
@@ -55,23 +52,6 @@ class PrecedingEvalConfig(Config):
 
 PRESETS = {"default": PrecedingEvalConfig()}
 """Named evaluation settings (``chord config show eval.preceding.default``)."""
-
-
-def load_preceding(path: str | Path) -> tuple[PrecedingModel, PrecedingExperiment]:
-    """The network of a ``chord train preceding`` checkpoint (or exported weights), in eval mode.
-
-    Raises:
-        FileNotFoundError: no such file. ValueError: not a preceding checkpoint, or weights
-        that do not fit its config.
-    """
-    config, state = read_checkpoint(path, "preceding", required=("model", "augment"))
-    experiment = from_dict(PrecedingExperiment, config)
-    model = PrecedingModel(experiment.model)
-    try:
-        model.load_state_dict(state)
-    except RuntimeError as e:
-        raise ValueError(f"{path}: the weights do not fit the checkpoint's config ({str(e).splitlines()[0]})") from None
-    return model.eval(), experiment
 
 
 def _mean_rotation(R: np.ndarray) -> np.ndarray:
@@ -163,22 +143,6 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
     return rows, ref_rows, timing
 
 
-def summarise(rows: list[dict]) -> dict:
-    """``{"overall": {metric: {"mean", "median"}}, "per_category": {category: {...}}, "samples": n}``."""
-
-    def stats(rs):
-        out = {}
-        for m in METRICS:
-            v = [r[m] for r in rs if m in r]
-            if v:
-                out[m] = {"mean": float(np.mean(v)), "median": float(np.median(v))}
-        return out
-
-    cats = sorted({r["category"] for r in rows})
-    return {"samples": len(rows), "overall": stats(rows),
-            "per_category": {c: stats([r for r in rows if r["category"] == c]) for c in cats}}
-
-
 def cdf_plot(rows: list[dict], ref_rows: list[dict], path: Path) -> None:
     """Error CDFs of the model (solid) and the references (dashed), one panel per metric."""
     import matplotlib
@@ -207,13 +171,9 @@ def cdf_plot(rows: list[dict], ref_rows: list[dict], path: Path) -> None:
 def write_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: dict) -> dict:
     """Write ``metrics.json``, ``samples.csv`` and ``cdf.png`` into ``out``; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)
-    metrics = {**meta, "model": summarise(rows), "reference": summarise(ref_rows)}
-    with atomic_path(out / "metrics.json") as tmp:
-        tmp.write_text(json.dumps(metrics, indent=1))
-    with atomic_path(out / "samples.csv") as tmp, open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["sample_id", "split", "category", *METRICS, *[f"ref_{m}" for m in METRICS]])
-        writer.writeheader()
-        for r, ref in zip(rows, ref_rows, strict=True):
-            writer.writerow({**r, **{f"ref_{m}": ref[m] for m in METRICS if m in ref}})
+    metrics = {**meta, "model": summarise(rows, METRICS), "reference": summarise(ref_rows, METRICS)}
+    write_json(out / "metrics.json", metrics)
+    joined = [{**r, **{f"ref_{m}": ref[m] for m in METRICS if m in ref}} for r, ref in zip(rows, ref_rows, strict=True)]
+    write_csv(out / "samples.csv", joined, ["sample_id", "split", "category", *METRICS, *[f"ref_{m}" for m in METRICS]])
     cdf_plot(rows, ref_rows, out / "cdf.png")
     return metrics

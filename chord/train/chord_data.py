@@ -31,6 +31,7 @@ from chord.data.sample import subsample_sdf
 from chord.hand import HandModel
 from chord.objects.categories import category_names
 from chord.recon.inputs import PriorRenderer, render_pose_maps
+from chord.recon.pipeline import resize_image
 from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
 from chord.train.sampling import untag
 
@@ -93,10 +94,9 @@ class ChordSamples(Dataset):
         if H % self.size:
             raise ValueError(f"the dataset's {H}^2 images cannot be reduced to {self.size}^2 by an integer factor")
         f = H // self.size
-        K = s["K"].double().numpy().copy()
-        K[:2] /= f  # block averaging: pixel centres map as u' = u / f
         obj_depth, obj_normal = downsample_maps(s["obj_depth"], s["obj_normal"], f)
-        item = {"image": (F.avg_pool2d(s["image"][None], f)[0] * 255).round().to(torch.uint8), "K": torch.from_numpy(K).float(),
+        image, K_s = resize_image(s["image"], s["K"], self.size)
+        item = {"image": (image * 255).round().to(torch.uint8), "K": K_s,
                 "obj_depth": obj_depth.half(), "obj_normal": obj_normal.half(), "T_cam_obj": s["T_cam_obj"],
                 "category_index": torch.tensor(self.names.index(s["category"])), "instance_id": s["instance_id"],
                 "sample_id": s["sample_id"], "variants": []}
@@ -107,7 +107,8 @@ class ChordSamples(Dataset):
             pose, transl = perturb_hand(s["hand_pose"].double().numpy(), s["hand_transl"].double().numpy(), rng, perturb)
             with torch.no_grad():
                 out = hand(torch.from_numpy(pose).float()[None], s["hand_shape"][None], torch.from_numpy(transl).float()[None])
-            maps = render_pose_maps(out.vertices[0].numpy(), faces, priors, s["category"], T, K, (self.size, self.size))
+            maps = render_pose_maps(out.vertices[0].numpy(), faces, priors, s["category"], T, K_s.double().numpy(),
+                                    (self.size, self.size))
             item["variants"].append({
                 "T_cam_prior": torch.from_numpy(T).float(), "hand_transforms": out.transforms[0],
                 "hand_depth": torch.from_numpy(maps.hand_depth).half(), "hand_normal": torch.from_numpy(maps.hand_normal).half(),

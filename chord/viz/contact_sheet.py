@@ -97,29 +97,36 @@ OBJECT_COLOR = (0.55, 0.70, 0.88)
 HAND_COLOR = (0.87, 0.68, 0.58)
 
 
-def render_meshes(
-    parts: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]],
-    direction=OBJECT_VIEW[0],
-    up=OBJECT_VIEW[1],
-    tile: int = 200,
-) -> np.ndarray:
-    """Shade several meshes together, framed from ``direction``.
-
-    Args:
-        parts: list of (vertices (V,3), faces (F,3), RGB colour in [0,1]) in one world frame.
-        direction: (3,) from the scene centre towards the eye; up: (3,) world up.
-    Returns:
-        (tile, tile, 3) uint8 image.
-    """
+def join_parts(parts: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]]):
+    """Several (vertices, faces, RGB) meshes as one: vertices (V,3), faces (F,3), per-face colours (F,3)."""
     vertices, faces, colors, offset = [], [], [], 0
     for v, f, c in parts:
         vertices.append(np.asarray(v, float))
         faces.append(np.asarray(f, np.int64) + offset)
         colors.append(np.tile(np.asarray(c, float), (len(f), 1)))
         offset += len(v)
-    v, f = np.concatenate(vertices), np.concatenate(faces)
-    T, K = view_camera(v, np.asarray(direction, float), np.asarray(up, float), tile)
-    return shade_mesh(v, f, T, K, tile, tile, face_colors=np.concatenate(colors))
+    return np.concatenate(vertices), np.concatenate(faces), np.concatenate(colors)
+
+
+def render_meshes(
+    parts: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]],
+    direction=OBJECT_VIEW[0],
+    up=OBJECT_VIEW[1],
+    tile: int = 200,
+    frame: np.ndarray | None = None,
+) -> np.ndarray:
+    """Shade several meshes together, framed from ``direction``.
+
+    Args:
+        parts: list of (vertices (V,3), faces (F,3), RGB colour in [0,1]) in one world frame.
+        direction: (3,) from the scene centre towards the eye; up: (3,) world up.
+        frame: (N,3) points to frame instead of the meshes' own (renders that share a camera).
+    Returns:
+        (tile, tile, 3) uint8 image.
+    """
+    v, f, colors = join_parts(parts)
+    T, K = view_camera(v if frame is None else frame, np.asarray(direction, float), np.asarray(up, float), tile)
+    return shade_mesh(v, f, T, K, tile, tile, face_colors=colors)
 
 
 def object_contact_sheet(instances, tile: int = 200, columns: int = 8) -> Image.Image:

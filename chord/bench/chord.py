@@ -1,0 +1,136 @@
+"""``chord eval chord``: reconstruct every sample of a split and score it (DESIGN.md 4.5).
+
+Per sample, in the camera frame: the reconstruction's Chamfer distance (mm^2; the paper's
+tables use 10 mm^2), F-scores at 5 and 10 mm (30,000 surface samples each), the penetration
+depth (cm) of the hand the pipeline used (ground truth with ``pose=gt``, the IK hand of the
+estimated keypoints with ``pose=est``) into the reconstruction and their intersection
+volume (cm^3, 0.5 cm voxels). The reference is the prior placed at the same pose, with no
+deformation. With ``pose=est`` the preceding model takes the crop around the true keypoints
+(evaluation protocols give the hand's box, as ``chord eval preceding`` does).
+
+A sample without a surface counts in ``no_surface`` and is left out of the means.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from chord.bench.report import summarise, write_csv, write_json
+from chord.config import Config, setting
+from chord.data.augment import hand_box
+from chord.data.comic import ComicDataset
+from chord.hand import HandModel
+from chord.io.mesh import write_obj
+from chord.metrics.chamfer import surface_distances
+from chord.metrics.contact import intersection_volume_cm3, penetration_depth_cm
+from chord.models.iknet import IKNet
+from chord.models.preceding import PrecedingModel
+from chord.recon.pipeline import ReconConfig, Reconstruction, Reconstructor, estimate_from_image, estimate_from_sample
+
+METRICS = ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3")
+
+
+@dataclass(frozen=True)
+class ChordEvalConfig(Config):
+    """How ``chord eval chord`` reconstructs and scores."""
+
+    pose: str = setting("gt", choices=("gt", "est"))
+    """The poses given to G_N and G_S: ground truth (+GT.pose) or the preceding models' (+Est.pose)."""
+    recon: ReconConfig = setting(factory=ReconConfig)
+    """Surface extraction and IK."""
+    limit: int = setting(0, ge=0)
+    """Evaluate at most this many samples per split, spread evenly (0: all)."""
+
+
+PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est")}
+"""Named evaluation settings (``chord config show eval.chord.gt``)."""
+
+
+def score(mesh: trimesh.Trimesh, target: trimesh.Trimesh, hand: trimesh.Trimesh) -> dict:
+    """The :data:`METRICS` of one mesh against the ground truth and the hand, camera frame."""
+    d = surface_distances(mesh, target)
+    return {"cd_mm2": d.chamfer_mm2, "f5": d.fscore_5mm, "f10": d.fscore_10mm,
+            "pd_cm": penetration_depth_cm(hand.vertices, mesh), "pv_cm3": intersection_volume_cm3(hand, mesh)}
+
+
+def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Path, split: str = "test",
+                   config: ChordEvalConfig = ChordEvalConfig(), preceding: PrecedingModel | None = None,
+                   iknet: IKNet | None = None, meshes_dir: Path | None = None,
+                   progress: bool = True) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
+    """Per-sample rows of the reconstructions and of the prior-at-pose reference.
+
+    Returns:
+        (rows, reference rows, results): rows carry ``sample_id``, ``split``, ``category``,
+        ``surface`` (bool), the :data:`METRICS` and timings; results pair each sample with its
+        :class:`Reconstruction` (meshes in the camera frame), for pictures.
+    Raises:
+        ValueError: ``pose=est`` without a preceding model.
+    """
+    from tqdm import tqdm
+
+    if config.pose == "est" and preceding is None:
+        raise ValueError("pose=est needs the preceding model (--preceding, or the shipped one)")
+    splits = ("train", "val", "test") if split == "all" else (split,)
+    faces = hand.faces.numpy()
+    rows, refs, results = [], [], []
+    for sp in splits:
+        ds = ComicDataset(root, sp, sdf_points=0, categories=reconstructor.models.categories)
+        ids = range(len(ds)) if not config.limit else np.unique(np.linspace(0, len(ds) - 1, config.limit).round().astype(int))
+        for i in tqdm(ids, desc=f"reconstruct {sp}", disable=not progress, unit="sample"):
+            s = ds[int(i)]
+            if config.pose == "gt":
+                est = estimate_from_sample(s, hand)
+            else:
+                box = hand_box(s["joints_cam"], s["K"], preceding.config.crop_expand or 1.5)
+                est = estimate_from_image(preceding, s["image"], s["K"], s["category"], hand, config.recon, iknet, box)
+            rec = reconstructor.reconstruct(s["image"], s["K"], est)
+            T = s["T_cam_obj"].double().numpy()
+            target = ds.instance_mesh(s["instance_id"]).apply_transform(T)
+            hand_mesh = trimesh.Trimesh(est.hand_vertices, faces, process=False)
+            prior = reconstructor.models.priors[s["category"]].copy().apply_transform(est.T_cam_prior)
+            common = {"sample_id": s["sample_id"], "split": sp, "category": s["category"]}
+            row = {**common, "surface": rec.mesh is not None, "queries": rec.queries,
+                   **{f"{k}_s": v for k, v in rec.seconds.items()}}
+            if rec.mesh is not None:
+                row.update(score(rec.mesh, target, hand_mesh))
+                if meshes_dir is not None:
+                    meshes_dir.mkdir(parents=True, exist_ok=True)
+                    write_obj(meshes_dir / f"{s['sample_id']}.obj", rec.mesh.vertices, rec.mesh.faces)
+                    rec.mesh.export(meshes_dir / f"{s['sample_id']}.ply")
+            rows.append(row)
+            refs.append({**common, **score(prior, target, hand_mesh)})
+            results.append(({**common, "image": s["image"], "K": s["K"], "target": target, "hand": hand_mesh,
+                             "prior": prior}, rec))
+    return rows, refs, results
+
+
+def write_chord_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: dict) -> dict:
+    """``metrics.json`` (means and medians per category and overall, model and reference) and ``samples.csv``."""
+    out.mkdir(parents=True, exist_ok=True)
+    scored = [r for r in rows if r["surface"]]
+    metrics = {**meta, "no_surface": len(rows) - len(scored), "model": summarise(scored, METRICS),
+               "reference": summarise(ref_rows, METRICS)}
+    write_json(out / "metrics.json", metrics)
+    joined = [{**r, **{f"ref_{m}": ref[m] for m in METRICS}} for r, ref in zip(rows, ref_rows, strict=True)]
+    timing = sorted({k for r in rows for k in r if k.endswith("_s")})
+    write_csv(out / "samples.csv", joined, ["sample_id", "split", "category", "surface", *METRICS,
+                                            *[f"ref_{m}" for m in METRICS], "queries", *timing])
+    return metrics
+
+
+def mean_table(metrics: dict) -> str:
+    """A markdown table of the mean metrics per category, model beside reference."""
+    lines = ["| category | CD (mm^2) | prior CD | F@5mm | F@10mm | PD (cm) | PV (cm^3) |", "|---|---|---|---|---|---|---|"]
+    cats = list(metrics["model"]["per_category"]) + ["overall"]
+    for c in cats:
+        m = metrics["model"]["overall"] if c == "overall" else metrics["model"]["per_category"][c]
+        r = metrics["reference"]["overall"] if c == "overall" else metrics["reference"]["per_category"].get(c, {})
+        get = lambda d, k: d.get(k, {}).get("mean", float("nan"))  # noqa: E731
+        lines.append(f"| {c} | {get(m, 'cd_mm2'):.1f} | {get(r, 'cd_mm2'):.1f} | {get(m, 'f5'):.3f} | "
+                     f"{get(m, 'f10'):.3f} | {get(m, 'pd_cm'):.2f} | {get(m, 'pv_cm3'):.2f} |")
+    return "\n".join(lines)
+

@@ -1,0 +1,96 @@
+"""Loading the trained networks the pipeline runs: preceding model, G_N, G_S, and the priors.
+
+Each loader reads a ``chord train`` checkpoint or exported weights (:func:`chord.io.weights.read_checkpoint`,
+``weights_only=True``) and builds the network from the model part of its recorded config,
+so loading needs no training code. Errors are one line: missing file, another kind of
+checkpoint, or weights that do not fit the config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import trimesh
+from torch import nn
+
+from chord.config import from_dict
+from chord.io.weights import read_checkpoint
+from chord.models.gn import GNConfig, NormalDepthNet
+from chord.models.gs import ChordSDF, GSConfig, PriorFrames
+from chord.models.preceding import PrecedingConfig, PrecedingModel
+from chord.objects.categories import category_names
+from chord.prior.base import prior_meshes
+
+
+def _load(path: str | Path, kind: str, required: tuple[str, ...], build: Callable[[dict], nn.Module]) -> tuple[nn.Module, dict]:
+    config, state = read_checkpoint(path, kind, required=required)
+    net = build(config)
+    try:
+        net.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"{path}: the weights do not fit the checkpoint's config ({str(e).splitlines()[0]})") from None
+    return net.eval(), config
+
+
+def load_preceding(path: str | Path) -> PrecedingModel:
+    """The preceding network of a ``chord train preceding`` checkpoint (or exported weights), in eval mode."""
+    return _load(path, "preceding", ("model", "augment"), lambda c: PrecedingModel(from_dict(PrecedingConfig, c["model"])))[0]
+
+
+def load_gn(path: str | Path) -> tuple[NormalDepthNet, dict]:
+    """G_N of a ``chord train chord`` stage-gn checkpoint, in eval mode, and the run's config dict."""
+    return _load(path, "gn", ("stage", "gn", "data"), lambda c: NormalDepthNet(from_dict(GNConfig, c["gn"])))
+
+
+def _placeholder_frames(config: GSConfig) -> PriorFrames:
+    C = len(category_names())
+    return PriorFrames(torch.zeros(C, config.anchors, 3), torch.zeros(C, 3), torch.ones(C), torch.zeros(C, dtype=torch.bool))
+
+
+def load_gs(path: str | Path) -> tuple[ChordSDF, dict]:
+    """G_S of a ``chord train chord`` stage-gs checkpoint (its prior anchors included), in eval mode, and the config dict."""
+    def build(c: dict) -> ChordSDF:
+        gs = from_dict(GSConfig, c["gs"])
+        return ChordSDF(gs, _placeholder_frames(gs))
+
+    return _load(path, "gs", ("stage", "gs", "data"), build)
+
+
+@dataclass
+class ChordModels:
+    """The deformation networks and the priors they were trained with.
+
+    Attributes: gn (G_N), gs (G_S), priors (category -> canonical prior mesh), image_size (the
+    side of the networks' images), categories (those G_S has priors of).
+    """
+
+    gn: NormalDepthNet
+    gs: ChordSDF
+    priors: dict[str, trimesh.Trimesh]
+    image_size: int
+
+    @property
+    def categories(self) -> list[str]:
+        names = category_names()
+        return [n for n, k in zip(names, self.gs.known_categories.tolist(), strict=True) if k]
+
+
+def load_chord(gn_path: str | Path, gs_path: str | Path, priors: str | Path | None = None) -> ChordModels:
+    """G_N and G_S checkpoints and the prior meshes (``priors`` folder, default: the one G_S trained with).
+
+    Raises:
+        ValueError: the two networks were trained at different image sizes or with different priors.
+    """
+    gn, gn_cfg = load_gn(gn_path)
+    gs, gs_cfg = load_gs(gs_path)
+    size = int(gs_cfg["data"]["image_size"])
+    if int(gn_cfg["data"]["image_size"]) != size:
+        raise ValueError(f"{gn_path} and {gs_path} were trained at different image sizes "
+                         f"({gn_cfg['data']['image_size']} and {size})")
+    folder = priors if priors is not None else gs_cfg["data"]["priors"]
+    method = gs_cfg["data"]["prior_method"]
+    names = [n for n, k in zip(category_names(), gs.known_categories.tolist(), strict=True) if k]
+    return ChordModels(gn, gs, prior_meshes(folder, method, names), size)

@@ -1,0 +1,220 @@
+"""CHORD's image -> mesh pipeline: estimates, the maps they render, G_N, G_S, coarse-to-fine surface.
+
+``Reconstructor(models, config).reconstruct(image, K, category, estimate)`` runs, for one
+hand-centred image (camera frame, metres throughout):
+
+1. the estimate: the hand (keypoints -> IK -> hand mesh and joint frames) and the prior's
+   pose, from the preceding models (:func:`estimate_from_image`) or the ground truth
+   (:func:`estimate_from_sample`, the paper's ``+GT.pose``);
+2. the hand's and the prior's depth and normal maps rendered at the networks' resolution;
+3. G_N: the object's depth and normal maps;
+4. G_S on the cube around the posed prior: a ``coarse``^3 grid, finer levels only near the
+   surface (:func:`chord.geometry.marching.extract_mesh_coarse_to_fine`), marching cubes.
+
+An image where G_S finds no surface gives ``mesh=None`` (and says why in ``message``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+import trimesh
+
+from chord.config import Config, setting
+from chord.data.augment import hand_box, warp_image
+from chord.geometry.marching import extract_mesh_coarse_to_fine
+from chord.hand import HandModel
+from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
+from chord.models.preceding import PrecedingModel
+from chord.objects.categories import category_names
+from chord.recon.inputs import PriorRenderer, render_pose_maps
+from chord.recon.models import ChordModels
+
+
+@dataclass(frozen=True)
+class ReconConfig(Config):
+    """How a mesh is extracted and how the hand is fitted to estimated keypoints."""
+
+    coarse: int = setting(32, ge=2)
+    """Cells per axis of the first grid (the paper's 32^3)."""
+    levels: int = setting(1, ge=0, le=4)
+    """Refinements, each halving the step near the surface (1: the paper's 64^3)."""
+    margin: float = setting(1.0, gt=0)
+    """A cell is refined when a corner is within this many cell diagonals of the surface."""
+    cube_scale: float = setting(1.3, ge=1.0)
+    """The grid's cube: the posed prior's bounding sphere grown by this factor."""
+    crop_passes: int = setting(2, ge=1)
+    """Preceding-model passes on an image without a given hand box: the first on the whole image, each
+    next on the crop around the previous keypoints."""
+    hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
+    """The IK from estimated keypoints to the hand model."""
+
+
+PRESETS = {"default": ReconConfig()}
+"""Named reconstruction settings (``chord config show recon.default``)."""
+
+
+@dataclass
+class Estimate:
+    """The inputs of G_N and G_S for one image (camera frame, metres).
+
+    Attributes: category; T_cam_prior (4,4); hand_vertices (V,3); hand_transforms (16,4,4)
+    ``T_cam_joint``; joints_cam (21,3); hand_pose (16,3), hand_shape (10,), hand_transl (3,) the
+    hand model's parameters.
+    """
+
+    category: str
+    T_cam_prior: np.ndarray
+    hand_vertices: np.ndarray
+    hand_transforms: np.ndarray
+    joints_cam: np.ndarray
+    hand_pose: np.ndarray
+    hand_shape: np.ndarray
+    hand_transl: np.ndarray
+
+
+def hand_estimate(hand: HandModel, pose, shape, transl) -> dict:
+    """The :class:`Estimate` fields of a hand: its mesh, joint frames and keypoints from its parameters."""
+    with torch.no_grad():
+        out = hand(torch.as_tensor(pose, dtype=torch.float32).reshape(1, 16, 3),
+                   torch.as_tensor(shape, dtype=torch.float32).reshape(1, -1),
+                   torch.as_tensor(transl, dtype=torch.float32).reshape(1, 3))
+    return {"hand_vertices": out.vertices[0].numpy(), "hand_transforms": out.transforms[0].numpy(),
+            "joints_cam": out.joints[0].numpy(), "hand_pose": np.asarray(pose, np.float64).reshape(16, 3),
+            "hand_shape": np.asarray(shape, np.float64).reshape(-1), "hand_transl": np.asarray(transl, np.float64)}
+
+
+def estimate_from_sample(sample: dict, hand: HandModel) -> Estimate:
+    """The ground-truth hand and object pose of a dataset sample (``+GT.pose``)."""
+    return Estimate(category=sample["category"], T_cam_prior=sample["T_cam_obj"].double().numpy(),
+                    **hand_estimate(hand, sample["hand_pose"], sample["hand_shape"], sample["hand_transl"]))
+
+
+def estimate_from_image(preceding: PrecedingModel, image: torch.Tensor, K: torch.Tensor, category: str, hand: HandModel,
+                        config: ReconConfig = ReconConfig(), iknet: IKNet | None = None,
+                        box: np.ndarray | None = None) -> Estimate:
+    """The preceding models' hand and prior pose for one (3,H,W) image with intrinsics K (3,3).
+
+    The network takes the crop around the hand it was trained on: ``box`` (x0, y0, side) pixels
+    when given (evaluation protocols give the hand's box), else ``config.crop_passes`` passes,
+    the first on the whole image and each next on the box around the previous keypoints.
+    """
+    if category not in category_names():
+        raise ValueError(f"unknown category {category!r}; choose one of {', '.join(category_names())}")
+    c = preceding.config
+    H, W = image.shape[-2:]
+    boxes = [box] if box is not None else [np.array([0.0, 0.0, float(max(H, W))])]
+    passes = 1 if box is not None else config.crop_passes
+    cat = torch.tensor([category_names().index(category)])
+    out = None
+    for p in range(passes):
+        x0, y0, side = boxes[-1]
+        s = c.input_size / side
+        S = np.array([[s, 0, -s * x0], [0, s, -s * y0], [0, 0, 1.0]])
+        crop = warp_image(image, S, (c.input_size, c.input_size))
+        K_crop = torch.from_numpy(S @ K.double().numpy()).float()
+        with torch.no_grad():
+            out = preceding({"image": crop[None], "K": K_crop[None], "category_index": cat})
+        if p + 1 < passes:
+            boxes.append(hand_box(out.joints_cam[0], K.float(), c.crop_expand or 1.5))
+    fit = keypoints_to_hand(out.joints_cam.double(), hand, config.hand_pose, iknet)
+    T = np.eye(4)
+    T[:3, :3] = out.R_cam_obj[0].double().numpy()
+    T[:3, 3] = out.obj_centre_cam[0].double().numpy()
+    return Estimate(category=category, T_cam_prior=T,
+                    **hand_estimate(hand, fit.pose[0].detach(), fit.shape[0].detach(), fit.transl[0].detach()))
+
+
+def resize_image(image: torch.Tensor, K: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(3,H,W) square image and its K -> the ``size``^2 image (block average for integer factors, else
+    antialiased bilinear) and its intrinsics (pixel centres map as ``u' = u size / W``)."""
+    H, W = image.shape[-2:]
+    if H != W:
+        raise ValueError(f"the pipeline takes square hand-centred images, got {W}x{H}")
+    K = K.clone().float()
+    K[:2] *= size / W
+    if W % size == 0:
+        return F.avg_pool2d(image[None], W // size)[0], K
+    return F.interpolate(image[None], size=(size, size), mode="bilinear", antialias=True, align_corners=False)[0], K
+
+
+@dataclass
+class Reconstruction:
+    """One image's result: ``mesh`` (camera frame) or None, the maps G_N predicted, the estimate,
+    SDF ``queries``, timings (s) and a ``message`` when no surface was found."""
+
+    mesh: trimesh.Trimesh | None
+    estimate: Estimate
+    obj_depth: np.ndarray
+    obj_normal: np.ndarray
+    queries: int
+    seconds: dict = field(default_factory=dict)
+    message: str = ""
+
+
+class Reconstructor:
+    """Runs G_N and G_S of ``models`` on images with their estimates (see the module docstring)."""
+
+    def __init__(self, models: ChordModels, hand: HandModel, config: ReconConfig = ReconConfig()):
+        self.models, self.config = models, config
+        self.hand_faces = hand.faces.numpy()
+        self.renderer = PriorRenderer(models.priors)
+        self.names = category_names()
+
+    def cube(self, estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
+        """The grid's cube (lo, hi) around the posed prior, camera frame."""
+        prior = self.models.priors[estimate.category]
+        centre_can = prior.bounds.mean(0)
+        radius = np.linalg.norm(prior.vertices - centre_can, axis=1).max()
+        T = estimate.T_cam_prior
+        centre = T[:3, :3] @ centre_can + T[:3, 3]
+        half = radius * self.config.cube_scale
+        return centre - half, centre + half
+
+    def reconstruct(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate) -> Reconstruction:
+        """Reconstruct the object of one (3,H,W) image (intrinsics K (3,3)) from its ``estimate``.
+
+        Raises:
+            ValueError: a category the networks have no prior of.
+        """
+        m, seconds = self.models, {}
+        if estimate.category not in m.priors:
+            raise ValueError(f"the weights know no {estimate.category!r} (they have {', '.join(m.categories)})")
+        start = time.perf_counter()
+        img, K_s = resize_image(image, K, m.image_size)
+        size = (m.image_size, m.image_size)
+        maps = render_pose_maps(estimate.hand_vertices, self.hand_faces, self.renderer, estimate.category,
+                                estimate.T_cam_prior, K_s.double().numpy(), size)
+        t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]  # noqa: E731
+        seconds["render"] = time.perf_counter() - start
+        start = time.perf_counter()
+        with torch.no_grad():
+            gn = m.gn({"image": img[None], "hand_depth": t(maps.hand_depth), "hand_normal": t(maps.hand_normal),
+                       "prior_depth": t(maps.prior_depth), "prior_normal": t(maps.prior_normal),
+                       "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])])})
+        seconds["gn"] = time.perf_counter() - start
+        start = time.perf_counter()
+        with torch.no_grad():
+            ctx = m.gs.encode({"image": img[None], "K": K_s[None], "T_cam_prior": t(estimate.T_cam_prior),
+                               "hand_transforms": t(estimate.hand_transforms), "hand_depth": t(maps.hand_depth),
+                               "hand_normal": t(maps.hand_normal), "obj_depth": gn.obj_depth,
+                               "obj_normal": gn.obj_normal,
+                               "category_index": torch.tensor([self.names.index(estimate.category)])})
+
+        def sdf(points: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return m.gs.query(ctx, torch.from_numpy(points).float()[None])[0].double().numpy()
+
+        lo, hi = self.cube(estimate)
+        c = self.config
+        found = extract_mesh_coarse_to_fine(sdf, lo, hi, coarse=c.coarse, levels=c.levels, margin=c.margin)
+        seconds["gs_mesh"] = time.perf_counter() - start
+        message = "" if found.mesh is not None else (
+            f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
+            "cube around the estimated prior")
+        return Reconstruction(found.mesh, estimate, gn.obj_depth[0].numpy(), gn.obj_normal[0].numpy(), found.queries,
+                              seconds, message)

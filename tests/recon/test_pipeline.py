@@ -1,0 +1,132 @@
+"""The image -> mesh pipeline and its commands, on a tiny trained run with hand-set decoders."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from PIL import Image
+
+from chord.cli import main
+from chord.data.comic import ComicDataset
+from chord.hand import load_hand_model
+from chord.prior.base import save_prior
+from chord.recon.models import load_chord
+from chord.recon.pipeline import Reconstructor, estimate_from_sample, resize_image
+from chord.train.chord import PRESETS, ChordExperiment, train_chord
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_dataset, tmp_path_factory):
+    """A one-epoch G_N + G_S run on the tiny dataset, with box and cylinder 'priors'."""
+    root = tmp_path_factory.mktemp("chordrun")
+    priors = root / "priors"
+    priors.mkdir()
+    save_prior(priors / "box_dit.prior", "dit", "box", trimesh.creation.box(extents=[0.08, 0.12, 0.05]), {}, {})
+    save_prior(priors / "bottle_dit.prior", "dit", "bottle", trimesh.creation.cylinder(radius=0.03, height=0.2), {}, {})
+    e = PRESETS["cpu"]
+    t = replace(e.gn.train, epochs=1, batch_size=2, num_workers=0)
+    e = ChordExperiment(
+        data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
+        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
+        gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
+                                       shape_channels=4), train=t))
+    train_chord(tiny_dataset, root / "run", e, progress=False)
+    return root / "run"
+
+
+def _set_decoder(run, out, plane: bool):
+    """Copy ``run`` to ``out`` with G_S's decoder replaced: the plane x = prior centre x (``plane``), or +1 cm
+    everywhere (no surface)."""
+    import shutil
+
+    shutil.copytree(run, out)
+    path = out / "gs" / "checkpoints" / "last.ckpt"
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    sd = ck["state_dict"]
+    for k in [k for k in sd if k.startswith("network.decoder.")]:
+        sd[k] = torch.zeros_like(sd[k])
+    if plane:  # h = relu(+-x0) through four layers, out = h0 - h1 = x0 (feature 0: (x - centre)_x / 0.1)
+        sd["network.decoder.l1.weight"][0, 0], sd["network.decoder.l1.weight"][1, 0] = 1.0, -1.0
+        for name in ("l2", "l4"):
+            sd[f"network.decoder.{name}.weight"][0, 0] = sd[f"network.decoder.{name}.weight"][1, 1] = 1.0
+        sd["network.decoder.l3.weight"][0, 0] = sd["network.decoder.l3.weight"][1, 1] = 1.0
+        sd["network.decoder.l5.weight"][0, 0], sd["network.decoder.l5.weight"][0, 1] = 1.0, -1.0
+    else:
+        sd["network.decoder.l5.bias"][0] = 0.1  # x point_scale 0.1 m: +1 cm
+    torch.save(ck, path)
+    (out / "gs" / "checkpoints" / "best.ckpt").unlink(missing_ok=True)
+    return out
+
+
+def test_resize_keeps_pixel_centres():
+    image = torch.rand(3, 64, 64)
+    K = torch.tensor([[100.0, 0, 30], [0, 100.0, 20], [0, 0, 1]])
+    small, K2 = resize_image(image, K, 32)
+    assert small.shape == (3, 32, 32) and torch.allclose(small[:, 0, 0], image[:, :2, :2].mean((1, 2)))
+    assert torch.allclose(K2, torch.tensor([[50.0, 0, 15], [0, 50.0, 10], [0, 0, 1]]))
+    with pytest.raises(ValueError, match="square"):
+        resize_image(torch.rand(3, 20, 30), K, 10)
+
+
+def test_a_plane_decoder_gives_the_plane_through_the_prior_centre(tiny_run, tiny_dataset, tmp_path):
+    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
+    hand = load_hand_model()
+    sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
+    est = estimate_from_sample(sample, hand)
+    rec = Reconstructor(models, hand).reconstruct(sample["image"], sample["K"], est)
+    assert rec.mesh is not None and rec.obj_depth.shape == (32, 32)
+    x0 = est.T_cam_prior[0, 3]
+    assert np.allclose(rec.mesh.vertices[:, 0], x0, atol=1e-6)  # every vertex on the plane x = centre x
+    assert rec.queries < 65**3 / 2  # coarse-to-fine: far fewer than the dense 64^3 grid
+    assert torch.allclose(torch.as_tensor(est.joints_cam), sample["joints_cam"].float(), atol=1e-4)
+
+
+def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, tmp_path, capsys):
+    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
+    image = tmp_path / "in.png"
+    Image.fromarray((sample["image"].permute(1, 2, 0).numpy() * 255).astype(np.uint8)).save(image)
+    (tmp_path / "hand.json").write_text(json.dumps({k: sample[k].tolist() for k in ("hand_pose", "hand_shape", "hand_transl")}))
+    (tmp_path / "obj.json").write_text(json.dumps({"T_cam_obj": sample["T_cam_obj"].tolist()}))
+    K = sample["K"]
+    k = f"{K[0, 0]:.6f},{K[1, 1]:.6f},{K[0, 2]:.6f},{K[1, 2]:.6f}"
+    args = ["reconstruct", str(image), "--category", sample["category"], "--K", k, "--hand", str(tmp_path / "hand.json"),
+            "--object-pose", str(tmp_path / "obj.json"), "--ckpt", str(run), "--out", str(tmp_path / "out")]
+    assert main(args) == 0
+    for name in ("object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png"):
+        assert (tmp_path / "out" / name).is_file(), name
+    obj = trimesh.load(tmp_path / "out" / "object.ply")
+    assert np.allclose(obj.vertices[:, 0], sample["T_cam_obj"][0, 3].item(), atol=1e-5)
+    assert Image.open(tmp_path / "out" / "overlay.png").size == (64, 64)
+    assert "reconstructed a" in capsys.readouterr().out
+    # no surface: a clear line, exit status 1, nothing written
+    empty = _set_decoder(tiny_run, tmp_path / "empty", plane=False)
+    args[args.index("--ckpt") + 1], args[-1] = str(empty), str(tmp_path / "none")
+    assert main(args) == 1
+    assert "no object surface found" in capsys.readouterr().err and not (tmp_path / "none").exists()
+    # bad input: one line, status 2
+    assert main(["reconstruct", str(tmp_path / "hand.json"), "--category", "box", "--ckpt", str(run), "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "not a readable image" in capsys.readouterr().err
+    assert main([*args[:3], "mug", *args[4:]]) == 2
+    assert "the weights know no 'mug' (they have bottle, box)" in capsys.readouterr().err
+
+
+def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dataset, tmp_path, capsys):
+    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    out = tmp_path / "eval"
+    assert main(["eval", "chord", "--data", str(tiny_dataset), "--ckpt", str(run), "--out", str(out), "--no-progress",
+                 "--set", "limit=2"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["model"]["samples"] == 2 and metrics["no_surface"] == 0
+    for m in ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3"):
+        assert m in metrics["model"]["overall"] and m in metrics["reference"]["overall"]
+    assert metrics["reference"]["overall"]["cd_mm2"]["mean"] > 0
+    assert len(list((out / "meshes").glob("*.ply"))) == 2 and (out / "contact_sheet.png").is_file()
+    assert "| overall |" in capsys.readouterr().out
