@@ -66,9 +66,9 @@ class ChordDataConfig(Config):
 class GNTraining(Config):
     """G_N's network and training."""
 
-    model: GNConfig = setting(factory=GNConfig)
-    """The network and its loss."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=20, batch_size=16, lr=1e-3, lr_milestones=(15,)))
+    model: GNConfig = setting(factory=lambda: GNConfig(blocks=2))
+    """The network and its loss (cpu: 2 residual blocks, half the cost of 4)."""
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=12, batch_size=16, lr=1e-3, lr_milestones=(9,)))
     """Optimiser, schedule, hardware."""
 
 
@@ -76,9 +76,10 @@ class GNTraining(Config):
 class GSTraining(Config):
     """G_S's network and training."""
 
-    model: GSConfig = setting(factory=lambda: GSConfig(shape_resolution=24))
-    """The network and its loss."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=20, batch_size=16, lr=5e-4, lr_milestones=(15,)))
+    model: GSConfig = setting(factory=lambda: GSConfig(backbone=BackboneConfig(depth=18, width=32), shape_resolution=24,
+                                                       shape_channels=8))
+    """The network and its loss (cpu: a 24^3 shape volume; a width-32 encoder, which oneDNN runs faster than 16)."""
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=15, batch_size=16, lr=5e-4, lr_milestones=(11,)))
     """Optimiser, schedule, hardware."""
 
 
