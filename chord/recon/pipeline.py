@@ -17,6 +17,7 @@ An image where G_S finds no surface gives ``mesh=None`` (and says why in ``messa
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -175,8 +176,8 @@ class Reconstructor:
         half = radius * self.config.cube_scale
         return centre - half, centre + half
 
-    def reconstruct(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate) -> Reconstruction:
-        """Reconstruct the object of one (3,H,W) image (intrinsics K (3,3)) from its ``estimate``.
+    def encode(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate):
+        """Steps 2-3 and G_S's per-image part: ``(G_S context, G_N output, seconds per step)``.
 
         Raises:
             ValueError: a category the networks have no prior of.
@@ -186,9 +187,8 @@ class Reconstructor:
             raise ValueError(f"the weights know no {estimate.category!r} (they have {', '.join(m.categories)})")
         start = time.perf_counter()
         img, K_s = resize_image(image, K, m.image_size)
-        size = (m.image_size, m.image_size)
         maps = render_pose_maps(estimate.hand_vertices, self.hand_faces, self.renderer, estimate.category,
-                                estimate.T_cam_prior, K_s.double().numpy(), size)
+                                estimate.T_cam_prior, K_s.double().numpy(), (m.image_size, m.image_size))
         t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]  # noqa: E731
         seconds["render"] = time.perf_counter() - start
         start = time.perf_counter()
@@ -204,14 +204,29 @@ class Reconstructor:
                                "hand_normal": t(maps.hand_normal), "obj_depth": gn.obj_depth,
                                "obj_normal": gn.obj_normal,
                                "category_index": torch.tensor([self.names.index(estimate.category)])})
+        seconds["gs_encode"] = time.perf_counter() - start
+        return ctx, gn, seconds
 
+    def sdf_function(self, ctx) -> Callable[[np.ndarray], np.ndarray]:
+        """G_S of one encoded image: (N,3) camera-frame points -> (N,) signed distances (m), numpy."""
         def sdf(points: np.ndarray) -> np.ndarray:
             with torch.no_grad():
-                return m.gs.query(ctx, torch.from_numpy(points).float()[None])[0].double().numpy()
+                return self.models.gs.query(ctx, torch.from_numpy(points).float()[None])[0].double().numpy()
 
+        return sdf
+
+    def reconstruct(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate) -> Reconstruction:
+        """Reconstruct the object of one (3,H,W) image (intrinsics K (3,3)) from its ``estimate``.
+
+        Raises:
+            ValueError: a category the networks have no prior of.
+        """
+        ctx, gn, seconds = self.encode(image, K, estimate)
+        start = time.perf_counter()
         lo, hi = self.cube(estimate)
         c = self.config
-        found = extract_mesh_coarse_to_fine(sdf, lo, hi, coarse=c.coarse, levels=c.levels, margin=c.margin)
+        found = extract_mesh_coarse_to_fine(self.sdf_function(ctx), lo, hi, coarse=c.coarse, levels=c.levels,
+                                            margin=c.margin)
         seconds["gs_mesh"] = time.perf_counter() - start
         message = "" if found.mesh is not None else (
             f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
