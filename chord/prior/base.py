@@ -101,8 +101,21 @@ def read_prior_file(path: str | Path) -> dict:
     return data
 
 
-def prior_meshes(folder: str | Path, method: str, categories: list[str] | tuple[str, ...]) -> dict[str, trimesh.Trimesh]:
-    """The prior surfaces ``FOLDER/<category>_<method>.prior`` of ``categories`` (canonical frame, metres).
+def remesh(mesh: trimesh.Trimesh, resolution: int) -> trimesh.Trimesh:
+    """The same surface re-extracted by marching cubes at ``resolution`` points per axis of its box
+    (a light copy of a dense mesh: the 78k-face DIT mug template has 17k faces at 40)."""
+    from chord.geometry.marching import extract_mesh_fitted
+    from chord.objects.sdf import MeshSDF
+
+    lo, hi = np.asarray(mesh.bounds, float)
+    pad = 0.05 * (hi - lo).max()
+    return extract_mesh_fitted(MeshSDF(mesh).signed_distance, lo - pad, hi + pad, resolution)
+
+
+def prior_meshes(folder: str | Path, method: str, categories: list[str] | tuple[str, ...],
+                 resolution: int = 0) -> dict[str, trimesh.Trimesh]:
+    """The prior surfaces ``FOLDER/<category>_<method>.prior`` of ``categories`` (canonical frame, metres),
+    re-extracted at ``resolution`` (:func:`remesh`; 0: as stored).
 
     Raises:
         FileNotFoundError: a category's file is missing (the message says how to build it).
@@ -118,5 +131,6 @@ def prior_meshes(folder: str | Path, method: str, categories: list[str] | tuple[
         if data["method"] != method or data["category"] != category:
             raise ValueError(f"{path}: holds the {data['method']} prior of {data['category']}, "
                              f"not the {method} prior of {category}")
-        out[category] = trimesh.Trimesh(data["vertices"].numpy(), data["faces"].numpy(), process=False)
+        mesh = trimesh.Trimesh(data["vertices"].numpy(), data["faces"].numpy(), process=False)
+        out[category] = remesh(mesh, resolution) if resolution else mesh
     return out

@@ -91,6 +91,6 @@ def load_chord(gn_path: str | Path, gs_path: str | Path, priors: str | Path | No
         raise ValueError(f"{gn_path} and {gs_path} were trained at different image sizes "
                          f"({gn_cfg['data']['image_size']} and {size})")
     folder = priors if priors is not None else gs_cfg["data"]["priors"]
-    method = gs_cfg["data"]["prior_method"]
+    data = gs_cfg["data"]
     names = [n for n, k in zip(category_names(), gs.known_categories.tolist(), strict=True) if k]
-    return ChordModels(gn, gs, prior_meshes(folder, method, names), size)
+    return ChordModels(gn, gs, prior_meshes(folder, data["prior_method"], names, data.get("prior_resolution", 0)), size)

@@ -48,6 +48,9 @@ class ChordDataConfig(Config):
     """Folder of the category priors, ``<category>_<prior_method>.prior`` (chord prior build)."""
     prior_method: str = setting("dit", choices=("voxel", "deepsdf", "dit"))
     """Which prior files to use (the paper's best: dit)."""
+    prior_resolution: int = setting(40, ge=0)
+    """The priors are re-extracted at this many grid points per axis (0: as stored): light meshes to render
+    and to ship, the same in training and reconstruction."""
     image_size: int = setting(128, ge=16)
     """Side of the networks' images and maps (the dataset's side divided by an integer)."""
     sdf_points: int = setting(1024, ge=1)
@@ -151,7 +154,7 @@ def load_priors(data: ChordDataConfig, categories) -> dict:
     if not data.priors:
         raise ValueError("no priors folder: pass --priors DIR (or --set data.priors=DIR) holding "
                          f"<category>_{data.prior_method}.prior files")
-    return prior_meshes(data.priors, data.prior_method, list(categories))
+    return prior_meshes(data.priors, data.prior_method, list(categories), data.prior_resolution)
 
 
 def dataset_categories(root: str | Path, wanted: tuple[str, ...]) -> list[str]:
