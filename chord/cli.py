@@ -453,7 +453,7 @@ DEFAULT_FOCAL = 3.2
 
 
 def _chord_models(args):
-    """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints) with their priors (``--priors``)."""
+    """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints; the priors travel with G_S)."""
     from chord.recon.models import load_chord
 
     if args.ckpt is None:
@@ -461,7 +461,7 @@ def _chord_models(args):
     pick = lambda stage: next((p for p in (args.ckpt / stage / "checkpoints" / "best.ckpt",  # noqa: E731
                                           args.ckpt / stage / "checkpoints" / "last.ckpt") if p.is_file()),
                               args.ckpt / stage / "checkpoints" / "best.ckpt")
-    return load_chord(pick("gn"), pick("gs"), args.priors)
+    return load_chord(pick("gn"), pick("gs"))
 
 
 def _read_image(path: Path):
@@ -837,8 +837,6 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="JSON with hand_pose (16x3 axis-angle), hand_shape (10) and hand_transl (3): the hand to use")
     p.add_argument("--object-pose", type=Path, default=None, help="JSON with T_cam_obj (4x4): the prior's pose to use")
     p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
-    p.add_argument("--priors", type=Path, default=None,
-                   help="folder of the prior files (default: the one G_S was trained with)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint (default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -887,8 +885,6 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
     p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
     p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
-    p.add_argument("--priors", type=Path, default=None,
-                   help="folder of the prior files (default: the one G_S was trained with)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint for pose=est (default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")

@@ -118,13 +118,18 @@ class PriorFrames:
     prior surface and the cube of its shape volume, canonical frame, metres.
 
     Attributes: anchors (C,A,3); cube_lo (C,3); cube_side (C,); known (C,) bool: the categories
-    that had a prior (the others hold placeholders and cannot be reconstructed).
+    that had a prior (the others hold placeholders and cannot be reconstructed); vertices (C,V,3)
+    float32 and faces (C,F,3) int32 the prior meshes, padded, with counts (C,2) (vertices, faces):
+    the weights carry the priors they were trained with (the pipeline renders them).
     """
 
     anchors: torch.Tensor
     cube_lo: torch.Tensor
     cube_side: torch.Tensor
     known: torch.Tensor
+    vertices: torch.Tensor
+    faces: torch.Tensor
+    counts: torch.Tensor
 
 
 def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float, seed: int = 0) -> PriorFrames:
@@ -156,7 +161,23 @@ def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float
         lo.append(centre - half)
         side.append(2 * half)
     f32 = lambda x: torch.tensor(np.asarray(x), dtype=torch.float32)  # noqa: E731
-    return PriorFrames(f32(np.stack(pts)), f32(np.stack(lo)), f32(side), torch.tensor([n in meshes for n in names]))
+    counts = torch.tensor([(len(meshes[n].vertices), len(meshes[n].faces)) if n in meshes else (0, 0) for n in names])
+    V, Fc = int(counts[:, 0].max()), int(counts[:, 1].max())
+    vertices, faces = torch.zeros(len(names), V, 3), torch.zeros(len(names), Fc, 3, dtype=torch.int32)
+    for i, n in enumerate(names):
+        if n in meshes:
+            vertices[i, : counts[i, 0]] = f32(meshes[n].vertices)
+            faces[i, : counts[i, 1]] = torch.as_tensor(np.asarray(meshes[n].faces), dtype=torch.int32)
+    return PriorFrames(f32(np.stack(pts)), f32(np.stack(lo)), f32(side), torch.tensor([n in meshes for n in names]),
+                       vertices, faces, counts)
+
+
+def placeholder_frames(anchors: int, vertices: int, faces: int) -> PriorFrames:
+    """Frames of the right shapes to load G_S weights into (every category unknown)."""
+    C = len(category_names())
+    return PriorFrames(torch.zeros(C, anchors, 3), torch.zeros(C, 3), torch.ones(C), torch.zeros(C, dtype=torch.bool),
+                       torch.zeros(C, vertices, 3), torch.zeros(C, faces, 3, dtype=torch.int32),
+                       torch.zeros(C, 2, dtype=torch.long))
 
 
 class SDFDecoder(nn.Module):
@@ -208,6 +229,19 @@ class ChordSDF(nn.Module):
                                          c.shape_resolution, c.shape_channels)
         self.decoder = SDFDecoder(c.input_width(), c.width)
         self.register_buffer("known_categories", frames.known.clone())
+        self.register_buffer("prior_vertices", frames.vertices.clone())
+        self.register_buffer("prior_faces", frames.faces.clone())
+        self.register_buffer("prior_counts", frames.counts.clone())
+
+    def prior_meshes(self) -> dict[str, trimesh.Trimesh]:
+        """The priors the network was trained with (canonical frames, metres), by category."""
+        out = {}
+        for i, (name, known) in enumerate(zip(category_names(), self.known_categories.tolist(), strict=True)):
+            if known:
+                nv, nf = self.prior_counts[i].tolist()
+                out[name] = trimesh.Trimesh(self.prior_vertices[i, :nv].double().numpy(),
+                                            self.prior_faces[i, :nf].long().numpy(), process=False)
+        return out
 
     def encode(self, batch: dict) -> GSContext:
         """The per-image part: pyramid features, shape volumes, frames (call once, query many points)."""

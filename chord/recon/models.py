@@ -12,22 +12,24 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
 import trimesh
 from torch import nn
 
 from chord.config import from_dict
 from chord.io.weights import read_checkpoint
 from chord.models.gn import GNConfig, NormalDepthNet
-from chord.models.gs import ChordSDF, GSConfig, PriorFrames
+from chord.models.gs import ChordSDF, GSConfig, placeholder_frames
 from chord.models.preceding import PrecedingConfig, PrecedingModel
 from chord.objects.categories import category_names
-from chord.prior.base import prior_meshes
 
 
-def _load(path: str | Path, kind: str, required: tuple[str, ...], build: Callable[[dict], nn.Module]) -> tuple[nn.Module, dict]:
+def _load(path: str | Path, kind: str, required: tuple[str, ...],
+          build: Callable[[dict, dict], nn.Module]) -> tuple[nn.Module, dict]:
     config, state = read_checkpoint(path, kind, required=required)
-    net = build(config)
+    try:
+        net = build(config, state)
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a usable {kind} checkpoint ({type(e).__name__}: {e})") from None
     try:
         net.load_state_dict(state)
     except RuntimeError as e:
@@ -37,24 +39,20 @@ def _load(path: str | Path, kind: str, required: tuple[str, ...], build: Callabl
 
 def load_preceding(path: str | Path) -> PrecedingModel:
     """The preceding network of a ``chord train preceding`` checkpoint (or exported weights), in eval mode."""
-    return _load(path, "preceding", ("model", "augment"), lambda c: PrecedingModel(from_dict(PrecedingConfig, c["model"])))[0]
+    return _load(path, "preceding", ("model", "augment"), lambda c, _: PrecedingModel(from_dict(PrecedingConfig, c["model"])))[0]
 
 
 def load_gn(path: str | Path) -> tuple[NormalDepthNet, dict]:
     """G_N of a ``chord train chord`` stage-gn checkpoint, in eval mode, and the run's config dict."""
-    return _load(path, "gn", ("stage", "gn", "data"), lambda c: NormalDepthNet(from_dict(GNConfig, c["gn"])))
-
-
-def _placeholder_frames(config: GSConfig) -> PriorFrames:
-    C = len(category_names())
-    return PriorFrames(torch.zeros(C, config.anchors, 3), torch.zeros(C, 3), torch.ones(C), torch.zeros(C, dtype=torch.bool))
+    return _load(path, "gn", ("stage", "gn", "data"), lambda c, _: NormalDepthNet(from_dict(GNConfig, c["gn"])))
 
 
 def load_gs(path: str | Path) -> tuple[ChordSDF, dict]:
     """G_S of a ``chord train chord`` stage-gs checkpoint (its prior anchors included), in eval mode, and the config dict."""
-    def build(c: dict) -> ChordSDF:
+    def build(c: dict, state: dict) -> ChordSDF:
         gs = from_dict(GSConfig, c["gs"])
-        return ChordSDF(gs, _placeholder_frames(gs))
+        frames = placeholder_frames(gs.anchors, state["prior_vertices"].shape[1], state["prior_faces"].shape[1])
+        return ChordSDF(gs, frames)
 
     return _load(path, "gs", ("stage", "gs", "data"), build)
 
@@ -78,11 +76,11 @@ class ChordModels:
         return [n for n, k in zip(names, self.gs.known_categories.tolist(), strict=True) if k]
 
 
-def load_chord(gn_path: str | Path, gs_path: str | Path, priors: str | Path | None = None) -> ChordModels:
-    """G_N and G_S checkpoints and the prior meshes (``priors`` folder, default: the one G_S trained with).
+def load_chord(gn_path: str | Path, gs_path: str | Path) -> ChordModels:
+    """G_N and G_S checkpoints (or exported weights); the priors are those G_S carries.
 
     Raises:
-        ValueError: the two networks were trained at different image sizes or with different priors.
+        ValueError: the two networks were trained at different image sizes.
     """
     gn, gn_cfg = load_gn(gn_path)
     gs, gs_cfg = load_gs(gs_path)
@@ -90,7 +88,4 @@ def load_chord(gn_path: str | Path, gs_path: str | Path, priors: str | Path | No
     if int(gn_cfg["data"]["image_size"]) != size:
         raise ValueError(f"{gn_path} and {gs_path} were trained at different image sizes "
                          f"({gn_cfg['data']['image_size']} and {size})")
-    folder = priors if priors is not None else gs_cfg["data"]["priors"]
-    data = gs_cfg["data"]
-    names = [n for n, k in zip(category_names(), gs.known_categories.tolist(), strict=True) if k]
-    return ChordModels(gn, gs, prior_meshes(folder, data["prior_method"], names, data.get("prior_resolution", 0)), size)
+    return ChordModels(gn, gs, gs.prior_meshes(), size)

@@ -150,3 +150,13 @@ def test_overfit_one_object_reaches_a_small_sdf_error():
         err = (net(batch) - batch["sdf"]).abs().mean().item()
     assert err < 2e-3  # under 2 mm mean error on a shape with SDF values up to 6 cm
     assert np.isfinite(err)
+
+
+def test_the_weights_carry_their_priors():
+    meshes = {"box": trimesh.creation.box(extents=[0.1, 0.2, 0.1]), "mug": trimesh.creation.icosphere(radius=0.05)}
+    net = ChordSDF(replace(GSConfig(), input_size=64), prior_frames(meshes, anchors=16, margin=1.2))
+    back = net.prior_meshes()
+    assert sorted(back) == ["box", "mug"]
+    for name, mesh in meshes.items():
+        assert np.allclose(back[name].vertices, mesh.vertices, atol=1e-7) and np.array_equal(back[name].faces, mesh.faces)
+    assert {"prior_vertices", "prior_faces", "prior_counts", "known_categories"} <= set(net.state_dict())
