@@ -453,11 +453,12 @@ DEFAULT_FOCAL = 3.2
 
 
 def _chord_models(args):
-    """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints; the priors travel with G_S)."""
+    """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints), else the shipped ones; the
+    priors travel with G_S."""
     from chord.recon.models import load_chord
 
     if args.ckpt is None:
-        raise CLIError("no CHORD weights are shipped yet; pass --ckpt RUN (a `chord train chord --out RUN` folder)")
+        return load_chord(_weights_file(None, "chord-gn", "--ckpt RUN"), _weights_file(None, "chord-gs", "--ckpt RUN"))
     pick = lambda stage: next((p for p in (args.ckpt / stage / "checkpoints" / "best.ckpt",  # noqa: E731
                                           args.ckpt / stage / "checkpoints" / "last.ckpt") if p.is_file()),
                               args.ckpt / stage / "checkpoints" / "best.ckpt")
@@ -836,7 +837,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--hand", type=Path, default=None,
                    help="JSON with hand_pose (16x3 axis-angle), hand_shape (10) and hand_transl (3): the hand to use")
     p.add_argument("--object-pose", type=Path, default=None, help="JSON with T_cam_obj (4x4): the prior's pose to use")
-    p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint (default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -884,7 +886,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     )
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
     p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
-    p.add_argument("--ckpt", type=Path, default=None, help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint for pose=est (default: the shipped one)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
