@@ -156,28 +156,51 @@ def extract_mesh_coarse_to_fine(sdf: Callable[[np.ndarray], np.ndarray], lo, hi,
         coarse: cells per axis of the first grid (the paper's 32); levels: refinements
             (1: the paper's 64^3); margin: see :func:`surface_cells`.
     """
+    return extract_meshes_coarse_to_fine(lambda pts: [evaluate_points(sdf, p) for p in pts], [(lo, hi)], coarse,
+                                         levels, level, margin)[0]
+
+
+def extract_meshes_coarse_to_fine(sdf_many: Callable[[list[np.ndarray]], list[np.ndarray]], boxes, coarse: int = 32,
+                                  levels: int = 1, level: float = 0.0, margin: float = 1.0) -> list[CoarseToFine]:
+    """:func:`extract_mesh_coarse_to_fine` of several SDFs at once, level by level.
+
+    ``sdf_many([points_0 (N_0,3), points_1, ...]) -> [sdf_0 (N_0,), ...]`` gets every object's
+    queries of a level in one call (a network evaluates them as one batch); ``boxes`` is one
+    ``(lo, hi)`` cube per object.
+    """
     if coarse < 1 or levels < 0:
         raise ValueError(f"need coarse >= 1 and levels >= 0, got coarse={coarse}, levels={levels}")
-    lo = np.asarray(lo, float)
-    step = float((np.asarray(hi, float) - lo).max() / coarse)
-    values, _ = evaluate_grid(sdf, lo, lo + coarse * step, coarse + 1)
-    queries, cells = values.size, coarse
+    los = [np.asarray(lo, float) for lo, _ in boxes]
+    steps = [float((np.asarray(hi, float) - lo).max() / coarse) for lo, (_, hi) in zip(los, boxes, strict=True)]
+    grids = [grid_points(lo, lo + coarse * step, coarse + 1)[0] for lo, step in zip(los, steps, strict=True)]
+    values = [np.asarray(v, np.float64).reshape((coarse + 1,) * 3) for v in sdf_many(grids)]
+    queries, cells = [v.size for v in values], coarse
     for _ in range(levels):
-        keep = surface_cells(values, step, level, margin)
-        cells, step = 2 * cells, step / 2
-        fine = F.interpolate(torch.from_numpy(values)[None, None], size=(cells + 1,) * 3, mode="trilinear",
-                             align_corners=True)[0, 0].numpy()
-        todo = np.zeros(fine.shape, bool)
-        for a in range(3):  # the 3^3 fine points of every kept coarse cell
-            for b in range(3):
-                for c in range(3):
-                    todo[a : a + cells : 2, b : b + cells : 2, c : c + cells : 2] |= keep
-        todo[::2, ::2, ::2] = False  # the coarse points are known already
-        idx = np.argwhere(todo)
-        fine[tuple(idx.T)] = evaluate_points(sdf, lo + idx * step)
-        values, queries = fine, queries + len(idx)
-    try:
-        mesh = mesh_from_grid(values, lo, step, level)
-    except ValueError:
-        mesh = None
-    return CoarseToFine(mesh, queries, cells, step)
+        todo_points, todo_index, fines = [], [], []
+        for k, v in enumerate(values):
+            keep = surface_cells(v, steps[k], level, margin)
+            fine = F.interpolate(torch.from_numpy(v)[None, None], size=(2 * cells + 1,) * 3, mode="trilinear",
+                                 align_corners=True)[0, 0].numpy()
+            todo = np.zeros(fine.shape, bool)
+            for a in range(3):  # the 3^3 fine points of every kept coarse cell
+                for b in range(3):
+                    for c in range(3):
+                        todo[a : a + 2 * cells : 2, b : b + 2 * cells : 2, c : c + 2 * cells : 2] |= keep
+            todo[::2, ::2, ::2] = False  # the coarse points are known already
+            idx = np.argwhere(todo)
+            steps[k] /= 2
+            todo_points.append(los[k] + idx * steps[k])
+            todo_index.append(idx)
+            fines.append(fine)
+        for k, new in enumerate(sdf_many(todo_points)):
+            fines[k][tuple(todo_index[k].T)] = np.asarray(new, np.float64).reshape(-1)
+            queries[k] += len(todo_index[k])
+        values, cells = fines, 2 * cells
+    out = []
+    for k, v in enumerate(values):
+        try:
+            mesh = mesh_from_grid(v, los[k], steps[k], level)
+        except ValueError:
+            mesh = None
+        out.append(CoarseToFine(mesh, queries[k], cells, steps[k]))
+    return out

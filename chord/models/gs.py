@@ -214,6 +214,21 @@ class GSContext:
     volumes: torch.Tensor | None = None
 
 
+def stack_contexts(contexts: list[GSContext]) -> GSContext:
+    """One batch context of several images' contexts (same image size), in order."""
+    first = contexts[0]
+    if any(c.size != first.size for c in contexts):
+        raise ValueError("contexts of different image sizes cannot be stacked")
+    cat = lambda xs: None if xs[0] is None else torch.cat(xs)  # noqa: E731
+    return GSContext(
+        K=cat([c.K for c in contexts]), size=first.size, T_prior_cam=cat([c.T_prior_cam for c in contexts]),
+        prior_centre=cat([c.prior_centre for c in contexts]), category_index=cat([c.category_index for c in contexts]),
+        pyramid=None if first.pyramid is None else [torch.cat(lv) for lv in zip(*[c.pyramid for c in contexts], strict=True)],
+        hand_transforms=cat([c.hand_transforms for c in contexts]),
+        maps=None if first.maps is None else tuple(torch.cat(m) for m in zip(*[c.maps for c in contexts], strict=True)),
+        volumes=cat([c.volumes for c in contexts]))
+
+
 class ChordSDF(nn.Module):
     """G_S (see the module docstring). ``forward(batch) -> (B,N)`` signed distances (m)."""
 

@@ -27,8 +27,9 @@ import trimesh
 
 from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
-from chord.geometry.marching import extract_mesh_coarse_to_fine
+from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
 from chord.hand import HandModel
+from chord.models.gs import stack_contexts
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import category_names
@@ -158,10 +159,14 @@ class Reconstruction:
 
 
 class Reconstructor:
-    """Runs G_N and G_S of ``models`` on images with their estimates (see the module docstring)."""
+    """Runs G_N and G_S of ``models`` on images with their estimates (see the module docstring), on
+    ``device`` ("cpu", "cuda"); the SDF queries of each level go to the network in chunks of
+    :data:`chord.geometry.marching.POINT_BATCH` points."""
 
-    def __init__(self, models: ChordModels, hand: HandModel, config: ReconConfig = ReconConfig()):
-        self.models, self.config = models, config
+    def __init__(self, models: ChordModels, hand: HandModel, config: ReconConfig = ReconConfig(), device: str = "cpu"):
+        self.models, self.config, self.device = models, config, torch.device(device)
+        models.gn.to(self.device)
+        models.gs.to(self.device)
         self.hand_faces = hand.faces.numpy()
         self.renderer = PriorRenderer(models.priors)
         self.names = category_names()
@@ -189,13 +194,14 @@ class Reconstructor:
         img, K_s = resize_image(image, K, m.image_size)
         maps = render_pose_maps(estimate.hand_vertices, self.hand_faces, self.renderer, estimate.category,
                                 estimate.T_cam_prior, K_s.double().numpy(), (m.image_size, m.image_size))
-        t = lambda a: torch.from_numpy(np.asarray(a, np.float32))[None]  # noqa: E731
+        t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=self.device)[None]  # noqa: E731
+        img, K_s = img.to(self.device), K_s.to(self.device)
         seconds["render"] = time.perf_counter() - start
         start = time.perf_counter()
         with torch.no_grad():
             gn = m.gn({"image": img[None], "hand_depth": t(maps.hand_depth), "hand_normal": t(maps.hand_normal),
                        "prior_depth": t(maps.prior_depth), "prior_normal": t(maps.prior_normal),
-                       "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])])})
+                       "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])], device=self.device)})
         seconds["gn"] = time.perf_counter() - start
         start = time.perf_counter()
         with torch.no_grad():
@@ -203,7 +209,7 @@ class Reconstructor:
                                "hand_transforms": t(estimate.hand_transforms), "hand_depth": t(maps.hand_depth),
                                "hand_normal": t(maps.hand_normal), "obj_depth": gn.obj_depth,
                                "obj_normal": gn.obj_normal,
-                               "category_index": torch.tensor([self.names.index(estimate.category)])})
+                               "category_index": torch.tensor([self.names.index(estimate.category)], device=self.device)})
         seconds["gs_encode"] = time.perf_counter() - start
         return ctx, gn, seconds
 
@@ -211,7 +217,8 @@ class Reconstructor:
         """G_S of one encoded image: (N,3) camera-frame points -> (N,) signed distances (m), numpy."""
         def sdf(points: np.ndarray) -> np.ndarray:
             with torch.no_grad():
-                return self.models.gs.query(ctx, torch.from_numpy(points).float()[None])[0].double().numpy()
+                x = torch.from_numpy(points).float().to(self.device)[None]
+                return self.models.gs.query(ctx, x)[0].double().cpu().numpy()
 
         return sdf
 
@@ -221,15 +228,37 @@ class Reconstructor:
         Raises:
             ValueError: a category the networks have no prior of.
         """
-        ctx, gn, seconds = self.encode(image, K, estimate)
+        return self.reconstruct_many([image], [K], [estimate])[0]
+
+    def reconstruct_many(self, images: list[torch.Tensor], Ks: list[torch.Tensor],
+                         estimates: list[Estimate]) -> list[Reconstruction]:
+        """Several images at once: each level of every object's grid goes to G_S as one batch."""
+        encoded = [self.encode(im, K, est) for im, K, est in zip(images, Ks, estimates, strict=True)]
         start = time.perf_counter()
-        lo, hi = self.cube(estimate)
+        ctx = stack_contexts([e[0] for e in encoded])
+
+        def sdf_many(points: list[np.ndarray]) -> list[np.ndarray]:  # padded to one (B, N_max, 3) batch, chunked
+            B, n = len(points), max(len(p) for p in points)
+            x = np.zeros((B, n, 3), np.float32)
+            for k, p in enumerate(points):
+                x[k, : len(p)] = p
+            chunk = max(1, POINT_BATCH // B)
+            with torch.no_grad():
+                y = [self.models.gs.query(ctx, torch.from_numpy(x[:, i : i + chunk]).to(self.device)).double().cpu().numpy()
+                     for i in range(0, n, chunk)]
+            y = np.concatenate(y, axis=1) if y else np.zeros((B, 0))
+            return [y[k, : len(p)] for k, p in enumerate(points)]
+
         c = self.config
-        found = extract_mesh_coarse_to_fine(self.sdf_function(ctx), lo, hi, coarse=c.coarse, levels=c.levels,
-                                            margin=c.margin)
-        seconds["gs_mesh"] = time.perf_counter() - start
-        message = "" if found.mesh is not None else (
-            f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
-            "cube around the estimated prior")
-        return Reconstruction(found.mesh, estimate, gn.obj_depth[0].numpy(), gn.obj_normal[0].numpy(), found.queries,
-                              seconds, message)
+        boxes = [self.cube(est) for est in estimates]
+        found = extract_meshes_coarse_to_fine(sdf_many, boxes, coarse=c.coarse, levels=c.levels, margin=c.margin)
+        shared = (time.perf_counter() - start) / len(images)
+        results = []
+        for (_, gn, seconds), est, f, (lo, hi) in zip(encoded, estimates, found, boxes, strict=True):
+            seconds["gs_mesh"] = shared
+            message = "" if f.mesh is not None else (
+                f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
+                "cube around the estimated prior")
+            results.append(Reconstruction(f.mesh, est, gn.obj_depth[0].cpu().numpy(), gn.obj_normal[0].cpu().numpy(),
+                                          f.queries, seconds, message))
+        return results

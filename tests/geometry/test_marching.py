@@ -85,3 +85,22 @@ def test_coarse_to_fine_without_a_surface_returns_no_mesh():
     values = np.broadcast_to(np.arange(3.0)[:, None, None] - 0.5, (3, 3, 3))  # x - 0.5: crosses the first cells
     assert surface_cells(values, step=1.0, margin=0.0)[:, 0, 0].tolist() == [True, False]
     assert surface_cells(values, step=1.0, margin=0.5)[:, 0, 0].tolist() == [True, True]  # 0.5 <= 0.5 * sqrt(3)
+
+
+def test_several_objects_extract_as_one_batch_per_level():
+    from chord.geometry.marching import extract_mesh_coarse_to_fine, extract_meshes_coarse_to_fine
+
+    sdfs = [lambda p: np.linalg.norm(p, axis=1) - 0.03, _torus_sdf(0.05, 0.012), lambda p: np.ones(len(p))]
+    boxes = [([-0.05] * 3, [0.05] * 3), ([-0.07] * 3, [0.07] * 3), ([0] * 3, [1] * 3)]
+    calls = []
+
+    def many(points):
+        calls.append([len(p) for p in points])
+        return [f(p) for f, p in zip(sdfs, points, strict=True)]
+
+    outs = extract_meshes_coarse_to_fine(many, boxes, coarse=16, levels=2)
+    assert len(calls) == 3  # one call per level, every object in it
+    for out, f, (lo, hi) in zip(outs[:2], sdfs[:2], boxes[:2], strict=True):
+        one = extract_mesh_coarse_to_fine(f, lo, hi, coarse=16, levels=2)
+        assert out.queries == one.queries and np.allclose(out.mesh.vertices, one.mesh.vertices)
+    assert outs[2].mesh is None and outs[2].queries == 17**3

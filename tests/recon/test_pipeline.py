@@ -130,3 +130,17 @@ def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dat
     assert metrics["reference"]["overall"]["cd_mm2"]["mean"] > 0
     assert len(list((out / "meshes").glob("*.ply"))) == 2 and (out / "contact_sheet.png").is_file()
     assert "| overall |" in capsys.readouterr().out
+
+
+def test_several_images_reconstruct_as_one_batch(tiny_run, tiny_dataset, tmp_path):
+    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
+    hand = load_hand_model()
+    ds = ComicDataset(tiny_dataset, "test", sdf_points=0)
+    samples = [ds[0], ds[len(ds) - 1]]
+    ests = [estimate_from_sample(s, hand) for s in samples]
+    rec = Reconstructor(models, hand)
+    many = rec.reconstruct_many([s["image"] for s in samples], [s["K"] for s in samples], ests)
+    for s, est, m in zip(samples, ests, many, strict=True):
+        one = rec.reconstruct(s["image"], s["K"], est)
+        assert m.queries == one.queries and np.allclose(m.mesh.vertices, one.mesh.vertices, atol=1e-7)
