@@ -77,6 +77,8 @@ class GSConfig(Config):
     """Voxels per axis of the shape volume (even)."""
     shape_channels: int = setting(16, ge=4)
     """Width of the 3D convolution network that diffuses the codes."""
+    shape_conv: str = setting("dense", choices=("dense", "sparse"))
+    """The diffusion network: dense Conv3d over the grid, or sparse convolutions from the anchors' voxels (spconv)."""
     cube_margin: float = setting(1.3, ge=1.0)
     """The shape volume's cube is the prior's bounding cube grown by this factor."""
     width: int = setting(256, ge=8)
@@ -241,7 +243,7 @@ class ChordSDF(nn.Module):
             self.image_map = nn.Linear(sum(self.backbone.channels), c.image_dim)
         if c.use_shape:
             self.shape = ShapeCodeVolume(frames.anchors, frames.cube_lo, frames.cube_side, c.code_dim, c.shape_dim,
-                                         c.shape_resolution, c.shape_channels)
+                                         c.shape_resolution, c.shape_channels, c.shape_conv)
         self.decoder = SDFDecoder(c.input_width(), c.width)
         self.register_buffer("known_categories", frames.known.clone())
         self.register_buffer("prior_vertices", frames.vertices.clone())

@@ -6,8 +6,13 @@ surface (canonical frame) carrying learned ``code_dim`` codes. The codes are sca
 (averaged per voxel) into a ``resolution^3`` grid over the category's cube, a dense Conv3d
 network (an encoder-decoder, so that codes spread over several voxels) diffuses them into
 the space around the prior, and a query point's canonical coordinates read the volume by
-trilinear interpolation (0 outside the cube). The paper's SparseConvNet becomes a dense
-Conv3d here: at 32^3 it is cheap, and runs everywhere.
+trilinear interpolation (0 outside the cube).
+
+``conv="dense"`` (the default) diffuses with a dense Conv3d encoder-decoder over the whole
+grid: at 24^3-32^3 it is cheap and runs everywhere. ``conv="sparse"`` is the paper's
+SparseConvNet (spconv, ``pip install chord[sparse]``): three sparse 3x3x3 convolutions that
+start from the voxels holding anchors and grow the active set by one voxel each, so the
+features reach three voxels around the prior's surface and stay 0 farther out.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ class ShapeCodeVolume(nn.Module):
     """
 
     def __init__(self, anchors: torch.Tensor, cube_lo: torch.Tensor, cube_side: torch.Tensor, code_dim: int = 16,
-                 out_dim: int = 16, resolution: int = 32, channels: int = 16):
+                 out_dim: int = 16, resolution: int = 32, channels: int = 16, conv: str = "dense"):
         super().__init__()
         if anchors.ndim != 3 or anchors.shape[-1] != 3:
             raise ValueError(f"anchors must be (C,A,3), got {tuple(anchors.shape)}")
@@ -40,7 +45,17 @@ class ShapeCodeVolume(nn.Module):
         self.register_buffer("cube_side", cube_side.float())
         self.resolution, self.out_dim = resolution, out_dim
         self.codes = nn.Parameter(torch.randn(anchors.shape[0], anchors.shape[1], code_dim) * 0.1)
+        self.conv = conv
         c = channels
+        if conv == "sparse":
+            spconv = _spconv()
+            self.sparse = spconv.SparseSequential(
+                spconv.SparseConv3d(code_dim, c, 3, padding=1), nn.ReLU(inplace=True),
+                spconv.SparseConv3d(c, c, 3, padding=1), nn.ReLU(inplace=True),
+                spconv.SparseConv3d(c, out_dim, 3, padding=1))
+            return
+        if conv != "dense":
+            raise ValueError(f"conv must be 'dense' or 'sparse', got {conv!r}")
         self.encode = nn.Sequential(nn.Conv3d(code_dim, c, 3, padding=1), nn.ReLU(inplace=True),
                                     nn.Conv3d(c, 2 * c, 3, stride=2, padding=1), nn.ReLU(inplace=True),
                                     nn.Conv3d(2 * c, 2 * c, 3, padding=1), nn.ReLU(inplace=True))
@@ -67,9 +82,19 @@ class ShapeCodeVolume(nn.Module):
 
     def volumes(self, category: torch.Tensor) -> torch.Tensor:
         """(K,) category indices -> (K,out_dim,R,R,R) diffused feature volumes."""
+        if self.conv == "sparse":
+            return self._sparse_volumes(category)
         first = self.encode[:2](self.scatter(category))
         deep = self.encode[2:](first)
         return self.out(torch.cat([self.decode(deep), first], dim=1))
+
+    def _sparse_volumes(self, category: torch.Tensor) -> torch.Tensor:
+        spconv = _spconv()
+        grid = self.scatter(category)  # (K,D,R,R,R): the occupied voxels hold the mean codes
+        occupied = torch.nonzero(grid.abs().sum(1) > 0)  # (M,4): k, ix, iy, iz
+        feats = grid.permute(0, 2, 3, 4, 1)[tuple(occupied.T)]
+        x = spconv.SparseConvTensor(feats, occupied.int().contiguous(), [self.resolution] * 3, len(category))  # spconv reads raw memory
+        return self.sparse(x).dense()
 
     def sample(self, volumes: torch.Tensor, points_can: torch.Tensor, category: torch.Tensor) -> torch.Tensor:
         """Trilinear samples of each item's volume (B,F,R,R,R) at its (B,N,3) canonical points -> (B,N,F); 0 outside."""
@@ -84,3 +109,14 @@ class ShapeCodeVolume(nn.Module):
         (each category in the batch builds its volume once)."""
         present, inverse = torch.unique(category, return_inverse=True)
         return self.sample(self.volumes(present)[inverse], points_can, category)
+
+
+def _spconv():
+    """spconv's torch module, or a one-line error saying how to get it."""
+    try:
+        import spconv.pytorch as spconv
+        from spconv.pytorch import ops
+    except ImportError:
+        raise ValueError("gs.model.shape_conv=sparse needs spconv: pip install 'chord[sparse]' (spconv 2.3.8)") from None
+    ops.get_current_stream = lambda: 0  # its CPU backward asks for a CUDA stream otherwise
+    return spconv

@@ -160,3 +160,21 @@ def test_the_weights_carry_their_priors():
     for name, mesh in meshes.items():
         assert np.allclose(back[name].vertices, mesh.vertices, atol=1e-7) and np.array_equal(back[name].faces, mesh.faces)
     assert {"prior_vertices", "prior_faces", "prior_counts", "known_categories"} <= set(net.state_dict())
+
+
+def test_sparse_shape_network_stays_near_the_anchors():
+    pytest.importorskip("spconv")
+    anchors = torch.tensor([[[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]])
+    vol = ShapeCodeVolume(anchors, cube_lo=torch.tensor([[-0.08, -0.08, -0.08]]), cube_side=torch.tensor([0.16]),
+                          code_dim=4, out_dim=3, resolution=16, channels=4, conv="sparse")
+    v = vol.volumes(torch.tensor([0]))
+    assert v.shape == (1, 3, 16, 16, 16)
+    active = v.abs().sum(1)[0] > 0
+    near = torch.zeros(16, 16, 16, dtype=torch.bool)
+    near[5:13, 5:12, 5:12] = True  # the anchors' voxels (8, 8, 8) and (9, 8, 8) grown by three voxels
+    assert active.any() and not (active & ~near).any()
+    v.sum().backward()
+    assert vol.codes.grad is not None and vol.codes.grad.abs().sum() > 0
+    net = ChordSDF(replace(GSConfig(), input_size=64, shape_conv="sparse", shape_resolution=8), _frames())
+    batch = _batch()
+    assert net(batch).shape == (2, 50)
