@@ -37,8 +37,30 @@ def matmul_gflops(width: int, repeats: int = 20) -> float:
 
 
 def decoder_flops(gs) -> int:
-    """Multiply-adds x 2 of the decoder per query point (the feature streams are not counted)."""
-    return 2 * sum(m.weight.numel() for m in gs.decoder.modules() if isinstance(m, torch.nn.Linear))
+    """Multiply-adds x 2 of G_S's decoder per query point (the feature streams are not counted)."""
+    return decoder_flops_of(gs.decoder)
+
+
+def paper_width_seconds(gs, queries: int, threads: int) -> None:
+    """Time the same number of queries through the paper's 512-wide decoder (same input width) and print it."""
+    from chord.geometry.marching import POINT_BATCH
+    from chord.models.gs import SDFDecoder
+
+    dec = SDFDecoder(gs.decoder.in_dim, 512).eval()
+    x = torch.randn(POINT_BATCH, gs.decoder.in_dim)
+    with torch.no_grad():
+        dec(x)
+        start = time.perf_counter()
+        for _ in range(0, queries, POINT_BATCH):
+            dec(x)
+    t = time.perf_counter() - start
+    bound = queries * decoder_flops_of(dec) / (matmul_gflops(512) * 1e9)
+    print(f"paper width 512: {queries} queries (the mean above) take {t:.2f} s in the decoder alone "
+          f"(FLOP bound {bound:.2f} s, {threads} threads)")
+
+
+def decoder_flops_of(decoder) -> int:
+    return 2 * sum(m.weight.numel() for m in decoder.modules() if isinstance(m, torch.nn.Linear))
 
 
 def main() -> None:
@@ -98,6 +120,7 @@ def main() -> None:
     t_c2f, t_dense = np.mean([r[0] for r in rows]), np.mean([r[1] for r in rows])
     cd_c2f, cd_dense = np.nanmean([r[2][0] for r in rows]), np.nanmean([r[2][1] for r in rows])
     image_to_mesh = np.mean([sum(r[5].values()) for r in rows])
+    paper_width_seconds(models.gs, int(np.mean([r[4] for r in rows])), args.threads)
     print(f"mean: coarse-to-fine {t_c2f:.2f} s, dense {t_dense:.2f} s (x{t_dense / t_c2f:.1f}); FLOP bound "
           f"{np.mean([r[3] for r in rows]):.2f} s (c2f at x{t_c2f / np.mean([r[3] for r in rows]):.1f} of it); "
           f"CD {cd_c2f:.1f} vs {cd_dense:.1f} mm^2 ({100 * (cd_c2f - cd_dense) / cd_dense:+.1f} %); "

@@ -71,7 +71,7 @@ class GNTraining(Config):
 
     model: GNConfig = setting(factory=lambda: GNConfig(blocks=2))
     """The network and its loss (cpu: 2 residual blocks, half the cost of 4)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=12, batch_size=16, lr=1e-3, lr_milestones=(9,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=9, batch_size=16, lr=1e-3, lr_milestones=(7,)))
     """Optimiser, schedule, hardware."""
 
 
@@ -82,7 +82,7 @@ class GSTraining(Config):
     model: GSConfig = setting(factory=lambda: GSConfig(backbone=BackboneConfig(depth=18, width=32), shape_resolution=24,
                                                        shape_channels=8))
     """The network and its loss (cpu: a 24^3 shape volume; a width-32 encoder, which oneDNN runs faster than 16)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=15, batch_size=16, lr=5e-4, lr_milestones=(11,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=10, batch_size=16, lr=5e-4, lr_milestones=(8,)))
     """Optimiser, schedule, hardware."""
 
 
