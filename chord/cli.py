@@ -79,6 +79,14 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars (CSV/TensorBoard logs only)")
 
 
+def _add_eval_options(p: argparse.ArgumentParser) -> None:
+    """``--data``, ``--split``, ``--out`` and ``--no-progress`` of every ``chord eval`` command."""
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
+    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _flag_value_text(value) -> str:
     return ",".join(str(v) for v in value) if isinstance(value, tuple) else str(value)
 
@@ -859,15 +867,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "true wrist, the category's mean rotation, the mean object offset). Writes OUT/metrics.json, samples.csv "
         "and cdf.png.",
     )
-    p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
-    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
+    _add_eval_options(p)
     p.add_argument("--ckpt", type=Path, default=None,
                    help="checkpoint (chord train preceding's RUN/checkpoints/*.ckpt; default: the shipped one)")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--iknet", type=Path, default=None,
                    help="IKNet checkpoint for --set hand_pose.ik=iknet (chord train iknet's RUN/checkpoints/*.ckpt; "
                    "default: the shipped one)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     if full("eval", "preceding"):
         from chord.bench.preceding import PRESETS as EVAL_PRESETS
 
@@ -884,14 +889,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "penetration depth (cm) and intersection volume (cm^3, 0.5 cm voxels) with the hand used, beside the prior "
         "placed at the same pose. Writes OUT/metrics.json, samples.csv, meshes/ and contact_sheet.png.",
     )
-    p.add_argument("--data", type=Path, required=True, help="chord dataset folder")
-    p.add_argument("--split", choices=("test", "val", "train", "all"), default="test", help="split (default: test)")
+    _add_eval_options(p)
     p.add_argument("--ckpt", type=Path, default=None,
                    help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint for pose=est (default: the shipped one)")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     if full("eval", "chord"):
         from chord.bench.chord import PRESETS as EVAL_CHORD_PRESETS
 

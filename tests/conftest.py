@@ -44,3 +44,29 @@ def tiny_dataset(tmp_path_factory, tiny_config):
     root = tmp_path_factory.mktemp("comic") / "tiny"
     generate(root, tiny_config, workers=1, progress=False, log=lambda *_: None)
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_priors(tmp_path_factory):
+    """Hand-made 'priors' of the tiny dataset's categories (a box and a cylinder), as DIT prior files."""
+    import trimesh
+
+    from chord.prior.base import save_prior
+
+    folder = tmp_path_factory.mktemp("priors")
+    save_prior(folder / "box_dit.prior", "dit", "box", trimesh.creation.box(extents=[0.08, 0.12, 0.05]), {}, {})
+    save_prior(folder / "bottle_dit.prior", "dit", "bottle", trimesh.creation.cylinder(radius=0.03, height=0.2), {}, {})
+    return folder
+
+
+def tiny_chord_experiment(priors, epochs: int = 1):
+    """CHORD's cpu experiment shrunk to seconds: 32^2 images, tiny G_N and G_S, batch 2."""
+    from chord.train.chord import PRESETS, ChordExperiment
+
+    e = PRESETS["cpu"]
+    t = replace(e.gn.train, epochs=epochs, batch_size=2, num_workers=0)
+    return ChordExperiment(
+        data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
+        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
+        gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
+                                       shape_channels=4), train=t))

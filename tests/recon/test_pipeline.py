@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,29 +13,18 @@ from PIL import Image
 from chord.cli import main
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
-from chord.prior.base import save_prior
 from chord.recon.models import load_chord
 from chord.recon.pipeline import Reconstructor, estimate_from_sample, resize_image
-from chord.train.chord import PRESETS, ChordExperiment, train_chord
+from chord.train.chord import train_chord
+from tests.conftest import tiny_chord_experiment
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tiny_dataset, tmp_path_factory):
+def tiny_run(tiny_dataset, tiny_priors, tmp_path_factory):
     """A one-epoch G_N + G_S run on the tiny dataset, with box and cylinder 'priors'."""
-    root = tmp_path_factory.mktemp("chordrun")
-    priors = root / "priors"
-    priors.mkdir()
-    save_prior(priors / "box_dit.prior", "dit", "box", trimesh.creation.box(extents=[0.08, 0.12, 0.05]), {}, {})
-    save_prior(priors / "bottle_dit.prior", "dit", "bottle", trimesh.creation.cylinder(radius=0.03, height=0.2), {}, {})
-    e = PRESETS["cpu"]
-    t = replace(e.gn.train, epochs=1, batch_size=2, num_workers=0)
-    e = ChordExperiment(
-        data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
-        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
-        gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
-                                       shape_channels=4), train=t))
-    train_chord(tiny_dataset, root / "run", e, progress=False)
-    return root / "run"
+    run = tmp_path_factory.mktemp("chordrun") / "run"
+    train_chord(tiny_dataset, run, tiny_chord_experiment(tiny_priors), progress=False)
+    return run
 
 
 def _set_decoder(run, out, plane: bool):

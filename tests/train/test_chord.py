@@ -7,31 +7,22 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-import trimesh
 
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
-from chord.prior.base import prior_meshes, save_prior
+from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
-from chord.train.chord import PRESETS, ChordExperiment, stage_experiment, train_chord
+from chord.train.chord import stage_experiment, train_chord
 from chord.train.chord_data import ChordSamples, downsample_maps
 from chord.train.perturb import PerturbConfig
+from tests.conftest import tiny_chord_experiment
 
 
-@pytest.fixture(scope="module")
-def priors(tmp_path_factory):
-    """Hand-made 'priors' of the tiny dataset's categories (a box and a cylinder)."""
-    folder = tmp_path_factory.mktemp("priors")
-    save_prior(folder / "box_dit.prior", "dit", "box", trimesh.creation.box(extents=[0.08, 0.12, 0.05]), {}, {})
-    save_prior(folder / "bottle_dit.prior", "dit", "bottle", trimesh.creation.cylinder(radius=0.03, height=0.2), {}, {})
-    return folder
-
-
-def test_prior_meshes_read_by_category_and_method(priors):
-    meshes = prior_meshes(priors, "dit", ["box"])
+def test_prior_meshes_read_by_category_and_method(tiny_priors):
+    meshes = prior_meshes(tiny_priors, "dit", ["box"])
     assert np.allclose(meshes["box"].extents, [0.08, 0.12, 0.05])
     with pytest.raises(FileNotFoundError, match="no voxel prior of box; build it with `chord prior build"):
-        prior_meshes(priors, "voxel", ["box"])
+        prior_meshes(tiny_priors, "voxel", ["box"])
 
 
 def test_block_average_of_maps_keeps_half_covered_blocks():
@@ -45,8 +36,8 @@ def test_block_average_of_maps_keeps_half_covered_blocks():
     assert torch.allclose(n[:, 0, 0], torch.tensor([0.0, 0.0, -1.0])) and n[:, 1, 1].abs().sum() == 0
 
 
-def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, priors):
-    meshes = prior_meshes(priors, "dit", ["box", "bottle"])
+def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, tiny_priors):
+    meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
     none = PerturbConfig(rotation_deg=0, translation_mm=0, hand_pose_rad=0, hand_translation_mm=0)
     hand = load_hand_model("open")
     ds = ChordSamples(tiny_dataset, "train", "gs", 64, PriorRenderer(meshes), hand, none, sdf_points=64, progress=False)
@@ -70,14 +61,9 @@ def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, priors):
     assert not torch.equal(g["prior_depth"], torch.zeros(32, 32))
 
 
-def test_both_stages_train_and_resume(tiny_dataset, priors, tmp_path):
-    e = PRESETS["cpu"]
-    tiny_train = replace(e.gn.train, epochs=1, batch_size=2, num_workers=0)
-    e = ChordExperiment(
-        data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
-        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=tiny_train),
-        gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
-                                       shape_channels=4), train=tiny_train))
+def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path):
+    e = tiny_chord_experiment(tiny_priors)
+    tiny_train = e.gs.train
     runs = train_chord(tiny_dataset, tmp_path / "run", e, progress=False)
     assert set(runs) == {"gn", "gs"}
     for s in ("gn", "gs"):
