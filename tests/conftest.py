@@ -60,7 +60,8 @@ def tiny_priors(tmp_path_factory):
 
 
 def tiny_chord_experiment(priors, epochs: int = 1):
-    """CHORD's cpu experiment shrunk to seconds: 32^2 images, tiny G_N and G_S, batch 2."""
+    """CHORD's cpu experiment shrunk to seconds: 32^2 images, tiny G_N and G_S, batch 2; G_S predicts the SDF
+    alone (no prior residual), so tests can set its decoder to a known function."""
     from chord.train.chord import PRESETS, ChordExperiment
 
     e = PRESETS["cpu"]
@@ -69,4 +70,4 @@ def tiny_chord_experiment(priors, epochs: int = 1):
         data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
         gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
         gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
-                                       shape_channels=4), train=t))
+                                       shape_channels=4, prior_residual=False, prior_grid=8), train=t))

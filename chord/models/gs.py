@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 import trimesh
 from torch import nn
 
@@ -83,6 +84,11 @@ class GSConfig(Config):
     """The shape volume's cube is the prior's bounding cube grown by this factor."""
     width: int = setting(256, ge=8)
     """Width of the decoder's hidden layers (the paper's DeepSDF decoder: 512)."""
+    prior_residual: bool = True
+    """The decoder predicts a correction to the prior's own SDF at canonical x (a grid stored with the weights),
+    so an untrained decoder already returns the prior at its pose; off: the SDF alone (the paper's form)."""
+    prior_grid: int = setting(48, ge=4)
+    """Points per axis of that prior-SDF grid over the shape volume's cube."""
     point_scale: float = setting(0.1, gt=0)
     """Metres per unit of the point and pose streams' coordinates."""
     clamp: float = setting(0.02, gt=0)
@@ -132,9 +138,12 @@ class PriorFrames:
     vertices: torch.Tensor
     faces: torch.Tensor
     counts: torch.Tensor
+    sdf_grids: torch.Tensor | None = None
+    """(C,G,G,G) the priors' signed distances (m) at the voxel centres of their cubes, (ix, iy, iz) order."""
 
 
-def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float, seed: int = 0) -> PriorFrames:
+def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float, seed: int = 0,
+                 grid: int = 48) -> PriorFrames:
     """Anchor points (``anchors`` per category, spread evenly over the surface) and volume cubes of
     the given priors, in the order of :func:`chord.objects.categories.category_names`.
 
@@ -170,16 +179,25 @@ def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float
         if n in meshes:
             vertices[i, : counts[i, 0]] = f32(meshes[n].vertices)
             faces[i, : counts[i, 1]] = torch.as_tensor(np.asarray(meshes[n].faces), dtype=torch.int32)
+    from chord.objects.sdf import MeshSDF
+
+    sdf_grids = torch.ones(len(names), grid, grid, grid) * 0.1
+    centres = (np.arange(grid) + 0.5) / grid
+    unit = np.stack(np.meshgrid(centres, centres, centres, indexing="ij"), -1).reshape(-1, 3)
+    for i, n in enumerate(names):
+        if n in meshes:
+            d = MeshSDF(meshes[n]).signed_distance(lo[i] + unit * side[i])
+            sdf_grids[i] = torch.as_tensor(d, dtype=torch.float32).reshape(grid, grid, grid)
     return PriorFrames(f32(np.stack(pts)), f32(np.stack(lo)), f32(side), torch.tensor([n in meshes for n in names]),
-                       vertices, faces, counts)
+                       vertices, faces, counts, sdf_grids)
 
 
-def placeholder_frames(anchors: int, vertices: int, faces: int) -> PriorFrames:
+def placeholder_frames(anchors: int, vertices: int, faces: int, grid: int) -> PriorFrames:
     """Frames of the right shapes to load G_S weights into (every category unknown)."""
     C = len(category_names())
     return PriorFrames(torch.zeros(C, anchors, 3), torch.zeros(C, 3), torch.ones(C), torch.zeros(C, dtype=torch.bool),
                        torch.zeros(C, vertices, 3), torch.zeros(C, faces, 3, dtype=torch.int32),
-                       torch.zeros(C, 2, dtype=torch.long))
+                       torch.zeros(C, 2, dtype=torch.long), torch.zeros(C, grid, grid, grid))
 
 
 class SDFDecoder(nn.Module):
@@ -249,6 +267,10 @@ class ChordSDF(nn.Module):
         self.register_buffer("prior_vertices", frames.vertices.clone())
         self.register_buffer("prior_faces", frames.faces.clone())
         self.register_buffer("prior_counts", frames.counts.clone())
+        if c.prior_residual:
+            self.register_buffer("prior_sdf", frames.sdf_grids.clone())
+            self.register_buffer("prior_cube_lo", frames.cube_lo.clone())
+            self.register_buffer("prior_cube_side", frames.cube_side.clone())
 
     def prior_meshes(self) -> dict[str, trimesh.Trimesh]:
         """The priors the network was trained with (canonical frames, metres), by category."""
@@ -296,9 +318,21 @@ class ChordSDF(nn.Module):
             parts.append(points_in_joint_frames(points_cam, ctx.hand_transforms) / c.point_scale)
         return torch.cat(parts, dim=-1)
 
+    def prior_distance(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:
+        """(B,N,3) camera-frame queries -> (B,N) the posed prior's SDF (m): its grid, trilinear, at canonical x
+        (beyond the grid, the value at its border: positive, away from the prior)."""
+        R, t = ctx.T_prior_cam[:, None, :3, :3], ctx.T_prior_cam[:, None, :3, 3]
+        points_can = (R @ points_cam[..., None]).squeeze(-1) + t
+        k = ctx.category_index
+        rel = (points_can - self.prior_cube_lo[k][:, None]) / self.prior_cube_side[k][:, None, None]
+        grid = (2 * rel - 1).flip(-1)[:, :, None, None]  # (x->W, y->H, z->D); the grid is (ix, iy, iz)
+        out = F.grid_sample(self.prior_sdf[k][:, None], grid, mode="bilinear", padding_mode="border", align_corners=False)
+        return out[:, 0, :, 0, 0]
+
     def query(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:
         """(B,N,3) camera-frame queries -> (B,N) signed distances (m)."""
-        return self.decoder(self.features(ctx, points_cam)) * self.config.point_scale
+        out = self.decoder(self.features(ctx, points_cam)) * self.config.point_scale
+        return out + self.prior_distance(ctx, points_cam) if self.config.prior_residual else out
 
     def forward(self, batch: dict) -> torch.Tensor:
         return self.query(self.encode(batch), batch["points_cam"])

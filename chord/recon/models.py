@@ -51,7 +51,8 @@ def load_gs(path: str | Path) -> tuple[ChordSDF, dict]:
     """G_S of a ``chord train chord`` stage-gs checkpoint (its prior anchors included), in eval mode, and the config dict."""
     def build(c: dict, state: dict) -> ChordSDF:
         gs = from_dict(GSConfig, c["gs"])
-        frames = placeholder_frames(gs.anchors, state["prior_vertices"].shape[1], state["prior_faces"].shape[1])
+        grid = state["prior_sdf"].shape[1] if "prior_sdf" in state else 1
+        frames = placeholder_frames(gs.anchors, state["prior_vertices"].shape[1], state["prior_faces"].shape[1], grid)
         return ChordSDF(gs, frames)
 
     return _load(path, "gs", ("stage", "gs", "data"), build)

@@ -172,7 +172,8 @@ def build_network(stage: StageExperiment, meshes: dict) -> nn.Module:
     """The stage's plain network (G_S anchors its codes on the priors ``meshes``)."""
     if stage.stage == "gn":
         return NormalDepthNet(stage.gn)
-    return ChordSDF(stage.gs, prior_frames(meshes, stage.gs.anchors, stage.gs.cube_margin, seed=stage.train.seed))
+    return ChordSDF(stage.gs, prior_frames(meshes, stage.gs.anchors, stage.gs.cube_margin, seed=stage.train.seed,
+                                           grid=stage.gs.prior_grid))
 
 
 def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,

@@ -178,3 +178,20 @@ def test_sparse_shape_network_stays_near_the_anchors():
     net = ChordSDF(replace(GSConfig(), input_size=64, shape_conv="sparse", shape_resolution=8), _frames())
     batch = _batch()
     assert net(batch).shape == (2, 50)
+
+
+def test_with_a_zero_decoder_the_residual_form_returns_the_posed_prior():
+    box = trimesh.creation.box(extents=[0.06, 0.1, 0.04])
+    frames = prior_frames({"mug": box}, anchors=16, margin=1.3, grid=32)
+    net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_shape=False), frames)
+    for p in net.decoder.parameters():
+        torch.nn.init.zeros_(p)
+    batch = _batch(B=1, N=1)
+    batch["category_index"] = torch.tensor([category_names().index("mug")])
+    T = batch["T_cam_prior"][0]
+    can = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.03, 0.0], [0.0, 0.2, 0.0]])  # centre, face, inside, far
+    x = (can @ T[:3, :3].T + T[:3, 3])[None]
+    d = net.query(net.encode(batch), x)[0]
+    assert d[0].item() == pytest.approx(-0.02, abs=3e-3)  # 2 cm inside (trilinear on 4 mm cells) (the nearest faces: z = +-2 cm)
+    assert abs(d[1].item()) < 3e-3 and d[2].item() == pytest.approx(-0.02, abs=3e-3)
+    assert d[3].item() > 0.01  # beyond the grid: its positive border value, no spurious surface
