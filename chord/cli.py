@@ -473,6 +473,18 @@ def _chord_models(args):
     return load_chord(pick("gn"), pick("gs"))
 
 
+def _preceding_models(ckpt: Path | None, ik: str, hand, ik_key: str):
+    """The preceding network (``ckpt``, else the shipped one) and, for ``ik == "iknet"``, the shipped IKNet."""
+    from chord.recon.models import load_preceding
+
+    preceding = load_preceding(_weights_file(ckpt, "preceding", "--preceding RUN/checkpoints/best.ckpt"))
+    if ik != "iknet":
+        return preceding, None
+    from chord.models.iknet import load_iknet
+
+    return preceding, load_iknet(_weights_file(None, "iknet", f"--set {ik_key}=optim"), hand)
+
+
 def _read_image(path: Path):
     """A photo or rendered image as (3,S,S) float in [0,1], padded to a square S (bottom/right), and its size."""
     import numpy as np
@@ -538,14 +550,7 @@ def cmd_reconstruct(args) -> int:
                                     _read_json_array(args.hand, "hand_transl", (3,)))
     T_given = _read_json_array(args.object_pose, "T_cam_obj", (4, 4)) if args.object_pose is not None else None
     if given_hand is None or T_given is None:
-        from chord.recon.models import load_preceding
-
-        preceding = load_preceding(_weights_file(args.preceding, "preceding", "--preceding RUN/checkpoints/best.ckpt"))
-        iknet = None
-        if config.hand_pose.ik == "iknet":
-            from chord.models.iknet import load_iknet
-
-            iknet = load_iknet(_weights_file(None, "iknet", "--set hand_pose.ik=optim"), hand)
+        preceding, iknet = _preceding_models(args.preceding, config.hand_pose.ik, hand, "hand_pose.ik")
         est = estimate_from_image(preceding, image, K, args.category, hand, config, iknet)
         if given_hand is not None:
             est = Estimate(category=args.category, T_cam_prior=est.T_cam_prior, **given_hand)
@@ -582,13 +587,7 @@ def cmd_eval_chord(args) -> int:
     hand = load_hand_model()
     preceding = iknet = None
     if config.pose == "est":
-        from chord.recon.models import load_preceding
-
-        preceding = load_preceding(_weights_file(args.preceding, "preceding", "--preceding RUN/checkpoints/best.ckpt"))
-        if config.recon.hand_pose.ik == "iknet":
-            from chord.models.iknet import load_iknet
-
-            iknet = load_iknet(_weights_file(None, "iknet", "--set recon.hand_pose.ik=optim"), hand)
+        preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
     rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, args.data, args.split, config,
                                          preceding, iknet, meshes_dir=args.out / "meshes", progress=not args.no_progress)
     metrics = write_chord_report(rows, refs, args.out, {"ckpt": str(args.ckpt), "data": str(args.data),
