@@ -1,7 +1,7 @@
 """Coarse-to-fine surface extraction against one dense grid of the same final resolution.
 
 Usage: .venv/bin/python benchmarks/recon_speed.py --ckpt RUN --data DIR [--samples 6] [--coarse 32 --levels 2]
-       [--threads 2]
+       [--margin M] [--threads 2]
 
 On the same trained G_S and test images (ground-truth poses), both extract the surface at
 ``coarse * 2^levels`` cells per axis (default 128^3): the dense grid evaluates every point,
@@ -23,7 +23,7 @@ from chord.data.comic import ComicDataset
 from chord.geometry.marching import evaluate_grid, extract_mesh_coarse_to_fine, mesh_from_grid
 from chord.hand import load_hand_model
 from chord.metrics.chamfer import chamfer_mm2
-from chord.recon.models import load_chord
+from chord.recon.models import load_chord, stage_checkpoint
 from chord.recon.pipeline import ReconConfig, Reconstructor, estimate_from_sample
 
 
@@ -70,17 +70,17 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=6, help="test images, one per category first (default 6)")
     ap.add_argument("--coarse", type=int, default=32, help="coarse cells per axis (default 32)")
     ap.add_argument("--levels", type=int, default=2, help="refinements (default 2: 128^3)")
+    ap.add_argument("--margin", type=float, default=ReconConfig().margin,
+                    help=f"cells kept: a corner within this many cell diagonals of the zero level (default {ReconConfig().margin})")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from pathlib import Path
 
     run = Path(args.ckpt)
-    pick = lambda s: next(p for p in (run / s / "checkpoints" / "best.ckpt", run / s / "checkpoints" / "last.ckpt")  # noqa: E731
-                          if p.is_file())
-    models = load_chord(pick("gn"), pick("gs"))
+    models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
     hand = load_hand_model()
-    rec = Reconstructor(models, hand, ReconConfig(coarse=args.coarse, levels=args.levels))
+    rec = Reconstructor(models, hand, ReconConfig(coarse=args.coarse, levels=args.levels, margin=args.margin))
     ds = ComicDataset(args.data, "test", sdf_points=0, categories=models.categories)
     by_cat: dict[str, list[int]] = {}
     for i, sid in enumerate(ds.sample_ids):
@@ -101,7 +101,7 @@ def main() -> None:
         ctx_sdf = rec.sdf_function(rec.encode(s["image"], s["K"], est)[0])
         lo, hi = rec.cube(est)
         start = time.perf_counter()
-        c2f = extract_mesh_coarse_to_fine(ctx_sdf, lo, hi, args.coarse, args.levels)
+        c2f = extract_mesh_coarse_to_fine(ctx_sdf, lo, hi, args.coarse, args.levels, margin=args.margin)
         t_c2f = time.perf_counter() - start
         start = time.perf_counter()
         step = float((hi - lo).max() / cells)

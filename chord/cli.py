@@ -52,6 +52,7 @@ def all_presets() -> dict:
     from chord.bench.chord import PRESETS as EVAL_CHORD
     from chord.bench.preceding import PRESETS as EVAL_PRECEDING
     from chord.data.generate import PRESETS as DATA
+    from chord.demo import PRESETS as DEMO
     from chord.grasp.synthesis import PRESETS as GRASP
     from chord.prior.methods import METHODS
     from chord.recon.pipeline import PRESETS as RECON
@@ -69,6 +70,7 @@ def all_presets() -> dict:
     out |= {f"eval.preceding.{k}": v for k, v in EVAL_PRECEDING.items()}
     out |= {f"eval.chord.{k}": v for k, v in EVAL_CHORD.items()}
     out |= {f"recon.{k}": v for k, v in RECON.items()}
+    out |= {f"demo.{k}": v for k, v in DEMO.items()}
     return out
 
 
@@ -463,14 +465,11 @@ DEFAULT_FOCAL = 3.2
 def _chord_models(args):
     """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints), else the shipped ones; the
     priors travel with G_S."""
-    from chord.recon.models import load_chord
+    from chord.recon.models import load_chord, stage_checkpoint
 
     if args.ckpt is None:
         return load_chord(_weights_file(None, "chord-gn", "--ckpt RUN"), _weights_file(None, "chord-gs", "--ckpt RUN"))
-    pick = lambda stage: next((p for p in (args.ckpt / stage / "checkpoints" / "best.ckpt",  # noqa: E731
-                                          args.ckpt / stage / "checkpoints" / "last.ckpt") if p.is_file()),
-                              args.ckpt / stage / "checkpoints" / "best.ckpt")
-    return load_chord(pick("gn"), pick("gs"))
+    return load_chord(stage_checkpoint(args.ckpt, "gn"), stage_checkpoint(args.ckpt, "gs"))
 
 
 def _preceding_models(ckpt: Path | None, ik: str, hand, ik_key: str):
@@ -598,6 +597,28 @@ def cmd_eval_chord(args) -> int:
     print(mean_table(metrics))
     print(f"({metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; pose {config.pose}) "
           f"wrote {args.out}/metrics.json, samples.csv, meshes/, contact_sheet.png")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """``chord demo``: generate examples, reconstruct them with the shipped (or given) weights, write a report."""
+    from chord.demo import run_demo
+    from chord.hand import load_hand_model
+    from chord.io.weights import read_manifest
+
+    config = _resolve_config(args)
+    models = _chord_models(args)
+    hand = load_hand_model()
+    preceding = iknet = None
+    have_preceding = args.preceding is not None or "preceding" in {e["name"] for e in read_manifest()}
+    if config.pose == "est" or (config.pose == "auto" and have_preceding):
+        preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
+    try:
+        result = run_demo(args.out, models, hand, config, preceding, iknet, progress=not args.no_progress)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    print(f"wrote {args.out}/: report.html (open it in a browser), metrics.json, samples.csv, contact_sheet.png, "
+          f"one folder per example (input, meshes, overlay, two views); {result['seconds']['total']:.0f} s")
     return 0
 
 
@@ -795,7 +816,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         description="Train CHORD's deformation networks (Sec. 3.2-3.3, Appendix A) on the train split of a chord "
         "dataset, validating on its val split: G_N (image + rendered hand and prior maps -> object depth and normal "
         "maps) into RUN/gn, then G_S (the implicit network) into RUN/gs. Both train on perturbed ground-truth poses "
-        "(data.perturb.*), so the stages are independent; each is resumable. The category priors come from --priors "
+        "(data.perturb.*); each stage is resumable. G_S's object maps are RUN/gn's predictions (train --stage gn "
+        "first), or the ground truth's with --set data.object_maps=gt. The category priors come from --priors "
         "(chord prior build files <category>_<method>.prior).",
     )
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
@@ -899,6 +921,28 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         _add_config_options(p, EVAL_CHORD_PRESETS, "gt", what="the evaluation (ChordEvalConfig: pose, recon, limit)",
                             example="pose=est recon.levels=2 limit=24")
     p.set_defaults(func=cmd_eval_chord)
+
+    p = sub.add_parser(
+        "demo", help="reconstruct freshly generated examples of every category and write report.html",
+        description="The main job on the embedded defaults: generate one image of a hand holding an unseen object "
+        "of each category (chord data generate, fast grasps), reconstruct each with CHORD (G_N, G_S, coarse-to-fine "
+        "marching cubes; shipped weights unless --ckpt), score it against the ground truth as `chord eval chord` "
+        "does, and write OUT/report.html (input, overlay, metrics and a rotatable 3D view per example; local files "
+        "only), metrics.json, samples.csv, contact_sheet.png and one folder per example. Poses: see --set pose.",
+    )
+    p.add_argument("--out", type=Path, default=Path("chord_demo"), help="output folder (default: chord_demo)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
+    p.add_argument("--preceding", type=Path, default=None,
+                   help="preceding-model checkpoint for estimated poses (default: the shipped one, if any)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    if full("demo"):
+        from chord.demo import PRESETS as DEMO_PRESETS
+
+        _add_config_options(p, DEMO_PRESETS, "default", flags=("examples", "pose"),
+                            what="the demo (DemoConfig: categories, examples, seed, pose, recon)",
+                            example="categories=mug,bottle examples=2")
+    p.set_defaults(func=cmd_demo)
 
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
     config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")

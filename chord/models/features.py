@@ -40,6 +40,22 @@ def image_features(pyramid: list[torch.Tensor], grid: torch.Tensor) -> torch.Ten
     return torch.cat([sample_maps(level, grid) for level in pyramid], dim=-1)
 
 
+def map_pyramid(pyramid: list[torch.Tensor], weight: torch.Tensor) -> list[torch.Tensor]:
+    """A linear map of the concatenated pyramid channels, (D, sum C_i), applied to each level before sampling:
+    level i gets the 1x1 convolution by its block of columns -> (B,D,h_i,w_i).
+
+    Bilinear sampling is linear, so ``sum_i sample_maps(mapped_i, grid)`` equals
+    ``image_features(pyramid, grid) @ weight.T``, at D instead of sum C_i channels per query
+    (16 vs 480 for G_S's cpu backbone: the image stream's per-query cost drops about 8x)."""
+    if weight.shape[1] != sum(level.shape[1] for level in pyramid):
+        raise ValueError(f"a map of {weight.shape[1]} channels for a pyramid of {sum(lv.shape[1] for lv in pyramid)}")
+    out, start = [], 0
+    for level in pyramid:
+        out.append(torch.einsum("dc,bchw->bdhw", weight[:, start : start + level.shape[1]], level))
+        start += level.shape[1]
+    return out
+
+
 def appearance_features(points_cam: torch.Tensor, K: torch.Tensor, hand_depth: torch.Tensor, hand_normal: torch.Tensor,
                         obj_depth: torch.Tensor, obj_normal: torch.Tensor) -> torch.Tensor:
     """CHORD's appearance-aware feature (Eq. 2): the hand's and the object's normal and depth maps at pi(x).

@@ -40,7 +40,7 @@ from chord.config import Config, setting
 from chord.geometry import invert_transform
 from chord.hand.pose_features import points_in_joint_frames
 from chord.models.backbone import BackboneConfig, ResNetBackbone
-from chord.models.features import appearance_features, image_features, project_normalised
+from chord.models.features import appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
 
@@ -229,6 +229,7 @@ class GSContext:
     prior_centre: torch.Tensor
     category_index: torch.Tensor
     pyramid: list[torch.Tensor] | None = None
+    """The backbone's levels after the image stream's linear map (:func:`~chord.models.features.map_pyramid`)."""
     hand_transforms: torch.Tensor | None = None
     maps: tuple[torch.Tensor, ...] | None = None
     volumes: torch.Tensor | None = None
@@ -267,7 +268,9 @@ class ChordSDF(nn.Module):
         self.register_buffer("prior_vertices", frames.vertices.clone())
         self.register_buffer("prior_faces", frames.faces.clone())
         self.register_buffer("prior_counts", frames.counts.clone())
-        if c.prior_residual:
+        if c.prior_residual:  # the correction starts at zero: an untrained G_S returns the posed prior exactly
+            nn.init.zeros_(self.decoder.l5.weight)
+            nn.init.zeros_(self.decoder.l5.bias)
             self.register_buffer("prior_sdf", frames.sdf_grids.clone())
             self.register_buffer("prior_cube_lo", frames.cube_lo.clone())
             self.register_buffer("prior_cube_side", frames.cube_side.clone())
@@ -289,7 +292,7 @@ class ChordSDF(nn.Module):
         ctx = GSContext(K=K, size=tuple(image.shape[-2:]), T_prior_cam=invert_transform(T_cam_prior),
                         prior_centre=T_cam_prior[:, :3, 3], category_index=batch["category_index"])
         if c.use_image:
-            ctx.pyramid = self.backbone.encode_image(image, c.input_size)
+            ctx.pyramid = map_pyramid(self.backbone.encode_image(image, c.input_size), self.image_map.weight)
         if c.use_pose:
             ctx.hand_transforms = batch["hand_transforms"]
         if c.use_appearance:
@@ -309,7 +312,7 @@ class ChordSDF(nn.Module):
             parts += [(points_cam - ctx.prior_centre[:, None]) / c.point_scale, points_can / c.point_scale]
         if c.use_image:
             grid = project_normalised(points_cam, ctx.K, ctx.size)
-            parts.append(self.image_map(image_features(ctx.pyramid, grid)))
+            parts.append(sum(sample_maps(level, grid) for level in ctx.pyramid) + self.image_map.bias)
         if c.use_appearance:
             parts.append(appearance_features(points_cam, ctx.K, *ctx.maps))
         if c.use_shape:

@@ -42,6 +42,13 @@ def load_preceding(path: str | Path) -> PrecedingModel:
     return _load(path, "preceding", ("model", "augment"), lambda c, _: PrecedingModel(from_dict(PrecedingConfig, c["model"])))[0]
 
 
+def stage_checkpoint(run: str | Path, stage: str) -> Path:
+    """The checkpoint of one stage (``gn``, ``gs``) of a ``chord train chord`` run folder: its best, else its last
+    (``RUN/<stage>/checkpoints/best.ckpt``; that path when neither exists, for the loader's error)."""
+    folder = Path(run) / stage / "checkpoints"
+    return next((p for p in (folder / "best.ckpt", folder / "last.ckpt") if p.is_file()), folder / "best.ckpt")
+
+
 def load_gn(path: str | Path) -> tuple[NormalDepthNet, dict]:
     """G_N of a ``chord train chord`` stage-gn checkpoint, in eval mode, and the run's config dict."""
     return _load(path, "gn", ("stage", "gn", "data"), lambda c, _: NormalDepthNet(from_dict(GNConfig, c["gn"])))

@@ -2,8 +2,9 @@
 
 ``chord train chord --data DIR --priors DIR --out RUN [--stage gn|gs|all]`` runs
 :func:`train_chord`. The preceding models train on their own (``chord train preceding``);
-G_N and G_S train on perturbed ground-truth poses (:mod:`chord.train.chord_data`), so the
-two stages are independent and each is its own resumable run folder::
+G_N and G_S train on perturbed ground-truth poses (:mod:`chord.train.chord_data`); G_S's
+object maps are G_N's predictions (``data.object_maps=gn``, so stage gs needs RUN/gn) or the
+ground truth's (``gt``). Each stage is its own resumable run folder::
 
     RUN/gn/   G_N's run (config.yaml, checkpoints/, logs/, tensorboard/)
     RUN/gs/   G_S's run
@@ -29,6 +30,7 @@ from chord.models.gn import GNConfig, NormalDepthNet, PerceptualLoss, gn_loss
 from chord.models.gs import ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
+from chord.recon.models import load_gn, stage_checkpoint
 from chord.train.chord_data import ChordSamples
 from chord.train.config import PAPER as PAPER_TRAIN
 from chord.train.config import TrainConfig
@@ -63,6 +65,9 @@ class ChordDataConfig(Config):
     """Colour jitter of the training images (geometric augmentations would stale the rendered maps: off)."""
     categories: tuple[str, ...] = ()
     """Train on these categories only (empty: every category of the dataset)."""
+    object_maps: str = setting("gn", choices=("gn", "gt"))
+    """G_S's object depth and normal maps in training: 'gn' the run's trained G_N's predictions (RUN/gn, what
+    G_S gets at test time), 'gt' the ground truth's."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +87,7 @@ class GSTraining(Config):
     model: GSConfig = setting(factory=lambda: GSConfig(backbone=BackboneConfig(depth=18, width=32), shape_resolution=24,
                                                        shape_channels=8))
     """The network and its loss (cpu: a 24^3 shape volume; a width-32 encoder, which oneDNN runs faster than 16)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=10, batch_size=16, lr=5e-4, lr_milestones=(8,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=14, batch_size=16, lr=5e-4, lr_milestones=(11,)))
     """Optimiser, schedule, hardware."""
 
 
@@ -176,6 +181,15 @@ def build_network(stage: StageExperiment, meshes: dict) -> nn.Module:
                                            grid=stage.gs.prior_grid))
 
 
+def _trained_gn(run: Path) -> NormalDepthNet:
+    """The G_N of a run folder, for G_S's training maps (one-line error when stage gn has not run)."""
+    path = stage_checkpoint(run, "gn")
+    if not path.is_file():
+        raise ValueError(f"{path}: no trained G_N to predict G_S's object maps; train --stage gn first "
+                         "(or --set data.object_maps=gt)")
+    return load_gn(path)[0]
+
+
 def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,
                 progress: bool = True) -> FitResult:
     """Train one stage on the ``train`` split of ``data`` (validating on ``val``) in the run folder ``out``."""
@@ -186,6 +200,8 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
     common = dict(stage=stage.stage, size=d.image_size, priors=renderer, hand=hand, perturb=d.perturb,
                   variants=d.variants, sdf_points=d.sdf_points, seed=t.seed, categories=tuple(categories),
                   progress=progress)
+    if stage.stage == "gs" and d.object_maps == "gn":
+        common["gn"] = _trained_gn(Path(out).parent)
     train = ChordSamples(data, "train", augment=d.augment, **common)
     try:
         val = ChordSamples(data, "val", **{**common, "variants": 1})

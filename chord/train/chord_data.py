@@ -11,8 +11,12 @@ Per sample and per perturbation ``variant`` (drawn from ``(seed, variant, sample
 Epoch ``e`` uses variant ``e % variants``, so no epoch waits on the renderer. G_N learns
 ``(image, hand maps, prior maps) -> object maps``; G_S learns the SDF at the instance's stored
 SDF samples (``sdf_points`` per sample, drawn afresh from ``(seed, epoch, sample)``) from the
-image, the perturbed poses, the rendered hand maps and the ground-truth object maps (the
-paper's "ground truths with perturbation"; at test time the object maps come from G_N).
+image, the perturbed poses, the rendered hand maps and object maps: the ground truth's (the
+paper's "ground truths with perturbation"), or, given a trained G_N (``gn``), G_N's
+prediction from that draw's image and perturbed prior maps, computed once per draw like the
+renders. At test time the object maps come from G_N; training on its predictions shows G_S
+the same kind of maps (measured in docs/chord.md: with the ground truth's it learns to trust
+maps G_N cannot give it).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from chord.data.augment import AugmentConfig, colour_jitter
 from chord.data.comic import ComicDataset
 from chord.data.sample import subsample_sdf
 from chord.hand import HandModel
+from chord.models.gn import NormalDepthNet
 from chord.objects.categories import category_names
 from chord.recon.inputs import PriorRenderer, render_pose_maps
 from chord.recon.pipeline import resize_image
@@ -66,13 +71,17 @@ class ChordSamples(Dataset):
         augment: colour jitter of training images (None: none); with it, index ``k`` is
             epoch-tagged (:func:`chord.train.sampling.untag`).
         categories: a subset of the dataset's categories (empty: all).
+        gn: a trained G_N (stage "gs" only): G_S's object maps are its predictions, not the ground truth.
     """
 
     def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
                  perturb: PerturbConfig | None = None, variants: int = 1, sdf_points: int = 1024, seed: int = 0,
-                 augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True):
+                 augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True,
+                 gn: NormalDepthNet | None = None):
         if stage not in ("gn", "gs"):
             raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
+        if gn is not None and stage != "gs":
+            raise ValueError("G_N's predicted maps are inputs of stage 'gs' only")
         self.data = ComicDataset(root, split, sdf_points=0, categories=list(categories) or None, instance_cache=1)
         if len(self.data) == 0:
             raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
@@ -80,6 +89,7 @@ class ChordSamples(Dataset):
         self.seed, self.augment = seed, augment
         self.names = category_names()
         perturb = perturb if perturb is not None else PerturbConfig()
+        self.gn = gn.eval() if gn is not None else None
         self.items = [self._prepare(i, priors, hand, perturb) for i in
                       tqdm(range(len(self.data)), desc=f"preparing {split} ({stage})", disable=not progress, unit="sample")]
         self.sdf_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -109,12 +119,23 @@ class ChordSamples(Dataset):
                 out = hand(torch.from_numpy(pose).float()[None], s["hand_shape"][None], torch.from_numpy(transl).float()[None])
             maps = render_pose_maps(out.vertices[0].numpy(), faces, priors, s["category"], T, K_s.double().numpy(),
                                     (self.size, self.size))
-            item["variants"].append({
+            variant = {
                 "T_cam_prior": torch.from_numpy(T).float(), "hand_transforms": out.transforms[0],
                 "hand_depth": torch.from_numpy(maps.hand_depth).half(), "hand_normal": torch.from_numpy(maps.hand_normal).half(),
                 "prior_depth": torch.from_numpy(maps.prior_depth).half(),
-                "prior_normal": torch.from_numpy(maps.prior_normal).half()})
+                "prior_normal": torch.from_numpy(maps.prior_normal).half()}
+            if self.gn is not None:
+                variant.update(self._predicted_maps(item["image"], variant))
+            item["variants"].append(variant)
         return item
+
+    def _predicted_maps(self, image: torch.Tensor, variant: dict) -> dict:
+        """G_N's object depth and normal maps of one draw (its input image as training will see it, unjittered)."""
+        with torch.no_grad():
+            out = self.gn({"image": (image.float() / 255.0)[None], "z_ref": variant["T_cam_prior"][2, 3][None],
+                           **{k: variant[k].float()[None] for k in ("hand_depth", "hand_normal", "prior_depth",
+                                                                     "prior_normal")}})
+        return {"obj_depth": out.obj_depth[0].half(), "obj_normal": out.obj_normal[0].half()}
 
     def __len__(self) -> int:
         return len(self.items)
@@ -126,7 +147,8 @@ class ChordSamples(Dataset):
         image = item["image"].float() / 255.0
         if self.augment is not None:
             image = colour_jitter(image, np.random.default_rng((self.seed, epoch, i, 1)), self.augment)
-        out = {"image": image, "obj_depth": item["obj_depth"].float(), "obj_normal": item["obj_normal"].float(),
+        maps = var if "obj_depth" in var else item  # G_N's prediction of this draw, else the ground truth
+        out = {"image": image, "obj_depth": maps["obj_depth"].float(), "obj_normal": maps["obj_normal"].float(),
                "hand_depth": var["hand_depth"].float(), "hand_normal": var["hand_normal"].float(),
                "sample_id": item["sample_id"]}
         if self.stage == "gn":

@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from chord.geometry.rotations import axis_angle_to_matrix
-from chord.models.features import appearance_features, project_normalised, sample_maps
+from chord.models.features import appearance_features, image_features, map_pyramid, project_normalised, sample_maps
 from chord.models.gs import VARIANTS, ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
@@ -30,6 +30,17 @@ def test_a_point_projecting_to_a_pixel_centre_samples_that_pixel():
     assert sample_maps(maps, grid).item() == pytest.approx(7 * 64 + 10)
     behind = torch.tensor([[[0.0, 0.0, -0.1]]])
     assert sample_maps(maps + 1, project_normalised(behind, K, (48, 64))).item() == 0.0
+
+
+def test_mapping_the_pyramid_before_sampling_equals_mapping_the_samples():
+    g = torch.Generator().manual_seed(0)
+    pyramid = [torch.randn(2, c, s, s, generator=g) for c, s in ((4, 16), (8, 8), (16, 4))]
+    weight = torch.randn(5, 28, generator=g)
+    grid = torch.rand(2, 30, 2, generator=g) * 2.2 - 1.1  # some outside the image (zero padding)
+    mapped = sum(sample_maps(level, grid) for level in map_pyramid(pyramid, weight))
+    assert torch.allclose(mapped, image_features(pyramid, grid) @ weight.T, atol=1e-5)
+    with pytest.raises(ValueError, match="a map of 27 channels for a pyramid of 28"):
+        map_pyramid(pyramid, weight[:, :27])
 
 
 def test_appearance_feature_equals_the_map_values_at_a_pixel():
@@ -180,12 +191,10 @@ def test_sparse_shape_network_stays_near_the_anchors():
     assert net(batch).shape == (2, 50)
 
 
-def test_with_a_zero_decoder_the_residual_form_returns_the_posed_prior():
+def test_an_untrained_residual_form_returns_the_posed_prior():
     box = trimesh.creation.box(extents=[0.06, 0.1, 0.04])
     frames = prior_frames({"mug": box}, anchors=16, margin=1.3, grid=32)
-    net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_shape=False), frames)
-    for p in net.decoder.parameters():
-        torch.nn.init.zeros_(p)
+    net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_shape=False), frames)  # as built: no zeroing
     batch = _batch(B=1, N=1)
     batch["category_index"] = torch.tensor([category_names().index("mug")])
     T = batch["T_cam_prior"][0]

@@ -10,6 +10,7 @@ import torch
 
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
+from chord.models.gn import GNConfig, NormalDepthNet
 from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
 from chord.train.chord import stage_experiment, train_chord
@@ -73,3 +74,30 @@ def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path):
     again = train_chord(tiny_dataset, tmp_path / "run", longer, stage="gs", resume=True, progress=False)
     assert again["gs"].resumed_from_epoch == 1
     assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
+
+
+def test_gs_samples_carry_the_given_gn_prediction(tiny_dataset, tiny_priors):
+    meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
+    hand = load_hand_model("open")
+    torch.manual_seed(0)
+    gn = NormalDepthNet(GNConfig(input_size=32, channels=4, downsamples=2, blocks=1))
+    common = dict(size=32, priors=PriorRenderer(meshes), hand=hand, sdf_points=8, progress=False)
+    with pytest.raises(ValueError, match="stage 'gs' only"):
+        ChordSamples(tiny_dataset, "train", "gn", gn=gn, **common)
+    ds = ChordSamples(tiny_dataset, "train", "gs", gn=gn, **common)
+    maps = ChordSamples(tiny_dataset, "train", "gn", **common)[0]  # the same draw's G_N inputs
+    with torch.no_grad():
+        want = gn({k: v[None] if torch.is_tensor(v) and v.ndim else v for k, v in maps.items() if k != "sample_id"}
+                  | {"z_ref": maps["z_ref"][None]})
+    item = ds[0]
+    assert torch.allclose(item["obj_depth"], want.obj_depth[0], atol=2e-3)  # float16 storage
+    assert torch.allclose(item["obj_normal"], want.obj_normal[0], atol=2e-3)
+    gt = ChordSamples(tiny_dataset, "train", "gs", **common)[0]
+    assert not torch.allclose(item["obj_depth"], gt["obj_depth"])  # an untrained G_N is not the ground truth
+
+
+def test_gs_stage_asks_for_the_gn_stage_first(tiny_dataset, tiny_priors, tmp_path):
+    e = tiny_chord_experiment(tiny_priors)
+    e = replace(e, data=replace(e.data, object_maps="gn"))
+    with pytest.raises(ValueError, match=r"no trained G_N .* train --stage gn first"):
+        train_chord(tiny_dataset, tmp_path / "run", e, stage="gs", progress=False)

@@ -1,0 +1,121 @@
+"""``chord demo``: the whole reconstruction pipeline on freshly generated examples, with a report.
+
+Steps (each a part used elsewhere, nothing demo-only but the page's text):
+
+1. generate one small COMIC-style dataset of unseen instances (``chord.data.generate``, the
+   ``fast`` grasp preset, a seed no training set uses): ``examples`` images per category;
+2. reconstruct and score every image exactly as ``chord eval chord`` does
+   (:func:`chord.bench.chord.evaluate_chord`): ``metrics.json``, ``samples.csv``,
+   ``meshes/``, ``contact_sheet.png``;
+3. per image a folder ``<sample_id>/`` with ``input.png``, the meshes (``object`` and
+   ``hand``, .ply and .obj, camera frame), ``overlay.png`` and ``two_views.png``;
+4. ``report.html``: input, overlay, metrics and a rotatable 3D view per image
+   (:func:`chord.viz.report.write_report`).
+
+Poses: ``pose=est`` runs the preceding models (hand keypoints + IK, object pose) on each image;
+``pose=gt`` gives G_N and G_S the examples' true poses (the paper's "+GT.pose" rows);
+``pose=auto`` (the default) uses ``est`` when preceding weights are available, else ``gt``,
+and the report says which.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from chord.bench.chord import ChordEvalConfig, evaluate_chord, mean_table, write_chord_report
+from chord.config import Config, setting, to_dict
+from chord.data.generate import PRESETS as DATA_PRESETS
+from chord.data.generate import generate
+from chord.hand import HandModel
+from chord.models.iknet import IKNet
+from chord.models.preceding import PrecedingModel
+from chord.recon.models import ChordModels
+from chord.recon.pipeline import ReconConfig, Reconstructor
+from chord.viz.contact_sheet import save_image_atomic
+from chord.viz.recon import image_uint8, reconstruction_sheet, write_reconstruction
+from chord.viz.report import write_report
+
+
+@dataclass(frozen=True)
+class DemoConfig(Config):
+    """What ``chord demo`` generates and how it reconstructs."""
+
+    categories: tuple[str, ...] = ()
+    """Categories of the examples (empty: every category the weights know)."""
+    examples: int = setting(1, ge=1)
+    """Generated images per category (each a new instance)."""
+    res: int = setting(256, ge=16)
+    """Side of the generated images (256: as the training data's crops)."""
+    seed: int = 2026
+    """Seed of the generated examples (no shipped network was trained on this seed's instances)."""
+    pose: str = setting("auto", choices=("auto", "gt", "est"))
+    """Poses given to G_N and G_S: the preceding models' (est), the examples' true ones (gt), or est when
+    preceding weights are available, else gt (auto)."""
+    recon: ReconConfig = setting(factory=ReconConfig)
+    """Surface extraction and IK."""
+
+
+PRESETS = {"default": DemoConfig()}
+"""Named demo settings (``chord config show demo.default``)."""
+
+
+def example_config(config: DemoConfig, categories: list[str]):
+    """The generator settings of the examples: one grasp and one view per instance, all in one split."""
+    return replace(DATA_PRESETS["fast"], categories=tuple(categories), instances=config.examples, grasps=1, views=1,
+                   res=config.res, seed=config.seed, split_fractions=(1.0, 0.0, 0.0), sdf_points=2000)
+
+
+def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: DemoConfig = DemoConfig(),
+             preceding: PrecedingModel | None = None, iknet: IKNet | None = None, progress: bool = True,
+             log=print) -> dict:
+    """Run the demo into ``out`` (see the module docstring); returns ``metrics.json``'s content plus
+    ``"report"`` (the page's path) and ``"seconds"`` per step.
+
+    Raises:
+        ValueError: ``pose=est`` without a preceding model; a category the weights do not know.
+    """
+    out = Path(out)
+    pose = config.pose if config.pose != "auto" else ("est" if preceding is not None else "gt")
+    categories = list(config.categories) or models.categories
+    unknown = [c for c in categories if c not in models.categories]
+    if unknown:
+        raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(models.categories)})")
+    seconds = {}
+    start = time.perf_counter()
+    generate(out / "examples", example_config(config, categories), workers=1, progress=progress, log=log)
+    seconds["generate"] = time.perf_counter() - start
+    start = time.perf_counter()
+    evaluation = ChordEvalConfig(pose=pose, recon=config.recon)
+    rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, out / "examples", "all",
+                                         evaluation, preceding, iknet, meshes_dir=out / "meshes", progress=progress)
+    seconds["reconstruct"] = time.perf_counter() - start
+    metrics = write_chord_report(rows, refs, out, {"data": str(out / "examples"), "split": "all",
+                                                   "config": to_dict(evaluation)})
+    items = [{**s, "mesh": rec.mesh, "label": s["sample_id"]} for s, rec in results]
+    save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
+    examples = []
+    from PIL import Image
+
+    for (s, rec), row, ref in zip(results, rows, refs, strict=True):
+        folder = out / s["sample_id"]
+        write_reconstruction(folder, s["image"], s["K"], rec.mesh, s["hand"])
+        save_image_atomic(Image.fromarray(image_uint8(s["image"])), folder / "input.png")
+        examples.append({"name": f"{s['sample_id']} ({s['category'].replace('_', ' ')})",
+                         "image": folder / "input.png", "overlay": folder / "overlay.png",
+                         "metrics": {k: row[k] for k in ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3") if k in row},
+                         "reference": ref, "mesh": rec.mesh, "hand": s["hand"], "target": s["target"],
+                         "note": rec.message})
+    source = ("the preceding models' hand and object poses (+Est.pose)" if pose == "est" else
+              "the examples' true hand and object poses (+GT.pose): no preceding weights are shipped yet")
+    intro = (f"CHORD on {len(rows)} generated images of unseen instances, from {source}. Blue: the reconstruction; "
+             "skin: the hand; green, translucent: the ground truth. Drag to rotate, scroll to zoom. "
+             "Metrics as in `chord eval chord`: Chamfer distance and F-scores against the ground truth, the hand's "
+             "penetration depth and intersection volume.")
+    report = write_report(out, examples, title="chord demo", intro=intro)
+    seconds["total"] = seconds["generate"] + seconds["reconstruct"]
+    log(mean_table(metrics))
+    log(f"pose {pose}: {metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; "
+        f"generate {seconds['generate']:.0f} s, reconstruct + score {seconds['reconstruct']:.0f} s")
+    return {**metrics, "report": report, "seconds": seconds, "pose": pose}

@@ -1,0 +1,38 @@
+"""Headless Debian chromium for tests of local pages: console messages and screenshots.
+
+WebGL (plotly's 3D views) needs SwiftShader in headless mode (DESIGN.md 6).
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+FLAGS = ["--headless", "--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader", "--hide-scrollbars",
+         "--virtual-time-budget=15000", "--enable-logging=stderr", "--v=0"]
+_CONSOLE = re.compile(r":CONSOLE(?:\(\d+\))?:?\d*\] (.*)$")
+NOTICES = ("GL Driver Message (OpenGL, Performance", "Canvas2D: Multiple readback operations")
+"""The software renderer's performance notices: logged on every WebGL page, not errors."""
+
+
+def _run(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(["chromium", *FLAGS, *args], capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def page_console_errors(page: Path) -> list[str]:
+    """Every console message and uncaught error the page logs while it loads, but :data:`NOTICES`."""
+    proc = _run(["--dump-dom", Path(page).resolve().as_uri()])
+    found = [m.group(1) for line in proc.stderr.splitlines() if (m := _CONSOLE.search(line))]
+    return [m for m in found if not any(n in m for n in NOTICES)]
+
+
+def screenshot(page: Path, png: Path, size: tuple[int, int] = (1200, 800)) -> np.ndarray:
+    """The page's screenshot at ``size`` (width, height) as (H,W,3) uint8, also written to ``png``."""
+    proc = _run([f"--screenshot={png}", f"--window-size={size[0]},{size[1]}", Path(page).resolve().as_uri()])
+    if not Path(png).is_file():
+        raise RuntimeError(f"chromium wrote no screenshot: {proc.stderr[-500:]}")
+    return np.asarray(Image.open(png).convert("RGB"))

@@ -1,0 +1,69 @@
+"""``chord demo`` on a tiny run: generated examples, reconstructions, metrics, report.html."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import torch
+
+from chord.cli import main
+from chord.train.chord import train_chord
+from tests.conftest import tiny_chord_experiment
+
+
+@pytest.fixture(scope="module")
+def prior_run(tiny_dataset, tiny_priors, tmp_path_factory):
+    """A tiny G_N + residual G_S run whose decoder correction is zeroed: G_S returns the posed prior."""
+    from dataclasses import replace
+
+    e = tiny_chord_experiment(tiny_priors)
+    e = replace(e, gs=replace(e.gs, model=replace(e.gs.model, prior_residual=True, prior_grid=24)))
+    run = tmp_path_factory.mktemp("demorun") / "run"
+    train_chord(tiny_dataset, run, e, progress=False)
+    path = run / "gs" / "checkpoints" / "last.ckpt"
+    ck = torch.load(path, map_location="cpu", weights_only=True)
+    for k in [k for k in ck["state_dict"] if k.startswith("network.decoder.l5.")]:
+        ck["state_dict"][k] = torch.zeros_like(ck["state_dict"][k])
+    torch.save(ck, path)
+    (run / "gs" / "checkpoints" / "best.ckpt").unlink(missing_ok=True)
+    return run
+
+
+def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(prior_run, tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
+                 "--set", "res=64", "categories=box,bottle"]) == 0
+    text = capsys.readouterr().out
+    assert "report.html" in text and "| overall |" in text
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["model"]["samples"] == 2 and metrics["no_surface"] == 0 and metrics["config"]["pose"] == "gt"
+    for c in ("box", "bottle"):  # the mesh is the posed prior (its 24^3 grid, marched at 64^3): the reference's CD
+        got, ref = (metrics[k]["per_category"][c]["cd_mm2"]["mean"] for k in ("model", "reference"))
+        assert got == pytest.approx(ref, rel=0.25, abs=5.0)
+    page = (out / "report.html").read_text()
+    assert page.count('class="view"') == 2 and '<script src="plotly.min.js">' in page and "http" not in page
+    assert (out / "plotly.min.js").stat().st_size > 1_000_000
+    for folder in [p for p in out.iterdir() if p.is_dir() and p.name not in ("examples", "meshes")]:
+        assert {f.name for f in folder.iterdir()} >= {"input.png", "overlay.png", "two_views.png", "object.ply",
+                                                       "object.obj", "hand.ply", "hand.obj"}
+
+
+def test_demo_refuses_a_category_the_weights_do_not_know(prior_run, tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "d"), "--ckpt", str(prior_run), "--no-progress",
+                 "--set", "categories=mug"]) == 2
+    assert "the weights know no mug (they have bottle, box)" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium")
+def test_the_report_draws_its_3d_view_in_headless_chromium(prior_run, tmp_path):
+    from tests.browser import page_console_errors, screenshot
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
+                 "--set", "res=64", "categories=box"]) == 0
+    assert page_console_errors(out / "report.html") == []
+    shot = screenshot(out / "report.html", tmp_path / "shot.png", size=(1200, 500))
+    view = shot[120:480, 560:980]  # the 3D view's area: drawn meshes, not a blank page
+    assert (view.std(axis=(0, 1)) > 10).any()
