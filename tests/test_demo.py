@@ -31,11 +31,22 @@ def prior_run(tiny_dataset, tiny_priors, tmp_path_factory):
     return run
 
 
-def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(prior_run, tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
-                 "--set", "res=64", "categories=box,bottle"]) == 0
-    text = capsys.readouterr().out
+@pytest.fixture(scope="module")
+def demo(prior_run, tmp_path_factory):
+    """One demo run (both tiny categories) and what it printed."""
+    import contextlib
+    import io
+
+    out = tmp_path_factory.mktemp("demo") / "demo"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
+                     "--set", "res=64", "categories=box,bottle"]) == 0
+    return out, printed.getvalue()
+
+
+def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(demo):
+    out, text = demo
     assert "report.html" in text and "| overall |" in text
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["model"]["samples"] == 2 and metrics["no_surface"] == 0 and metrics["config"]["pose"] == "gt"
@@ -57,12 +68,10 @@ def test_demo_refuses_a_category_the_weights_do_not_know(prior_run, tmp_path, ca
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium")
-def test_the_report_draws_its_3d_view_in_headless_chromium(prior_run, tmp_path):
+def test_the_report_draws_its_3d_view_in_headless_chromium(demo, tmp_path):
     from tests.browser import page_console_errors, screenshot
 
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
-                 "--set", "res=64", "categories=box"]) == 0
+    out = demo[0]
     assert page_console_errors(out / "report.html") == []
     shot = screenshot(out / "report.html", tmp_path / "shot.png", size=(1200, 500))
     view = shot[120:480, 560:980]  # the 3D view's area: drawn meshes, not a blank page
