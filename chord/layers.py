@@ -19,6 +19,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("train",),  # the training engine
     ("bench",),  # the experiment tables
     ("viz",),  # pictures: contact sheets, overlays, reports
+    ("demo",),  # the main job: generate examples, reconstruct them, write the report
     ("cli",),  # the ``chord`` command (and its table of named presets)
 )
 
