@@ -28,3 +28,27 @@ def test_the_shipped_iknet_fits_held_out_hands_to_about_a_millimetre():
         j = hand(fit.pose, fit.shape, fit.transl).joints
     err = (j - test["joints_cam"].double()).norm(dim=-1).mean().item() * 1000.0
     assert err < 2.0  # measured when shipped: 0.85 mm on 256 held-out hands
+
+
+def test_the_shipped_chord_networks_reconstruct_a_generated_sample(tiny_dataset):
+    import trimesh
+
+    from chord.data.comic import ComicDataset
+    from chord.metrics.chamfer import surface_distances
+    from chord.objects.categories import category_names
+    from chord.recon.models import load_chord
+    from chord.recon.pipeline import Reconstructor, estimate_from_sample
+
+    models = load_chord(shipped_weights("chord-gn"), shipped_weights("chord-gs"))
+    assert models.categories == category_names() and models.image_size == 128
+    hand = load_hand_model()
+    ds = ComicDataset(tiny_dataset, "test", sdf_points=0)
+    s = ds[0]
+    est = estimate_from_sample(s, hand)
+    rec = Reconstructor(models, hand).reconstruct(s["image"], s["K"], est)
+    assert rec.mesh is not None
+    target = ds.instance_mesh(s["instance_id"]).apply_transform(s["T_cam_obj"].double().numpy())
+    prior = models.priors[s["category"]].copy().apply_transform(est.T_cam_prior)
+    got, ref = surface_distances(rec.mesh, target), surface_distances(prior, target)
+    assert isinstance(rec.mesh, trimesh.Trimesh) and got.fscore_10mm > 0.5  # measured when shipped: see the manifest
+    assert got.chamfer_mm2 < 3 * ref.chamfer_mm2

@@ -11,6 +11,29 @@ import numpy as np
 
 from chord.geometry.camera import look_at
 
+_WINDOWS = (4, 8, 16, 32)
+"""Faces whose pixel box fits one of these windows (pixels a side) are rasterised together, vectorised;
+larger faces one by one."""
+_CANDIDATES = 1 << 20
+"""Candidate pixels per vectorised chunk (bounds the memory)."""
+
+
+def _barycentric_depth(tri_uv: np.ndarray, tri_z: np.ndarray, px: np.ndarray, py: np.ndarray):
+    """Perspective-correct depth at pixel positions (px, py) of triangles (..., 3, 2) with vertex depths (..., 3),
+    and whether each position is inside (edges included); degenerate triangles cover nothing."""
+    ax, ay = tri_uv[..., 0, 0], tri_uv[..., 0, 1]
+    bx, by = tri_uv[..., 1, 0], tri_uv[..., 1, 1]
+    cx, cy = tri_uv[..., 2, 0], tri_uv[..., 2, 1]
+    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    ok = np.abs(area) >= 1e-12
+    area = np.where(ok, area, 1.0)
+    w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
+    w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
+    w2 = 1.0 - w0 - w1
+    inside = ok & (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
+    inv_z = w0 / tri_z[..., 0] + w1 / tri_z[..., 1] + w2 / tri_z[..., 2]  # interpolate 1/z
+    return 1.0 / np.maximum(inv_z, 1e-12), inside
+
 
 def rasterize(
     vertices_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, height: int, width: int
@@ -25,6 +48,7 @@ def rasterize(
     Returns:
         depth (H,W) camera z, ``inf`` where empty; face_id (H,W) int, -1 where empty.
     """
+    vertices_cam, faces = np.asarray(vertices_cam, np.float64), np.asarray(faces, np.int64)
     depth = np.full((height, width), np.inf)
     face_id = np.full((height, width), -1, dtype=np.int64)
     z = vertices_cam[:, 2]
@@ -32,31 +56,45 @@ def rasterize(
     tri_uv = uv[faces]  # (F,3,2)
     tri_z = z[faces]
     valid = (tri_z > 1e-6).all(1)
-    lo = np.floor(tri_uv.min(1) - 0.5).astype(int)
-    hi = np.ceil(tri_uv.max(1) - 0.5).astype(int)
-    for f in np.where(valid)[0]:
-        x0, y0 = max(lo[f, 0], 0), max(lo[f, 1], 0)
-        x1, y1 = min(hi[f, 0], width - 1), min(hi[f, 1], height - 1)
-        if x0 > x1 or y0 > y1:
-            continue
+    lo = np.maximum(np.floor(tri_uv.min(1) - 0.5).astype(np.int64), 0)
+    hi = np.minimum(np.ceil(tri_uv.max(1) - 0.5).astype(np.int64), [width - 1, height - 1])
+    valid &= (lo <= hi).all(1)
+    extent = (hi - lo + 1).max(1)
+    flat_d, flat_f = depth.reshape(-1), face_id.reshape(-1)
+    done = ~valid
+    for window in _WINDOWS:  # faces whose pixel box fits a window, all at once, in chunks of increasing index
+        cls = np.where(~done & (extent <= window))[0]
+        done[cls] = True
+        oy, ox = np.divmod(np.arange(window * window), window)
+        for f in np.array_split(cls, max(1, -(-len(cls) * window * window // _CANDIDATES))):
+            if not len(f):
+                continue
+            px = lo[f, 0][:, None] + ox  # (n, window^2) candidate pixels of each face's box
+            py = lo[f, 1][:, None] + oy
+            in_box = (px <= hi[f, 0][:, None]) & (py <= hi[f, 1][:, None])
+            zz, inside = _barycentric_depth(tri_uv[f][:, None], tri_z[f][:, None], px + 0.5, py + 0.5)
+            rows, cols = np.nonzero(in_box & inside)
+            pix, zk, fk = py[rows, cols] * width + px[rows, cols], zz[rows, cols], f[rows]
+            order = np.lexsort((fk, zk, pix))  # per pixel: nearest, then lowest face index
+            pix, zk, fk = pix[order], zk[order], fk[order]
+            first = np.ones(len(pix), bool)
+            first[1:] = pix[1:] != pix[:-1]
+            pix, zk, fk = pix[first], zk[first], fk[first]
+            closer = (zk < flat_d[pix]) | ((zk == flat_d[pix]) & (fk < flat_f[pix]))
+            flat_d[pix[closer]], flat_f[pix[closer]] = zk[closer], fk[closer]
+    for f in np.where(~done)[0]:  # faces larger than every window
+        x0, y0 = lo[f]
+        x1, y1 = hi[f]
         px, py = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
-        (ax, ay), (bx, by), (cx, cy) = tri_uv[f]
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if abs(area) < 1e-12:
-            continue
-        w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
-        w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
-        w2 = 1.0 - w0 - w1
-        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
+        zz, inside = _barycentric_depth(tri_uv[f], tri_z[f], px, py)
         if not inside.any():
             continue
-        # perspective-correct depth: interpolate 1/z
-        inv_z = w0 / tri_z[f, 0] + w1 / tri_z[f, 1] + w2 / tri_z[f, 2]
-        zz = np.where(inside, 1.0 / np.maximum(inv_z, 1e-12), np.inf)
+        zz = np.where(inside, zz, np.inf)
         block = depth[y0 : y1 + 1, x0 : x1 + 1]
-        closer = zz < block
+        ids = face_id[y0 : y1 + 1, x0 : x1 + 1]
+        closer = (zz < block) | ((zz == block) & (f < ids))
         block[closer] = zz[closer]
-        face_id[y0 : y1 + 1, x0 : x1 + 1][closer] = f
+        ids[closer] = f
     return depth, face_id
 
 
