@@ -614,7 +614,8 @@ def cmd_demo(args) -> int:
     if config.pose == "est" or (config.pose == "auto" and have_preceding):
         preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
     try:
-        result = run_demo(args.out, models, hand, config, preceding, iknet, progress=not args.no_progress)
+        result = run_demo(args.out, models, hand, config, preceding, iknet, workers=args.workers,
+                          progress=not args.no_progress)
     except ValueError as e:
         raise CLIError(str(e)) from None
     print(f"wrote {args.out}/: report.html (open it in a browser), metrics.json, samples.csv, contact_sheet.png, "
@@ -935,6 +936,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint for estimated poses (default: the shipped one, if any)")
+    p.add_argument("--workers", type=int, default=2, help="processes generating the examples (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     if full("demo"):
         from chord.demo import PRESETS as DEMO_PRESETS

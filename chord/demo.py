@@ -68,10 +68,10 @@ def example_config(config: DemoConfig, categories: list[str]):
 
 
 def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: DemoConfig = DemoConfig(),
-             preceding: PrecedingModel | None = None, iknet: IKNet | None = None, progress: bool = True,
-             log=print) -> dict:
+             preceding: PrecedingModel | None = None, iknet: IKNet | None = None, workers: int = 2,
+             progress: bool = True, log=print) -> dict:
     """Run the demo into ``out`` (see the module docstring); returns ``metrics.json``'s content plus
-    ``"report"`` (the page's path) and ``"seconds"`` per step.
+    ``"report"`` (the page's path) and ``"seconds"`` per step. ``workers``: processes generating the examples.
 
     Raises:
         ValueError: ``pose=est`` without a preceding model; a category the weights do not know.
@@ -84,7 +84,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
         raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(models.categories)})")
     seconds = {}
     start = time.perf_counter()
-    generate(out / "examples", example_config(config, categories), workers=1, progress=progress, log=log)
+    generate(out / "examples", example_config(config, categories), workers=workers, progress=progress, log=log)
     seconds["generate"] = time.perf_counter() - start
     start = time.perf_counter()
     evaluation = ChordEvalConfig(pose=pose, recon=config.recon)

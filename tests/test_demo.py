@@ -41,7 +41,7 @@ def demo(prior_run, tmp_path_factory):
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
-                     "--set", "res=64", "categories=box,bottle"]) == 0
+                     "--workers", "1", "--set", "res=64", "categories=box,bottle"]) == 0
     return out, printed.getvalue()
 
 
