@@ -103,7 +103,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
         write_reconstruction(folder, s["image"], s["K"], rec.mesh, s["hand"])
         save_image_atomic(Image.fromarray(image_uint8(s["image"])), folder / "input.png")
         examples.append({"name": f"{s['sample_id']} ({s['category'].replace('_', ' ')})",
-                         "image": folder / "input.png", "overlay": folder / "overlay.png",
+                         "image": Path(s["sample_id"], "input.png"), "overlay": Path(s["sample_id"], "overlay.png"),
                          "metrics": {k: row[k] for k in ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3") if k in row},
                          "reference": ref, "mesh": rec.mesh, "hand": s["hand"], "target": s["target"],
                          "note": rec.message})

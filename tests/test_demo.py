@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
@@ -36,13 +37,18 @@ def demo(prior_run, tmp_path_factory):
     """One demo run (both tiny categories) and what it printed."""
     import contextlib
     import io
+    import os
 
-    out = tmp_path_factory.mktemp("demo") / "demo"
-    printed = io.StringIO()
-    with contextlib.redirect_stdout(printed):
-        assert main(["demo", "--out", str(out), "--ckpt", str(prior_run), "--no-progress",
-                     "--workers", "1", "--set", "res=64", "categories=box,bottle"]) == 0
-    return out, printed.getvalue()
+    here = tmp_path_factory.mktemp("demo")
+    printed, cwd = io.StringIO(), os.getcwd()
+    os.chdir(here)  # a relative --out, as a user types it
+    try:
+        with contextlib.redirect_stdout(printed):
+            assert main(["demo", "--out", "demo", "--ckpt", str(prior_run), "--no-progress",
+                         "--workers", "1", "--set", "res=64", "categories=box,bottle"]) == 0
+    finally:
+        os.chdir(cwd)
+    return here / "demo", printed.getvalue()
 
 
 def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(demo):
@@ -55,6 +61,8 @@ def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(
         assert got == pytest.approx(ref, rel=0.25, abs=5.0)
     page = (out / "report.html").read_text()
     assert page.count('class="view"') == 2 and '<script src="plotly.min.js">' in page and "http" not in page
+    sources = re.findall(r'src="([^"]+)"', page)
+    assert len(sources) == 5 and all((out / src).is_file() for src in sources)  # the script and 2 x 2 images
     assert (out / "plotly.min.js").stat().st_size > 1_000_000
     for folder in [p for p in out.iterdir() if p.is_dir() and p.name not in ("examples", "meshes")]:
         assert {f.name for f in folder.iterdir()} >= {"input.png", "overlay.png", "two_views.png", "object.ply",

@@ -40,7 +40,7 @@ def test_the_shipped_chord_networks_reconstruct_a_generated_sample(tiny_dataset)
     from chord.recon.pipeline import Reconstructor, estimate_from_sample
 
     models = load_chord(shipped_weights("chord-gn"), shipped_weights("chord-gs"))
-    assert models.categories == category_names() and models.image_size == 128
+    assert models.categories == list(category_names()) and models.image_size == 128
     hand = load_hand_model()
     ds = ComicDataset(tiny_dataset, "test", sdf_points=0)
     s = ds[0]
@@ -50,5 +50,6 @@ def test_the_shipped_chord_networks_reconstruct_a_generated_sample(tiny_dataset)
     target = ds.instance_mesh(s["instance_id"]).apply_transform(s["T_cam_obj"].double().numpy())
     prior = models.priors[s["category"]].copy().apply_transform(est.T_cam_prior)
     got, ref = surface_distances(rec.mesh, target), surface_distances(prior, target)
-    assert isinstance(rec.mesh, trimesh.Trimesh) and got.fscore_10mm > 0.5  # measured when shipped: see the manifest
-    assert got.chamfer_mm2 < 3 * ref.chamfer_mm2
+    # measured when shipped (box-00000-g00-v00): F@10mm 0.67, CD 271 mm^2 against the posed prior's 918
+    assert isinstance(rec.mesh, trimesh.Trimesh) and got.fscore_10mm > 0.5
+    assert got.chamfer_mm2 < 0.5 * ref.chamfer_mm2

@@ -86,8 +86,8 @@ def _metrics_table(metrics: dict, reference: dict | None) -> str:
 def write_report(out: str | Path, examples: list[dict], title: str = "chord reconstructions", intro: str = "") -> Path:
     """Write ``out/report.html`` (and ``out/plotly.min.js``), atomically.
 
-    Each example: ``name``, ``image`` and ``overlay`` (paths of PNGs, relative to ``out`` or
-    absolute inside it), ``metrics`` (dict of :data:`METRIC_LABELS` keys; may be empty),
+    Each example: ``name``, ``image`` and ``overlay`` (paths of PNGs: relative to ``out``, or
+    absolute paths inside it), ``metrics`` (dict of :data:`METRIC_LABELS` keys; may be empty),
     ``reference`` (the prior-at-pose metrics, or None), ``mesh`` (the reconstruction, or None),
     ``hand``, ``target`` (trimesh, camera frame, metres; target may be None), ``note`` (str, optional).
     Returns the page's path.
@@ -98,7 +98,7 @@ def write_report(out: str | Path, examples: list[dict], title: str = "chord reco
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / PLOTLY_JS) as tmp:
         tmp.write_text(get_plotlyjs(), encoding="utf-8")
-    rel = lambda p: Path(p).resolve().relative_to(out.resolve()).as_posix() if Path(p).is_absolute() else str(p)  # noqa: E731
+    rel = lambda p: Path(p).relative_to(out.resolve()).as_posix() if Path(p).is_absolute() else Path(p).as_posix()  # noqa: E731
     blocks, scenes = [], {}
     for k, ex in enumerate(examples):
         view = f"view{k}"
