@@ -23,16 +23,11 @@ def _run(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(["chromium", *FLAGS, *args], capture_output=True, text=True, timeout=timeout, check=False)
 
 
-def page_console_errors(page: Path) -> list[str]:
-    """Every console message and uncaught error the page logs while it loads, but :data:`NOTICES`."""
-    proc = _run(["--dump-dom", Path(page).resolve().as_uri()])
-    found = [m.group(1) for line in proc.stderr.splitlines() if (m := _CONSOLE.search(line))]
-    return [m for m in found if not any(n in m for n in NOTICES)]
-
-
-def screenshot(page: Path, png: Path, size: tuple[int, int] = (1200, 800)) -> np.ndarray:
-    """The page's screenshot at ``size`` (width, height) as (H,W,3) uint8, also written to ``png``."""
+def load_page(page: Path, png: Path, size: tuple[int, int] = (1200, 800)) -> tuple[np.ndarray, list[str]]:
+    """Load a page once: its screenshot at ``size`` (width, height) as (H,W,3) uint8 (also written to ``png``)
+    and every console message or uncaught error it logged, but :data:`NOTICES`."""
     proc = _run([f"--screenshot={png}", f"--window-size={size[0]},{size[1]}", Path(page).resolve().as_uri()])
     if not Path(png).is_file():
         raise RuntimeError(f"chromium wrote no screenshot: {proc.stderr[-500:]}")
-    return np.asarray(Image.open(png).convert("RGB"))
+    found = [m.group(1) for line in proc.stderr.splitlines() if (m := _CONSOLE.search(line))]
+    return np.asarray(Image.open(png).convert("RGB")), [m for m in found if not any(n in m for n in NOTICES)]

@@ -77,10 +77,18 @@ def test_demo_refuses_a_category_the_weights_do_not_know(prior_run, tmp_path, ca
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium")
 def test_the_report_draws_its_3d_view_in_headless_chromium(demo, tmp_path):
-    from tests.browser import page_console_errors, screenshot
+    from tests.browser import load_page
 
-    out = demo[0]
-    assert page_console_errors(out / "report.html") == []
-    shot = screenshot(out / "report.html", tmp_path / "shot.png", size=(1200, 500))
+    shot, errors = load_page(demo[0] / "report.html", tmp_path / "shot.png", size=(1200, 500))
+    assert errors == []
     view = shot[120:480, 560:980]  # the 3D view's area: drawn meshes, not a blank page
     assert (view.std(axis=(0, 1)) > 10).any()
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium")
+def test_the_browser_check_sees_a_page_error(tmp_path):
+    from tests.browser import load_page
+
+    (tmp_path / "bad.html").write_text("<html><body><script>notDefined();</script></body></html>")
+    _, errors = load_page(tmp_path / "bad.html", tmp_path / "bad.png", size=(200, 100))
+    assert len(errors) == 1 and "Uncaught ReferenceError: notDefined is not defined" in errors[0]
