@@ -35,17 +35,12 @@ def sample_maps(maps: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     return out[..., 0].transpose(1, 2)
 
 
-def image_features(pyramid: list[torch.Tensor], grid: torch.Tensor) -> torch.Tensor:
-    """The backbone's feature maps (each (B,C_i,h_i,w_i), one image frame) sampled at (B,N,2) -> (B,N,sum C_i)."""
-    return torch.cat([sample_maps(level, grid) for level in pyramid], dim=-1)
-
-
 def map_pyramid(pyramid: list[torch.Tensor], weight: torch.Tensor) -> list[torch.Tensor]:
     """A linear map of the concatenated pyramid channels, (D, sum C_i), applied to each level before sampling:
     level i gets the 1x1 convolution by its block of columns -> (B,D,h_i,w_i).
 
-    Bilinear sampling is linear, so ``sum_i sample_maps(mapped_i, grid)`` equals
-    ``image_features(pyramid, grid) @ weight.T``, at D instead of sum C_i channels per query
+    Bilinear sampling is linear, so ``sum_i sample_maps(mapped_i, grid)`` equals the sampled levels,
+    concatenated, times ``weight.T``: the pixel-aligned image feature at D instead of sum C_i channels per query
     (16 vs 480 for G_S's cpu backbone: the image stream's per-query cost drops about 8x)."""
     if weight.shape[1] != sum(level.shape[1] for level in pyramid):
         raise ValueError(f"a map of {weight.shape[1]} channels for a pyramid of {sum(lv.shape[1] for lv in pyramid)}")

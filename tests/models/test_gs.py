@@ -10,7 +10,7 @@ import torch
 import trimesh
 
 from chord.geometry.rotations import axis_angle_to_matrix
-from chord.models.features import appearance_features, image_features, map_pyramid, project_normalised, sample_maps
+from chord.models.features import appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.gs import VARIANTS, ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
@@ -38,7 +38,8 @@ def test_mapping_the_pyramid_before_sampling_equals_mapping_the_samples():
     weight = torch.randn(5, 28, generator=g)
     grid = torch.rand(2, 30, 2, generator=g) * 2.2 - 1.1  # some outside the image (zero padding)
     mapped = sum(sample_maps(level, grid) for level in map_pyramid(pyramid, weight))
-    assert torch.allclose(mapped, image_features(pyramid, grid) @ weight.T, atol=1e-5)
+    sampled = torch.cat([sample_maps(level, grid) for level in pyramid], dim=-1)  # (B,N,28)
+    assert torch.allclose(mapped, sampled @ weight.T, atol=1e-5)
     with pytest.raises(ValueError, match="a map of 27 channels for a pyramid of 28"):
         map_pyramid(pyramid, weight[:, :27])
 
