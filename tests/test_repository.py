@@ -11,7 +11,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 MAX_BYTES = 5 * 1024 * 1024
 # tracked files allowed above MAX_BYTES (shipped model weights, each listed by path)
-LARGE_FILE_ALLOW_LIST: frozenset[str] = frozenset()
+LARGE_FILE_ALLOW_LIST: frozenset[str] = frozenset({
+    "chord/weights/chord-gs.pt",  # shipped G_S (8.9 MB, float16); all shipped weights: the 25 MB budget test
+})
 ARCHIVE_SUFFIXES = (".whl", ".tar.gz", ".tgz", ".zip", ".egg", ".tar", ".7z", ".rar", ".conda")
 
 
