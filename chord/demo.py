@@ -24,6 +24,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from PIL import Image
+
 from chord.bench.chord import ChordEvalConfig, evaluate_chord, mean_table, write_chord_report
 from chord.config import Config, setting, to_dict
 from chord.data.generate import PRESETS as DATA_PRESETS
@@ -96,8 +98,6 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
     items = [{**s, "mesh": rec.mesh, "label": s["sample_id"]} for s, rec in results]
     save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
     examples = []
-    from PIL import Image
-
     for (s, rec), row, ref in zip(results, rows, refs, strict=True):
         folder = out / s["sample_id"]
         write_reconstruction(folder, s["image"], s["K"], rec.mesh, s["hand"])
