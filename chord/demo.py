@@ -2,8 +2,11 @@
 
 Steps (each a part used elsewhere, nothing demo-only but the page's text):
 
-1. generate one small COMIC-style dataset of unseen instances (``chord.data.generate``, the
-   ``fast`` grasp preset, a seed no training set uses): ``examples`` images per category;
+1. the examples: one small COMIC-style dataset of unseen instances (``chord.data.generate``, the
+   ``fast`` grasp preset, a seed no training set uses), ``examples`` images per category. The
+   default settings' set ships with chord (:data:`SHIPPED_EXAMPLES`, made by
+   ``scripts/make_demo_examples.py``; generating it takes about a minute on two cores) and is copied;
+   any other settings generate theirs;
 2. reconstruct and score every image exactly as ``chord eval chord`` does
    (:func:`chord.bench.chord.evaluate_chord`): ``metrics.json``, ``samples.csv``,
    ``meshes/``, ``contact_sheet.png``;
@@ -20,6 +23,8 @@ and the report says which.
 
 from __future__ import annotations
 
+import json
+import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -62,11 +67,36 @@ class DemoConfig(Config):
 PRESETS = {"default": DemoConfig()}
 """Named demo settings (``chord config show demo.default``)."""
 
+SHIPPED_EXAMPLES = Path(__file__).resolve().parent / "examples" / "demo"
+"""The examples of the default settings, as ``chord.data.generate`` writes them (1.8 MB)."""
+
 
 def example_config(config: DemoConfig, categories: list[str]):
     """The generator settings of the examples: one grasp and one view per instance, all in one split."""
     return replace(DATA_PRESETS["fast"], categories=tuple(categories), instances=config.examples, grasps=1, views=1,
                    res=config.res, seed=config.seed, split_fractions=(1.0, 0.0, 0.0), sdf_points=2000)
+
+
+def shipped_examples(config, directory: Path = SHIPPED_EXAMPLES) -> Path | None:
+    """``directory`` when the dataset there was generated with exactly the generator settings ``config``
+    (a :class:`chord.data.generate.GenerateConfig`), else None."""
+    manifest = directory / "manifest.json"
+    if not manifest.is_file():
+        return None
+    wanted = json.loads(json.dumps(to_dict(config)))
+    return directory if json.loads(manifest.read_text()).get("config") == wanted else None
+
+
+def make_examples(out: Path, config, workers: int = 2, progress: bool = True, log=print) -> str:
+    """Write the examples of generator settings ``config`` to ``out``: a copy of the shipped set when
+    it was made with these settings, else freshly generated. Returns which ("shipped", "generated")."""
+    shipped = shipped_examples(config)
+    if shipped is not None:
+        shutil.copytree(shipped, out, dirs_exist_ok=True)
+        log(f"chord demo: {len(list((out / 'samples').glob('*.npz')))} shipped example images ({shipped})")
+        return "shipped"
+    generate(out, config, workers=workers, progress=progress, log=log)
+    return "generated"
 
 
 def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: DemoConfig = DemoConfig(),
@@ -86,7 +116,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
         raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(models.categories)})")
     seconds = {}
     start = time.perf_counter()
-    generate(out / "examples", example_config(config, categories), workers=workers, progress=progress, log=log)
+    made = make_examples(out / "examples", example_config(config, categories), workers, progress, log)
     seconds["generate"] = time.perf_counter() - start
     start = time.perf_counter()
     evaluation = ChordEvalConfig(pose=pose, recon=config.recon)
@@ -117,5 +147,5 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
     seconds["total"] = seconds["generate"] + seconds["reconstruct"]
     log(mean_table(metrics))
     log(f"pose {pose}: {metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; "
-        f"generate {seconds['generate']:.0f} s, reconstruct + score {seconds['reconstruct']:.0f} s")
+        f"{made} examples {seconds['generate']:.0f} s, reconstruct + score {seconds['reconstruct']:.0f} s")
     return {**metrics, "report": report, "seconds": seconds, "pose": pose}

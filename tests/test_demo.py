@@ -92,3 +92,33 @@ def test_the_browser_check_sees_a_page_error(tmp_path):
     (tmp_path / "bad.html").write_text("<html><body><script>notDefined();</script></body></html>")
     _, errors = load_page(tmp_path / "bad.html", tmp_path / "bad.png", size=(200, 100))
     assert len(errors) == 1 and "Uncaught ReferenceError: notDefined is not defined" in errors[0]
+
+
+def test_the_default_settings_copy_the_shipped_examples(tmp_path):
+    from dataclasses import replace
+
+    from chord.demo import DemoConfig, example_config, make_examples, shipped_examples
+    from chord.objects.categories import category_names
+
+    config = example_config(DemoConfig(), category_names())
+    lines = []
+    assert make_examples(tmp_path / "ex", config, log=lines.append) == "shipped"
+    assert sorted(p.name for p in (tmp_path / "ex" / "samples").iterdir()) == [
+        f"{c}-00000-g00-v00.npz" for c in sorted(category_names())]
+    assert "6 shipped example images" in lines[0]
+    assert shipped_examples(replace(config, seed=1)) is None  # other settings generate their own
+    assert shipped_examples(example_config(DemoConfig(), ["mug"])) is None
+
+
+def test_the_shipped_examples_are_what_the_generator_makes(tmp_path):
+    """Regenerating one category gives the shipped sample exactly (generation is per instance and seeded)."""
+    import numpy as np
+
+    from chord.data.generate import generate
+    from chord.demo import SHIPPED_EXAMPLES, DemoConfig, example_config
+
+    generate(tmp_path / "knife", example_config(DemoConfig(), ["knife"]), workers=1, progress=False, log=lambda _: None)
+    name = "knife-00000-g00-v00.npz"
+    made, shipped = np.load(tmp_path / "knife" / "samples" / name), np.load(SHIPPED_EXAMPLES / "samples" / name)
+    for key in ("rgb", "obj_depth", "hand_pose", "hand_shape", "hand_transl", "T_cam_obj", "K"):
+        assert np.array_equal(made[key], shipped[key]), key
