@@ -458,10 +458,6 @@ def cmd_eval_preceding(args) -> int:
     return 0
 
 
-DEFAULT_FOCAL = 3.2
-"""Focal length of an image of unknown intrinsics, in units of its side (the median of the training crops')."""
-
-
 def _chord_models(args):
     """G_N and G_S of ``--ckpt RUN`` (RUN/gn, RUN/gs best checkpoints), else the shipped ones; the
     priors travel with G_S."""
@@ -485,21 +481,15 @@ def _preceding_models(ckpt: Path | None, ik: str, hand, ik_key: str):
 
 
 def _read_image(path: Path):
-    """A photo or rendered image as (3,S,S) float in [0,1], padded to a square S (bottom/right), and its size."""
+    """A photo or rendered image as (H,W,3) uint8 RGB."""
     import numpy as np
-    import torch
     from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(path) as im:
-            rgb = np.asarray(im.convert("RGB"))
+            return np.asarray(im.convert("RGB"))
     except (FileNotFoundError, UnidentifiedImageError, OSError) as e:
         raise CLIError(f"{path}: not a readable image ({type(e).__name__})") from None
-    H, W = rgb.shape[:2]
-    side = max(H, W)
-    square = np.zeros((side, side, 3), np.uint8)
-    square[:H, :W] = rgb
-    return torch.from_numpy(square).permute(2, 0, 1).float() / 255.0, (W, H)
 
 
 def _read_json_array(path: Path, key: str, shape: tuple[int, ...]):
@@ -516,59 +506,129 @@ def _read_json_array(path: Path, key: str, shape: tuple[int, ...]):
     return value
 
 
+def _intrinsics(text: str | None, width: int, height: int):
+    """--K fx,fy,cx,cy, else the photo default (chord.recon.photo.default_intrinsics)."""
+    import numpy as np
+
+    from chord.recon.photo import default_intrinsics
+
+    if text is None:
+        return default_intrinsics(width, height)
+    try:
+        fx, fy, cx, cy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CLIError(f"--K wants fx,fy,cx,cy (pixels), got {text!r}") from None
+    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+
+
 def cmd_reconstruct(args) -> int:
     """``chord reconstruct``: the whole pipeline on one image."""
     import torch
     import trimesh
 
     from chord.hand import load_hand_model
+    from chord.io.weights import read_manifest
     from chord.objects.categories import category_names
+    from chord.recon.photo import image_tensor, reconstruct_crop
     from chord.recon.pipeline import Estimate, Reconstructor, estimate_from_image, hand_estimate
 
     if args.category not in category_names():
         raise CLIError(f"unknown category {args.category!r}; choose one of {', '.join(category_names())}")
     config = _resolve_config(args)
-    image, (W, H) = _read_image(args.image)
-    if args.K is not None:
-        try:
-            fx, fy, cx, cy = (float(v) for v in args.K.split(","))
-        except ValueError:
-            raise CLIError(f"--K wants fx,fy,cx,cy (pixels), got {args.K!r}") from None
-    else:
-        fx = fy = DEFAULT_FOCAL * max(W, H)
-        cx, cy = W / 2, H / 2
-    K = torch.tensor([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    rgb = _read_image(args.image)
+    H, W = rgb.shape[:2]
+    K = _intrinsics(args.K, W, H)
     models = _chord_models(args)
     if args.category not in models.priors:
         raise CLIError(f"the weights know no {args.category!r} (they have {', '.join(models.categories)})")
     hand = load_hand_model()
-    given_hand = None
-    if args.hand is not None:
-        given_hand = hand_estimate(hand, _read_json_array(args.hand, "hand_pose", (16, 3)),
-                                    _read_json_array(args.hand, "hand_shape", (10,)),
-                                    _read_json_array(args.hand, "hand_transl", (3,)))
+    reconstructor = Reconstructor(models, hand, config)
     T_given = _read_json_array(args.object_pose, "T_cam_obj", (4, 4)) if args.object_pose is not None else None
-    if given_hand is None or T_given is None:
+    object_from = args.object_from
+    if object_from == "auto":
+        shipped = "preceding" in {e["name"] for e in read_manifest()}
+        object_from = "preceding" if args.preceding is not None or shipped else "grasp"
+    need_preceding = (args.hand is None and args.hand_from == "preceding") or (T_given is None and object_from == "preceding")
+    preceding = iknet = None
+    if need_preceding:
         preceding, iknet = _preceding_models(args.preceding, config.hand_pose.ik, hand, "hand_pose.ik")
-        est = estimate_from_image(preceding, image, K, args.category, hand, config, iknet)
-        if given_hand is not None:
-            est = Estimate(category=args.category, T_cam_prior=est.T_cam_prior, **given_hand)
-        if T_given is not None:
-            est.T_cam_prior = T_given
-    else:
-        est = Estimate(category=args.category, T_cam_prior=T_given, **given_hand)
-    rec = Reconstructor(models, hand, config).reconstruct(image, K, est)
-    if rec.mesh is None:
-        print(f"chord: {args.image}: {rec.message}; wrote no mesh", file=sys.stderr)
-        return 1
-    from chord.viz.recon import write_reconstruction
+    elif config.hand_pose.ik == "iknet":
+        from chord.models.iknet import load_iknet
 
-    cropped = image[:, :H, :W]
-    written = write_reconstruction(args.out, cropped, K, rec.mesh, trimesh.Trimesh(est.hand_vertices, hand.faces.numpy(),
-                                                                                  process=False))
-    t = sum(rec.seconds.values())
-    print(f"reconstructed a {args.category} ({len(rec.mesh.vertices)} vertices, {rec.queries} SDF queries, "
-          f"{t:.2f} s): wrote {', '.join(p.name for p in written)} to {args.out}")
+        iknet = load_iknet(_weights_file(None, "iknet", "--set hand_pose.ik=optim"), hand)
+    grasp = None
+    if T_given is None and object_from == "grasp":
+        from chord.models.grasp_pose import load_grasp_pose
+
+        grasp = load_grasp_pose(_weights_file(args.grasp_pose, "grasp-pose", "--grasp-pose FILE"))
+    left, source = False, "given" if T_given is not None else object_from
+    if args.hand is None and args.hand_from == "landmarks":
+        from chord.recon.landmarks import HandLandmarker
+        from chord.recon.photo import NoHandError, reconstruct_photo
+
+        try:
+            with HandLandmarker(args.landmarker) as landmarker:
+                photo = reconstruct_photo(rgb, args.category, reconstructor, hand, landmarker,
+                                          object_pose=grasp, preceding=preceding if object_from == "preceding" else None,
+                                          K=K, iknet=iknet, T_cam_obj=T_given)
+        except (NoHandError, FileNotFoundError, ImportError, ValueError) as e:
+            raise CLIError(f"{args.image}: {e}") from None
+        mesh, hand_mesh, message, seconds = photo.mesh, photo.hand_mesh, photo.message, photo.seconds
+        left, source = photo.left, photo.object_pose_source
+    else:
+        image = image_tensor(rgb)
+        if args.hand is not None:
+            fields = hand_estimate(hand, _read_json_array(args.hand, "hand_pose", (16, 3)),
+                                   _read_json_array(args.hand, "hand_shape", (10,)),
+                                   _read_json_array(args.hand, "hand_transl", (3,)))
+            T_pre = None
+        else:
+            side = max(H, W)
+            square = torch.zeros(3, side, side)
+            square[:, :H, :W] = image
+            est = estimate_from_image(preceding, square, torch.from_numpy(K).float(), args.category, hand, config, iknet)
+            fields = {k: getattr(est, k) for k in ("hand_vertices", "hand_transforms", "joints_cam", "hand_pose",
+                                                   "hand_shape", "hand_transl")}
+            T_pre = est.T_cam_prior
+        if T_given is not None:
+            T = T_given
+        elif object_from == "preceding":
+            T = T_pre if T_pre is not None else estimate_from_image(
+                preceding, image, torch.from_numpy(K).float(), args.category, hand, config, iknet).T_cam_prior
+        else:
+            T = grasp.predict(fields["hand_transforms"][0], args.category)
+        est = Estimate(category=args.category, T_cam_prior=T, **fields)
+        rec, _ = reconstruct_crop(reconstructor, image, K, est)
+        mesh, message, seconds = rec.mesh, rec.message, rec.seconds
+        hand_mesh = trimesh.Trimesh(est.hand_vertices, hand.faces.numpy(), process=False)
+    if mesh is None:
+        print(f"chord: {args.image}: {message}; wrote no mesh", file=sys.stderr)
+        return 1
+    from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction
+
+    written = write_reconstruction(args.out, image_tensor(rgb), torch.from_numpy(K).float(), mesh, hand_mesh)
+    if args.turntable:
+        from chord.viz.turntable import write_turntable_gif
+
+        written.append(write_turntable_gif(args.out / "turntable.gif", [(mesh, OBJECT_RGB), (hand_mesh, HAND_RGB)]))
+    print(f"reconstructed a {args.category} ({len(mesh.vertices)} vertices, {sum(seconds.values()):.2f} s; "
+          f"{'left hand, mirrored; ' if left else ''}object pose: {source}): wrote "
+          f"{', '.join(p.name for p in written)} to {args.out}")
+    return 0
+
+
+def cmd_setup_landmarker(args) -> int:
+    """``chord setup landmarker``: the hand landmarker's models from the mediapipe 0.10.21 wheel."""
+    from chord.recon.landmarks import build_bundle, default_bundle, install_landmarker
+
+    out = args.out or default_bundle()
+    try:
+        if args.wheel is not None:
+            print(f"wrote {build_bundle(args.wheel, out)}")
+        else:
+            install_landmarker(out)
+    except (ValueError, RuntimeError) as e:
+        raise CLIError(str(e)) from None
     return 0
 
 
@@ -852,25 +912,40 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_iknet)
 
     p = sub.add_parser(
-        "reconstruct", help="reconstruct the hand-held object of one image: meshes, overlay, two views",
-        description="The whole CHORD pipeline on one image of a hand holding an object of a known category: the "
-        "hand and the object prior's pose from the preceding models (unless --hand / --object-pose give them), the "
-        "hand and prior maps, G_N, G_S and coarse-to-fine marching cubes. Writes OUT/object.ply and .obj, "
-        "hand.ply and .obj (camera frame, metres), overlay.png and two_views.png. An image where no surface is "
-        f"found writes no mesh and exits with status 1. Without --K the camera has focal length {DEFAULT_FOCAL} x "
-        "the image side and its principal point at the centre.",
+        "reconstruct", help="reconstruct the hand-held object of one image or photo: meshes, overlay, two views",
+        description="The whole CHORD pipeline on one image of a hand holding an object of a known category. The "
+        "hand: MediaPipe's hand landmarks lifted to 3D with the camera and fitted by the IK (--hand-from landmarks, "
+        "the default; needs `chord setup landmarker` once), the preceding network (--hand-from preceding), or "
+        "--hand. The object prior's pose: --object-pose, else the preceding network when one is given or "
+        "shipped, else the category's typical grasp relative to the fitted hand (--object-from). Then the "
+        "hand-centred crop, the hand and prior maps, G_N, G_S and coarse-to-fine marching cubes. A left hand is "
+        "reconstructed in the mirrored photo and mirrored back. Writes OUT/object.ply and .obj, hand.ply and "
+        ".obj (camera frame, metres), overlay.png and two_views.png (and turntable.gif with --turntable). A photo "
+        "with no hand, an unreadable file or an unknown category exits with status 2; an image where no surface "
+        "is found writes no mesh and exits with status 1. Without --K the camera has focal length 0.9 x the "
+        "image's longer side and its principal point at the centre.",
     )
-    p.add_argument("image", type=Path, help="the image (PNG, JPEG, ...; non-square images are padded to a square)")
+    p.add_argument("image", type=Path, help="the image (PNG, JPEG, ...)")
     p.add_argument("--category", required=True, help="the object's category: mug, bottle, box, knife, camera, "
                    "trigger_sprayer")
     p.add_argument("--K", default=None, help="intrinsics fx,fy,cx,cy in pixels (default: see above)")
     p.add_argument("--hand", type=Path, default=None,
                    help="JSON with hand_pose (16x3 axis-angle), hand_shape (10) and hand_transl (3): the hand to use")
+    p.add_argument("--hand-from", choices=("landmarks", "preceding"), default="landmarks",
+                   help="where the hand comes from without --hand (default: landmarks, MediaPipe's)")
     p.add_argument("--object-pose", type=Path, default=None, help="JSON with T_cam_obj (4x4): the prior's pose to use")
+    p.add_argument("--object-from", choices=("auto", "grasp", "preceding"), default="auto",
+                   help="where the prior's pose comes from without --object-pose: the preceding network or the "
+                   "category's typical grasp (default auto: preceding when --preceding is given or weights ship)")
     p.add_argument("--ckpt", type=Path, default=None,
                    help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
     p.add_argument("--preceding", type=Path, default=None,
-                   help="preceding-model checkpoint (default: the shipped one)")
+                   help="preceding-model checkpoint (default: the shipped one, when chord ships one)")
+    p.add_argument("--grasp-pose", type=Path, default=None,
+                   help="grasp-pose file (benchmarks/grasp_pose.py --out; default: the shipped one)")
+    p.add_argument("--landmarker", type=Path, default=None,
+                   help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
+    p.add_argument("--turntable", action="store_true", help="also write turntable.gif: the meshes turning")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     if full("reconstruct"):
         from chord.recon.pipeline import PRESETS as RECON_PRESETS
@@ -945,6 +1020,18 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             what="the demo (DemoConfig: categories, examples, seed, pose, recon)",
                             example="categories=mug,bottle examples=2")
     p.set_defaults(func=cmd_demo)
+
+    setup = sub.add_parser("setup", help="one-time set-up of optional parts (the photo hand landmarker)")
+    setup_sub = setup.add_subparsers(dest="setup_command", required=True)
+    p = setup_sub.add_parser(
+        "landmarker", help="MediaPipe's hand landmarker models for photos, from the package registry",
+        description="Downloads the mediapipe 0.10.21 wheel with pip (no model hub; newer wheels carry no models) and "
+        "packs its palm detector and hand landmark model into the .task bundle `chord reconstruct` reads "
+        "(default place: $CHORD_HAND_LANDMARKER, else ~/.cache/chord/hand_landmarker.task). Photos also need "
+        "the mediapipe package itself: pip install -e '.[photo]'.")
+    p.add_argument("--out", type=Path, default=None, help="bundle path (default: see above)")
+    p.add_argument("--wheel", type=Path, default=None, help="use this already downloaded mediapipe 0.10.21 wheel")
+    p.set_defaults(func=cmd_setup_landmarker)
 
     config = sub.add_parser("config", help="named presets of every component's settings: list, show as YAML")
     config_sub = config.add_subparsers(dest="config_command", metavar="CONFIG_COMMAND")

@@ -1,0 +1,203 @@
+"""Hand keypoints on photos: MediaPipe's hand landmarker, lifted to the camera frame.
+
+The landmarker's models come from the mediapipe 0.10.21 wheel on the package registry (newer
+wheels ship none; nothing is fetched from a model hub): :func:`install_landmarker` runs
+``pip download --no-deps mediapipe==0.10.21`` and packs its palm detector and full landmark
+model into the uncompressed ``.task`` zip the Tasks API reads (``chord setup landmarker``).
+
+Lifting (:func:`lift_landmarks`): MediaPipe returns 21 keypoints in the OpenPose order
+chord uses, as pixels and as "world" coordinates (metres, about the hand's centre, only
+roughly metric). chord scales the world keypoints so that their 20 bones add up to the hand
+model's mean hand (a photo cannot tell a small near hand from a large far one), then finds
+their rigid pose in the camera by PnP against the pixels (``cv2.solvePnP``, SQPnP) with the
+given intrinsics; the IK then fits the hand model to those camera-frame keypoints.
+
+chord's hand is a right hand: a left hand is reconstructed in the mirrored image and mirrored
+back (:mod:`chord.recon.photo`). MediaPipe's handedness label names the hand as seen in the
+image as given (checked on chord's renders: a right hand is "Right", its mirror image "Left").
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from chord.hand.joints import OPENPOSE_PARENTS
+
+MODELS_WHEEL = "mediapipe==0.10.21"
+"""The wheel the landmarker's models are taken from."""
+BUNDLE_MEMBERS = {
+    "hand_detector.tflite": "mediapipe/modules/palm_detection/palm_detection_full.tflite",
+    "hand_landmarks_detector.tflite": "mediapipe/modules/hand_landmark/hand_landmark_full.tflite",
+}
+"""Name inside the ``.task`` bundle -> path inside the wheel."""
+
+
+def default_bundle() -> Path:
+    """Where the landmarker bundle lives: ``$CHORD_HAND_LANDMARKER``, else ``$XDG_CACHE_HOME/chord`` (default
+    ``~/.cache/chord``) ``/hand_landmarker.task``."""
+    if os.environ.get("CHORD_HAND_LANDMARKER"):
+        return Path(os.environ["CHORD_HAND_LANDMARKER"])
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "chord" / "hand_landmarker.task"
+
+
+def build_bundle(wheel: str | Path, out: str | Path) -> Path:
+    """Pack the two models of a mediapipe wheel into the ``.task`` bundle ``out`` (stored, not deflated), atomically.
+
+    Raises:
+        ValueError: the file is not a wheel holding both models.
+    """
+    from chord.io.atomic import atomic_path
+
+    out = Path(out)
+    try:
+        with zipfile.ZipFile(wheel) as whl:
+            blobs = {name: whl.read(member) for name, member in BUNDLE_MEMBERS.items()}
+    except (zipfile.BadZipFile, KeyError, OSError) as e:
+        raise ValueError(f"{wheel}: not a mediapipe wheel with the hand models ({type(e).__name__}: {e})") from None
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as task:
+        for name, blob in blobs.items():
+            task.writestr(name, blob)
+    return out
+
+
+def install_landmarker(out: str | Path | None = None, log=print) -> Path:
+    """Download :data:`MODELS_WHEEL` from the package registry (pip) and build the bundle at ``out``
+    (default :func:`default_bundle`). Raises RuntimeError when pip cannot fetch it."""
+    out = Path(out) if out is not None else default_bundle()
+    with tempfile.TemporaryDirectory() as tmp:
+        log(f"chord setup: pip download --no-deps {MODELS_WHEEL} (35 MB; only its two hand models are kept)")
+        run = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "-q", "-d", tmp, MODELS_WHEEL],
+                             capture_output=True, text=True)
+        wheels = sorted(Path(tmp).glob("mediapipe-*.whl"))
+        if run.returncode != 0 or not wheels:
+            raise RuntimeError(f"pip could not download {MODELS_WHEEL}: {(run.stderr or run.stdout).strip()[-300:]}")
+        build_bundle(wheels[0], out)
+    log(f"chord setup: wrote {out} ({out.stat().st_size / 2**20:.1f} MB)")
+    return out
+
+
+@contextlib.contextmanager
+def native_stderr_silenced():
+    """Send what native code writes to file descriptor 2 (LiteRT's and glog's start-up lines) to
+    ``/dev/null`` while the block runs; Python's own ``sys.stderr`` writes are flushed first."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "wb") as null:
+        os.dup2(null.fileno(), 2)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+@dataclass
+class HandLandmarks:
+    """One detected hand: ``uv`` (21,2) pixels and ``world`` (21,3) metres (MediaPipe's, about the hand's
+    centre), OpenPose order; ``right`` whether it is a right hand in the image as given; ``score`` (0-1)."""
+
+    uv: np.ndarray
+    world: np.ndarray
+    right: bool
+    score: float
+
+
+class HandLandmarker:
+    """MediaPipe's hand landmarker on RGB images (use as a context manager, or call :meth:`close`).
+
+    Raises:
+        FileNotFoundError: no bundle (the message says to run ``chord setup landmarker``).
+        ImportError: mediapipe is not installed.
+    """
+
+    def __init__(self, bundle: str | Path | None = None, max_hands: int = 2, min_confidence: float = 0.3):
+        bundle = Path(bundle) if bundle is not None else default_bundle()
+        if not bundle.is_file():
+            raise FileNotFoundError(f"no hand landmarker model at {bundle}: run `chord setup landmarker` once "
+                                    "(it takes the models from the mediapipe 0.10.21 wheel on the package registry)")
+        try:
+            from mediapipe.tasks.python import BaseOptions, vision
+        except ImportError:
+            raise ImportError("photos need mediapipe: pip install -e '.[photo]' (or pip install mediapipe)") from None
+
+        options = vision.HandLandmarkerOptions(base_options=BaseOptions(model_asset_path=str(bundle)),
+                                               num_hands=max_hands, min_hand_detection_confidence=min_confidence,
+                                               min_hand_presence_confidence=min_confidence)
+        with native_stderr_silenced():
+            self._landmarker = vision.HandLandmarker.create_from_options(options)
+
+    def detect(self, rgb: np.ndarray) -> list[HandLandmarks]:
+        """The hands in an (H,W,3) uint8 RGB image, most confident first (empty when none)."""
+        import mediapipe as mp
+
+        H, W = rgb.shape[:2]
+        with native_stderr_silenced():
+            result = self._landmarker.detect(mp.Image(image_format=mp.ImageFormat.SRGB,
+                                                      data=np.ascontiguousarray(rgb, dtype=np.uint8)))
+        hands = []
+        for image_pts, world_pts, label in zip(result.hand_landmarks, result.hand_world_landmarks, result.handedness,
+                                               strict=True):
+            uv = np.array([[p.x * W, p.y * H] for p in image_pts], np.float64)
+            world = np.array([[p.x, p.y, p.z] for p in world_pts], np.float64)
+            hands.append(HandLandmarks(uv, world, label[0].category_name == "Right", float(label[0].score)))
+        return sorted(hands, key=lambda h: -h.score)
+
+    def close(self) -> None:
+        if self._landmarker is not None:
+            with native_stderr_silenced():
+                self._landmarker.close()
+            self._landmarker = None
+
+    def __enter__(self) -> HandLandmarker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def bone_length_sum(keypoints: np.ndarray) -> float:
+    """Sum of the 20 bone lengths of (21,3) OpenPose-order keypoints."""
+    k = np.asarray(keypoints, np.float64)
+    return float(sum(np.linalg.norm(k[i] - k[p]) for i, p in enumerate(OPENPOSE_PARENTS) if p >= 0))
+
+
+def lift_landmarks(landmarks: HandLandmarks, K: np.ndarray, bone_sum: float) -> np.ndarray:
+    """(21,3) camera-frame keypoints (m) of detected landmarks (see the module docstring).
+
+    Args:
+        K: (3,3) intrinsics of the image the landmarks are in (pixels).
+        bone_sum: the hand model's :func:`bone_length_sum` (m), which fixes the scale.
+    Raises:
+        ValueError: PnP fails or puts the hand behind the camera.
+    """
+    import cv2
+
+    world = landmarks.world * (bone_sum / bone_length_sum(landmarks.world))
+    ok, rvec, tvec = cv2.solvePnP(world, landmarks.uv.astype(np.float64), np.asarray(K, np.float64), None,
+                                  flags=cv2.SOLVEPNP_SQPNP)
+    if ok:
+        ok, rvec, tvec = cv2.solvePnP(world, landmarks.uv.astype(np.float64), np.asarray(K, np.float64), None,
+                                      rvec, tvec, useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    joints = world @ cv2.Rodrigues(rvec)[0].T + tvec.reshape(1, 3) if ok else None
+    if joints is None or (joints[:, 2] <= 0).any():
+        raise ValueError("the detected hand keypoints have no pose in front of the camera (PnP failed)")
+    return joints
+
+
+def mirror_landmarks(landmarks: HandLandmarks, width: int) -> HandLandmarks:
+    """The landmarks of the horizontally mirrored image (``u -> width - u``, world ``x -> -x``), the other hand."""
+    uv = landmarks.uv.copy()
+    uv[:, 0] = width - uv[:, 0]
+    world = landmarks.world * np.array([-1.0, 1.0, 1.0])
+    return HandLandmarks(uv, world, not landmarks.right, landmarks.score)

@@ -1,0 +1,79 @@
+"""Photo hand keypoints: the landmarker bundle, lifting 2D + world landmarks to the camera frame, mirroring."""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from chord.geometry.camera import project
+from chord.hand import load_hand_model
+from chord.recon.landmarks import (
+    BUNDLE_MEMBERS,
+    HandLandmarks,
+    bone_length_sum,
+    build_bundle,
+    lift_landmarks,
+    mirror_landmarks,
+)
+
+
+def test_the_bundle_holds_both_models_uncompressed(tmp_path):
+    wheel = tmp_path / "mediapipe-0.10.21-cp311-none-any.whl"
+    with zipfile.ZipFile(wheel, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for i, member in enumerate(BUNDLE_MEMBERS.values()):
+            z.writestr(member, bytes([i]) * 1000)
+        z.writestr("mediapipe/__init__.py", "")
+    task = build_bundle(wheel, tmp_path / "cache" / "hand_landmarker.task")
+    with zipfile.ZipFile(task) as z:  # MediaPipe reads only stored (uncompressed) zips
+        assert sorted(z.namelist()) == ["hand_detector.tflite", "hand_landmarks_detector.tflite"]
+        assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
+        assert z.read("hand_landmarks_detector.tflite") == bytes([1]) * 1000
+    (tmp_path / "other.whl").write_bytes(b"no zip")
+    with pytest.raises(ValueError, match="not a mediapipe wheel with the hand models"):
+        build_bundle(tmp_path / "other.whl", tmp_path / "x.task")
+    assert not (tmp_path / "x.task").exists()
+
+
+def _hand_keypoints(seed: int) -> np.ndarray:
+    hand = load_hand_model()
+    g = torch.Generator().manual_seed(seed)
+    pose = 0.3 * torch.randn(1, 16, 3, generator=g)
+    with torch.no_grad():
+        out = hand(pose, torch.zeros(1, 10), torch.tensor([[0.03, -0.02, 0.45]]))
+    return out.joints[0].double().numpy()
+
+
+def test_lifting_recovers_the_camera_frame_keypoints_of_a_hand_of_known_size():
+    joints = _hand_keypoints(0)
+    K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    # MediaPipe-like world landmarks: about the hand's centre, turned, at another scale
+    R = Rotation.from_rotvec([0.4, -1.1, 0.3]).as_matrix()
+    world = 0.8 * (joints - joints.mean(0)) @ R.T
+    lifted = lift_landmarks(HandLandmarks(project(joints, K), world, True, 1.0), K, bone_length_sum(joints))
+    assert np.abs(lifted - joints).max() < 1e-6
+
+
+def test_a_mirrored_photo_gives_the_mirrored_keypoints():
+    joints = _hand_keypoints(1)
+    K = np.array([[500.0, 0, 300], [0, 500.0, 200], [0, 0, 1]])
+    W = 640
+    landmarks = HandLandmarks(project(joints, K), joints - joints.mean(0), True, 0.9)
+    mirrored = mirror_landmarks(landmarks, W)
+    assert not mirrored.right and np.allclose(mirrored.uv[:, 0], W - landmarks.uv[:, 0])
+    K_m = K.copy()
+    K_m[0, 2] = W - K[0, 2]
+    lifted = lift_landmarks(mirrored, K_m, bone_length_sum(joints))
+    assert np.abs(lifted - joints * np.array([-1, 1, 1])).max() < 1e-6
+
+
+def test_a_bone_sum_is_the_sum_of_the_twenty_bones():
+    k = np.zeros((21, 3))
+    k[1:, 0] = np.arange(1, 21)  # every keypoint one further along x than the last
+    from chord.hand.joints import OPENPOSE_PARENTS
+
+    expected = sum(abs(k[i, 0] - k[p, 0]) for i, p in enumerate(OPENPOSE_PARENTS) if p >= 0)
+    assert bone_length_sum(k) == pytest.approx(expected)
