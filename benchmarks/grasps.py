@@ -1,7 +1,7 @@
 """Grasp synthesis benchmark: N grasps per category, quality figures and time per grasp.
 
 Usage: .venv/bin/python benchmarks/grasps.py [--per-category 20] [--categories mug,box] [--out DIR]
-       [--shape-clip 2.5] [--preset fast] [--set close_iters=60 ...]
+       [--shape-clip 2.5] [--preset fast] [--set close_iters=60 ...] [--plot PATH.png]
 
 Each grasp uses a fresh instance (seed i) and grasp seed i, the open hand with a shape drawn
 as the dataset generator draws it (standard normal per coefficient, clipped at
@@ -9,7 +9,8 @@ as the dataset generator draws it (standard normal per coefficient, clipped at
 Prints one table row per category and an overall row, and the hand lengths; the targets
 (issue 3) are median penetration <= 2 mm, 95th percentile <= 5 mm, median intersection
 volume <= 1 cm^3, >= 3 fingers in contact in >= 90% of grasps. With --out, writes the
-resolved settings and the per-grasp figures as JSON.
+resolved settings and the per-grasp figures as JSON. With --plot, draws the table's figures per
+category as bars (penetration, intersection volume, contact), the targets in the titles.
 """
 
 from __future__ import annotations
@@ -40,6 +41,39 @@ def row(name: str, recs: list[dict]) -> str:
             f"{np.percentile(vol, 95):.2f} | {three:.0f} % | {tips:.1f} | {plaus:.0f} % | {t:.1f} s |")
 
 
+def plot(by_category: dict[str, list[dict]], path: Path, title: str) -> Path:
+    """The table as bars per category (and all): PD and IV median / p95, % with >= 3 fingers / plausible."""
+    from chord.viz.charts import Bars, bar_charts
+
+    groups = list(by_category)
+    recs = list(by_category.values())
+
+    def stat(key, fn):
+        return [float(fn(np.array([r[key] for r in rs], float))) for rs in recs]
+
+    def p95(a):
+        return np.percentile(a, 95)
+
+    def pct(test):
+        return [100.0 * np.mean([test(r) for r in rs]) for rs in recs]
+
+    def text(values, fmt="{:.2f}"):
+        return [fmt.format(v) for v in values]
+
+    pd_med, pd_95 = stat("penetration_depth_mm", np.median), stat("penetration_depth_mm", p95)
+    iv_med, iv_95 = stat("intersection_volume_cm3", np.median), stat("intersection_volume_cm3", p95)
+    three, plaus = pct(lambda r: r["n_contact_fingers"] >= 3), pct(lambda r: r["plausible"])
+    return bar_charts([
+        Bars(groups, {"median": pd_med, "p95": pd_95}, "penetration depth", "mm",
+             labels={"median": text(pd_med), "p95": text(pd_95)}, lines={"target median": 2.0, "target p95": 5.0}),
+        Bars(groups, {"median": iv_med, "p95": iv_95}, "intersection volume", "cm^3",
+             labels={"median": text(iv_med), "p95": text(iv_95)}, lines={"target median": 1.0}),
+        Bars(groups, {">= 3 fingers": three, "plausible": plaus}, "contact", "% of grasps",
+             labels={">= 3 fingers": text(three, "{:.0f}"), "plausible": text(plaus, "{:.0f}")},
+             lines={"target >= 3 fingers": 90.0}),
+    ], path, title)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--per-category", type=int, default=20, help="grasps per category (default 20)")
@@ -51,6 +85,7 @@ def main() -> None:
     ap.add_argument("--preset", choices=sorted(PRESETS), default="default", help="grasp settings (default: default)")
     ap.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                     help="override grasp settings, e.g. --set close_iters=60")
+    ap.add_argument("--plot", type=Path, default=None, metavar="PATH.png", help="also draw the table as bar charts")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     settings = resolve(PRESETS[args.preset], overrides=args.set)
@@ -58,7 +93,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     header = ("| category | grasps | median PD mm | p95 PD mm | median IV cm3 | p95 IV cm3 | >=3 fingers | "
               "tips in contact | plausible | time/grasp |\n|---|---|---|---|---|---|---|---|---|---|")
-    rows, everything = [], []
+    rows, everything, by_category = [], [], {}
     for cat in args.categories.split(","):
         recs = []
         for i in range(args.per_category):
@@ -75,12 +110,17 @@ def main() -> None:
                   f"{rec['seconds']:.1f} s", flush=True)
         rows.append(row(cat, recs))
         everything += recs
+        by_category[cat] = recs
     print("\n" + header)
     print("\n".join(rows))
     print(row("all", everything))
     lengths = hand_length(hand, torch.tensor([r["shape"] for r in everything])).numpy() * 1000.0
     print(f"hands: shape clip {args.shape_clip}, wrist to middle fingertip {lengths.mean():.1f} +- {lengths.std():.1f} mm "
           f"({lengths.min():.1f}-{lengths.max():.1f})")
+    if args.plot:
+        plot(by_category | {"all": everything}, args.plot,
+             f"grasp synthesis, {args.per_category} grasps per category (preset {args.preset}, shape clip {args.shape_clip})")
+        print(f"wrote {args.plot}")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "grasps.json").write_text(json.dumps({"settings": to_dict(settings), "shape_clip": args.shape_clip,

@@ -1,20 +1,22 @@
 """Coarse-to-fine surface extraction against one dense grid of the same final resolution.
 
 Usage: .venv/bin/python benchmarks/recon_speed.py --ckpt RUN --data DIR [--samples 6] [--coarse 32 --levels 2]
-       [--margin M] [--threads 2]
+       [--margin M] [--threads 2] [--plot PATH.png]
 
 On the same trained G_S and test images (ground-truth poses), both extract the surface at
 ``coarse * 2^levels`` cells per axis (default 128^3): the dense grid evaluates every point,
 coarse-to-fine only the cells near the surface. Prints per object the network queries, the
 wall time of G_S + marching cubes, the Chamfer distance of both meshes to the ground truth,
 and the FLOP bound: queries x decoder FLOPs per query / the matrix-multiply rate measured
-in the same run (a 4096 x width x width float32 product).
+in the same run (a 4096 x width x width float32 product). ``--plot`` also draws, per object,
+the seconds and the network queries of both as bars, the speed-up written on them.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -73,9 +75,10 @@ def main() -> None:
     ap.add_argument("--margin", type=float, default=ReconConfig().margin,
                     help=f"cells kept: a corner within this many cell diagonals of the zero level (default {ReconConfig().margin})")
     ap.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    ap.add_argument("--plot", type=Path, default=None, metavar="PATH.png",
+                    help="also draw the seconds and queries per object as a bar chart")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    from pathlib import Path
 
     run = Path(args.ckpt)
     models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
@@ -114,7 +117,7 @@ def main() -> None:
         target = ds.instance_mesh(s["instance_id"]).apply_transform(s["T_cam_obj"].double().numpy())
         cd = [chamfer_mm2(m, target) if m is not None else float("nan") for m in (c2f.mesh, dense)]
         bound = c2f.queries * per_query / (gflops * 1e9)
-        rows.append((t_c2f, t_dense, cd, bound, c2f.queries, full.seconds))
+        rows.append((t_c2f, t_dense, cd, bound, c2f.queries, full.seconds, s["sample_id"], c2f.dense_queries))
         print(f"{s['sample_id']:28s} {c2f.queries:12d} {c2f.dense_queries:10d} {t_c2f:7.2f} {t_dense:8.2f} "
               f"{t_dense / t_c2f:8.1f} {bound:8.2f} {cd[0]:8.1f} {cd[1]:9.1f}")
     t_c2f, t_dense = np.mean([r[0] for r in rows]), np.mean([r[1] for r in rows])
@@ -125,6 +128,24 @@ def main() -> None:
           f"{np.mean([r[3] for r in rows]):.2f} s (c2f at x{t_c2f / np.mean([r[3] for r in rows]):.1f} of it); "
           f"CD {cd_c2f:.1f} vs {cd_dense:.1f} mm^2 ({100 * (cd_c2f - cd_dense) / cd_dense:+.1f} %); "
           f"image to mesh (render + G_N + G_S + mesh, {args.coarse}->{cells}) {image_to_mesh:.2f} s")
+    if args.plot:
+        plot(rows, args.plot, f"surface extraction at {cells}^3 cells: dense grid vs coarse-to-fine from {args.coarse}^3 "
+             f"(CD {cd_c2f:.1f} vs {cd_dense:.1f} mm^2, {args.threads} threads)")
+        print(f"wrote {args.plot}")
+
+
+def plot(rows: list[tuple], path: Path, title: str) -> Path:
+    """Seconds and network queries per object, dense vs coarse-to-fine, the speed-up on the bars."""
+    from chord.viz.charts import Bars, bar_charts
+
+    names = [r[6] for r in rows]
+    t_c2f, t_dense, q_c2f, q_dense = ([r[k] for r in rows] for k in (0, 1, 4, 7))
+    return bar_charts([
+        Bars(names, {"dense": t_dense, "coarse-to-fine": t_c2f}, "G_S + marching cubes", "seconds",
+             labels={"coarse-to-fine": [f"{d / c:.1f}\u00d7 faster" for c, d in zip(t_c2f, t_dense, strict=True)]}),
+        Bars(names, {"dense": q_dense, "coarse-to-fine": q_c2f}, "network queries", "query points",
+             labels={"coarse-to-fine": [f"{d / c:.1f}\u00d7 fewer" for c, d in zip(q_c2f, q_dense, strict=True)]}),
+    ], path, title)
 
 
 

@@ -6,6 +6,7 @@ A run lives in one folder::
     RUN/checkpoints/last.ckpt    the end of the latest epoch (resume point)
     RUN/checkpoints/best.ckpt    the lowest ``train.monitor`` so far
     RUN/logs/version_K/          CSV logs (metrics.csv) of the K-th start of the run
+    RUN/logs/curves.png          the training curves of all starts (redrawn during and after training)
     RUN/tensorboard/version_K/   TensorBoard events (``tensorboard --logdir RUN/tensorboard``)
 
 Every checkpoint also holds the resolved config (key ``"chord_config"``); resuming with a
@@ -40,6 +41,7 @@ from pytorch_lightning.loggers import CSVLogger, TensorBoardLogger
 from chord.config import Config, ConfigError, require_same, resolve, to_dict, to_yaml
 from chord.io.atomic import atomic_path
 from chord.train.config import TrainConfig
+from chord.train.curves import TrainingCurves
 from chord.train.module import TaskModule
 
 log = logging.getLogger(__name__)
@@ -137,7 +139,8 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
         check_val_every_n_epoch=train.val_every_epochs, enable_progress_bar=progress, enable_model_summary=progress,
         num_sanity_val_steps=0, default_root_dir=out,
         logger=[CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard", default_hp_metric=False)],
-        callbacks=[checkpoints, latest, LearningRateMonitor(logging_interval="epoch"), _ConfigRecord(config, resume_free)],
+        callbacks=[checkpoints, latest, LearningRateMonitor(logging_interval="epoch"), _ConfigRecord(config, resume_free),
+                   TrainingCurves(out)],
     )
     resumed = None
     if ckpt is not None:
