@@ -64,7 +64,7 @@ def test_generated_dataset_checks_clean(tiny_dataset, tiny_config):
 
 
 def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_path):
-    """Kill a 2-worker CLI run mid-way, resume it, and compare with the 1-worker fixture."""
+    """Kill a 2-worker CLI run mid-way, resume it with 2 workers, and compare with the 1-worker fixture."""
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "chord.cli", "data", "generate", "--out", str(out), "--categories", "box,bottle",
            "--instances", "3", "--grasps", "1", "--views", "2", "--res", "64", "--sdf-points", "1000",
@@ -80,7 +80,7 @@ def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_
     assert fmt.read_manifest(out)["status"] == "in progress"
     (out / "samples" / ".mug-00000-g00-v00.npz.tmpXYZ.npz").write_bytes(b"half a file")  # a torn write
     lines = []
-    generate(out, tiny_config, workers=1, progress=False, log=lines.append)
+    generate(out, tiny_config, workers=2, progress=False, log=lines.append)
     assert "resuming" in lines[0]
     assert not [p for p in (out / "samples").iterdir() if p.name.startswith(".")]
     assert check_dataset(out).ok
