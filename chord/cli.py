@@ -679,7 +679,8 @@ def cmd_demo(args) -> int:
     except ValueError as e:
         raise CLIError(str(e)) from None
     print(f"wrote {args.out}/: report.html (open it in a browser), metrics.json, samples.csv, contact_sheet.png, "
-          f"one folder per example (input, meshes, overlay, two views); {result['seconds']['total']:.0f} s")
+          f"one folder per example (input, meshes, overlay, two views); {result['seconds']['total']:.0f} s after "
+          "loading the networks")
     return 0
 
 

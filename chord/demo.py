@@ -115,7 +115,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
     if unknown:
         raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(models.categories)})")
     seconds = {}
-    start = time.perf_counter()
+    start = begin = time.perf_counter()
     made = make_examples(out / "examples", example_config(config, categories), workers, progress, log)
     seconds["generate"] = time.perf_counter() - start
     start = time.perf_counter()
@@ -123,6 +123,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
     rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, out / "examples", "all",
                                          evaluation, preceding, iknet, meshes_dir=out / "meshes", progress=progress)
     seconds["reconstruct"] = time.perf_counter() - start
+    start = time.perf_counter()
     metrics = write_chord_report(rows, refs, out, {"data": str(out / "examples"), "split": "all",
                                                    "config": to_dict(evaluation)})
     items = [{**s, "mesh": rec.mesh, "label": s["sample_id"]} for s, rec in results]
@@ -144,8 +145,10 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
              "Metrics as in `chord eval chord`: Chamfer distance and F-scores against the ground truth, the hand's "
              "penetration depth and intersection volume.")
     report = write_report(out, examples, title="chord demo", intro=intro)
-    seconds["total"] = seconds["generate"] + seconds["reconstruct"]
+    seconds["pictures"] = time.perf_counter() - start
+    seconds["total"] = time.perf_counter() - begin
     log(mean_table(metrics))
     log(f"pose {pose}: {metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; "
-        f"{made} examples {seconds['generate']:.0f} s, reconstruct + score {seconds['reconstruct']:.0f} s")
+        f"{made} examples {seconds['generate']:.0f} s, reconstruct + score {seconds['reconstruct']:.0f} s, "
+        f"pictures and report {seconds['pictures']:.0f} s")
     return {**metrics, "report": report, "seconds": seconds, "pose": pose}
