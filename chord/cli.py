@@ -684,6 +684,33 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_app(args) -> int:
+    """``chord app``: the local web app, served until Ctrl-C."""
+    from chord.hand import load_hand_model
+    from chord.models.grasp_pose import load_grasp_pose
+    from chord.recon.landmarks import HandLandmarker
+
+    try:
+        from chord.app import build_app, serve
+    except ImportError as e:
+        if e.name not in ("gradio", "gradio_client"):
+            raise
+        raise CLIError("the web app needs gradio: pip install -e '.[app]'") from None
+    try:
+        HandLandmarker(args.landmarker).close()  # fail now, not on the first photo (FileNotFoundError: set-up hint)
+    except ImportError as e:
+        raise CLIError(str(e)) from None
+    models = _chord_models(args)
+    grasp = load_grasp_pose(_weights_file(args.grasp_pose, "grasp-pose", "--grasp-pose FILE"))
+    app = build_app(models, load_hand_model(), grasp, args.landmarker)
+    try:
+        serve(app, args.host, args.port, ready=lambda url: print(f"chord app: serving on {url} (Ctrl-C stops it)",
+                                                                  flush=True))
+    except OSError as e:
+        raise CLIError(f"cannot serve on {args.host}:{args.port}: {str(e).split('. ')[0]}; try another --port") from None
+    return 0
+
+
 def cmd_prior_show(args) -> int:
     """``chord prior show``: render prior files side by side."""
     from chord.prior import load_prior
@@ -1021,6 +1048,27 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             what="the demo (DemoConfig: categories, examples, seed, pose, recon)",
                             example="categories=mug,bottle examples=2")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "app", help="a local web app: upload a photo, get the object's 3D mesh (needs pip install -e '.[app]')",
+        description="Serve chord in the browser (Gradio; local only, nothing is fetched from the internet): upload "
+        "a photo of a hand holding an object or pick an example, choose the category (and optionally the camera's "
+        "intrinsics), and get the meshes over the photo, a rotatable 3D view of the object and the hand, the meshes "
+        "to download (.ply, .obj; camera frame, metres) and a status line. The hand comes from MediaPipe's "
+        "landmarks (run `chord setup landmarker` once), the object's pose from the category's typical grasp. The "
+        "networks load once at start; requests run one at a time. Ctrl-C stops the server.",
+    )
+    p.add_argument("--port", type=int, default=7860, help="TCP port to serve on (default 7860)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 opens it to your "
+                   "network, without any login)")
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
+    p.add_argument("--grasp-pose", type=Path, default=None,
+                   help="grasp-pose file giving the object's pose from the hand (default: the shipped one)")
+    p.add_argument("--landmarker", type=Path, default=None,
+                   help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
+    p.set_defaults(func=cmd_app)
 
     setup = sub.add_parser("setup", help="one-time set-up of optional parts (the photo hand landmarker)")
     setup_sub = setup.add_subparsers(dest="setup_command", required=True)

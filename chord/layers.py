@@ -20,6 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("bench",),  # the experiment tables
     ("viz",),  # pictures: contact sheets, overlays, reports
     ("demo",),  # the main job: generate examples, reconstruct them, write the report
+    ("app",),  # the local web app: photos in the browser, served by gradio
     ("cli",),  # the ``chord`` command (and its table of named presets)
 )
 

@@ -23,10 +23,11 @@ def _run(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(["chromium", *FLAGS, *args], capture_output=True, text=True, timeout=timeout, check=False)
 
 
-def load_page(page: Path, png: Path, size: tuple[int, int] = (1200, 800)) -> tuple[np.ndarray, list[str]]:
-    """Load a page once: its screenshot at ``size`` (width, height) as (H,W,3) uint8 (also written to ``png``)
-    and every console message or uncaught error it logged, but :data:`NOTICES`."""
-    proc = _run([f"--screenshot={png}", f"--window-size={size[0]},{size[1]}", Path(page).resolve().as_uri()])
+def load_page(page: Path | str, png: Path, size: tuple[int, int] = (1200, 800)) -> tuple[np.ndarray, list[str]]:
+    """Load a page (a file, or an ``http://`` URL) once: its screenshot at ``size`` (width, height) as (H,W,3)
+    uint8 (also written to ``png``) and every console message or uncaught error it logged, but :data:`NOTICES`."""
+    url = page if str(page).startswith(("http://", "https://")) else Path(page).resolve().as_uri()
+    proc = _run([f"--screenshot={png}", f"--window-size={size[0]},{size[1]}", str(url)])
     if not Path(png).is_file():
         raise RuntimeError(f"chromium wrote no screenshot: {proc.stderr[-500:]}")
     found = [m.group(1) for line in proc.stderr.splitlines() if (m := _CONSOLE.search(line))]
