@@ -315,13 +315,30 @@ def cmd_grasp(args) -> int:
 def cmd_data_generate(args) -> int:
     """``chord data generate``: make (or resume) a COMIC-style dataset."""
     from chord.data.generate import generate
+    from chord.data.shards import generate_shard, parse_shard
 
     if args.workers < 1:
         raise CLIError(f"--workers must be at least 1, got {args.workers}")
+    shard = None if args.shard is None else parse_shard(args.shard)
     config = _resolve_config(args)
     if args.blender_python is not None:
         os.environ["CHORD_BLENDER_PYTHON"] = str(args.blender_python)  # inherited by the workers
-    generate(args.out, config, workers=args.workers, progress=not args.no_progress)
+    if shard is None:
+        generate(args.out, config, workers=args.workers, progress=not args.no_progress)
+    else:
+        generate_shard(args.out, config, shard, workers=args.workers, progress=not args.no_progress)
+    return 0
+
+
+def cmd_data_merge(args) -> int:
+    """``chord data merge``: join shard folders into one dataset, or finalise a shared one in place."""
+    from chord.data.shards import merge
+
+    if args.out is None and len(args.folders) != 1:
+        raise CLIError("without --out, name the one folder every shard wrote into (it is finalised in place); "
+                       "to join separate shard folders, give --out DIR")
+    out = args.folders[0] if args.out is None else args.out
+    merge(out, args.folders, link=not args.copy, verify=not args.no_checksums)
     return 0
 
 
@@ -660,6 +677,27 @@ def cmd_eval_chord(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    """``chord bench``: train, evaluate and report the rows of one of the paper's tables; draw its bar chart."""
+    from chord.bench.harness import run_table
+    from chord.bench.table_report import chart_series, table_lines
+    from chord.bench.tables import get_table
+    from chord.viz.charts import bar_chart
+
+    table = get_table(args.table)
+    table.check_available()  # before any work: one line, exit 2
+    rows = [r.strip() for r in args.rows.split(",") if r.strip()] if args.rows else None
+    records = run_table(table, args.data, args.out, args.preset, args.priors, progress=not args.no_progress,
+                        rows=rows)
+    lines = table_lines(table, records)
+    groups, series = chart_series(table, lines, records[0]["eval"]["pose"])
+    bar_chart(groups, series, f"Table {table.name}: {table.title} (preset {args.preset})", "Chamfer distance (mm²)",
+              args.out / "chart.png")
+    print((args.out / "table.md").read_text())
+    print(f"wrote {args.out}/results.csv, table.md, chart.png, rows/ (one record per row), runs/")
+    return 0
+
+
 def cmd_demo(args) -> int:
     """``chord demo``: generate examples, reconstruct them with the shipped (or given) weights, write a report."""
     from chord.demo import run_demo
@@ -811,7 +849,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             example="close_iters=60 w_contact=3")
     p.set_defaults(func=cmd_grasp)
 
-    data = sub.add_parser("data", help="COMIC-style datasets: generate, check, show")
+    data = sub.add_parser("data", help="COMIC-style datasets: generate, merge shards, check, show")
     data_sub = data.add_subparsers(dest="data_command", metavar="DATA_COMMAND")
     p = data_sub.add_parser(
         "generate",
@@ -826,6 +864,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--blender-python", type=Path, default=None,
                    help="Python interpreter with bpy for --set renderer=blender (default: $CHORD_BLENDER_PYTHON)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
+    p.add_argument("--shard", default=None, metavar="K/N",
+                   help="make only shard K of N (1 <= K <= N): every N-th instance from the K-th, with all its grasps "
+                   "and views. N such runs (a SLURM array, a job list), into one shared --out or into separate "
+                   "folders joined by `chord data merge`, give the same dataset as one run (docs/data_format.md)")
     if full("data", "generate"):
         from chord.data.generate import PRESETS as DATA_PRESETS
 
@@ -834,6 +876,25 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                             what="the dataset (GenerateConfig; 'fast' has short grasp optimisations for smoke runs)",
                             example="view.max_tries=10 grasp.close_iters=60 hand_shape_clip=2")
     p.set_defaults(func=cmd_data_generate)
+    p = data_sub.add_parser(
+        "merge",
+        help="join the shard folders of `data generate --shard K/N` into one dataset, or finalise a shared one",
+        description="Join the folders of shard runs (chord data generate --shard K/N) into --out, or, without --out, "
+        "finalise the one folder all the shards wrote into. Checks that the shards have the same config and cover "
+        "every instance once, then writes manifest.json and SHA256SUMS: the result is byte for byte the dataset of "
+        "one run. Run it when no shard is writing. Format: docs/data_format.md.",
+    )
+    p.add_argument("folders", nargs="+", type=Path, metavar="FOLDER",
+                   help="the shard folders to join (with --out), or the one shared folder to finalise (without)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="the merged dataset's folder (created; may be one of the FOLDERs); default: finalise the "
+                   "single FOLDER in place")
+    p.add_argument("--copy", action="store_true",
+                   help="copy the files (default: hard-link them where the filesystem allows, else copy)")
+    p.add_argument("--no-checksums", action="store_true",
+                   help="trust the shard records' SHA-256s instead of re-hashing every file (faster; "
+                   "`chord data check` verifies the result anyway)")
+    p.set_defaults(func=cmd_data_merge)
     p = data_sub.add_parser("check", help="validate a dataset: files, shapes, masks vs depth, checksums, splits")
     p.add_argument("dir", type=Path, help="dataset folder")
     p.add_argument("--no-checksums", action="store_true", help="skip the SHA-256 verification (faster)")
@@ -1025,6 +1086,34 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         _add_config_options(p, EVAL_CHORD_PRESETS, "gt", what="the evaluation (ChordEvalConfig: pose, recon, limit)",
                             example="pose=est recon.levels=2 limit=24")
     p.set_defaults(func=cmd_eval_chord)
+
+    p = sub.add_parser(
+        "bench", help="one of the paper's tables (A-F) with one command: train, evaluate, table.md, chart",
+        description="Reproduce a table of the CHORD paper: train (or reuse) what each row needs with the same "
+        "budget for every row (G_N once per G_N config, shared by the rows; each row's G_S on it), reconstruct the "
+        "test split with ground-truth poses (+GT.pose) and score it as `chord eval chord` does, then write "
+        "OUT/results.csv, OUT/table.md (ours in mm² and in the paper's 10 mm² beside the paper's figures; preset, "
+        "data, date and hardware in its header), OUT/chart.png and OUT/rows/<table>-<row>.json (metrics overall "
+        "and per category, seconds, seeds, hardware, config). Runs are keyed by the resolved config, the dataset's "
+        "checksums and the prior files: rerunning reuses finished rows, and a killed run picks up at the row and "
+        "stage it was on. Tables chord cannot run yet exit with status 2 and say what they need.",
+    )
+    p.add_argument("--table", required=True, type=str.upper, choices=tuple("ABCDEF"),
+                   help="the paper's table: A (vs AlignSDF_C/iHOI_C), B (the three awarenesses), C (priors), "
+                   "D (pose features), E (appearance features), F (per category)")
+    p.add_argument("--data", type=Path, required=True, help="chord dataset folder (train, val and test splits)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output folder (created; reuse it to resume or to share runs between tables)")
+    p.add_argument("--preset", choices=("tiny", "cpu", "paper"), default="cpu",
+                   help="training and evaluation budget of every row: tiny (tests, seconds a row), cpu (a whole "
+                   "table in about 3 hours on a 2-core CPU), paper (Appendix A, for a GPU); default: cpu")
+    p.add_argument("--priors", type=Path, default=None,
+                   help="folder of the category priors <category>_<method>.prior (chord prior build); Table C "
+                   "needs the voxel, deepsdf and dit files")
+    p.add_argument("--rows", default=None, metavar="NAME,NAME",
+                   help="run only these rows of the table (comma-separated names as in table.md, e.g. I,I+A+S+P)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser(
         "demo", help="reconstruct freshly generated examples of every category and write report.html",

@@ -57,6 +57,22 @@ def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, prob
     return n_hand_verts
 
 
+def _shards_hint(root: Path) -> str:
+    """For an unfinished folder of shard runs: which shards are complete, and what to do."""
+    from chord.data.shards import read_records
+
+    try:
+        records = read_records(root)
+    except ValueError as e:
+        return f" ({e})"
+    if not records:
+        return ""
+    count = records[0].shard.count
+    done = sorted(r.shard.index for r in records if r.data.get("status") == "complete")
+    return (f" (shards: {len(done)} of {count} complete{': ' + ', '.join(f'{k}/{count}' for k in done) if done else ''}; "
+            f"finish the others, then `chord data merge`)")
+
+
 def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckReport:
     """Validate a dataset folder; every problem is one line naming the file."""
     from chord.data.generate import config_of_manifest, expected_files
@@ -71,7 +87,8 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
         problems.append(str(e))
         return report
     if manifest.get("status") != "complete":
-        problems.append(f"{root / 'manifest.json'}: status is {manifest.get('status')!r}, not 'complete'")
+        problems.append(f"{root / 'manifest.json'}: status is {manifest.get('status')!r}, not 'complete'"
+                        + _shards_hint(root))
     files = expected_files(config)
     report.counts = {k: len(v) for k, v in files.items()}
     for paths in files.values():

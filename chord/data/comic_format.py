@@ -8,6 +8,7 @@
       instances/<instance>.npz  object mesh (canonical frame) + SDF samples
       grasps/<grasp>.npz        hand pose / shape / translation in the object frame
       samples/<sample>.npz      one rendered view (RGB, maps, masks, K, hand, T_cam_obj)
+      shards/<K>-of-<N>.json    shard records, in a folder shard runs wrote into (chord.data.shards)
 
 Identifiers: ``<category>-<i:05d>`` (instance), ``<instance>-g<j:02d>`` (grasp),
 ``<grasp>-v<k:02d>`` (sample). Every file is written to a temporary name beside it and
@@ -20,6 +21,7 @@ import json
 import os
 import re
 import zipfile
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -144,15 +146,29 @@ def read_manifest(root: Path) -> dict:
     return manifest
 
 
-def remove_stale_temporaries(root: Path) -> int:
-    """Delete temporary files left by a killed writer (``.<name>.*``); returns how many."""
+# a temporary of an instance's data file: ".<instance>[-gNN[-vNN]].npz.<random>.npz" (chord.io.atomic)
+_TEMP_OWNER_RE = re.compile(r"^\.(?P<instance>.+?-\d{5})(?:-g\d{2}(?:-v\d{2})?)?\.npz\.")
+
+
+def remove_stale_temporaries(root: Path, instances: Collection[str] | None = None) -> int:
+    """Delete temporary files left by a killed writer (``.<name>.*``); returns how many.
+
+    With ``instances`` (a shard run, which may share ``root`` with other shards running at the
+    same time), only the temporaries of those instances' instance, grasp and sample files are
+    deleted: another shard's temporaries are files it is still writing.
+    """
     n = 0
-    for sub in ("instances", "grasps", "samples", "."):
+    for sub in ("instances", "grasps", "samples") + ((".",) if instances is None else ()):
         folder = Path(root) / sub
         if not folder.is_dir():
             continue
         for entry in os.scandir(folder):
-            if entry.name.startswith(".") and entry.is_file():
-                os.remove(entry.path)
-                n += 1
+            if not (entry.name.startswith(".") and entry.is_file()):
+                continue
+            if instances is not None:
+                owner = _TEMP_OWNER_RE.match(entry.name)
+                if owner is None or owner["instance"] not in instances:
+                    continue
+            os.remove(entry.path)
+            n += 1
     return n

@@ -14,6 +14,11 @@ whatever the number of workers and however often a run is interrupted.
 
 Resuming: every file is written atomically; a run looks at what is on disk and makes only
 what is missing. A run with a different config in the same folder is refused.
+
+Sharding: ``chord.data.shards.generate_shard`` makes only every N-th instance from the K-th
+(with all its grasps and views), through :func:`begin_run` and :func:`make_items`; N such
+runs, into one folder or joined by ``chord.data.shards.merge``, write the same bytes as one
+run of :func:`generate`.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -433,88 +439,135 @@ def _run(jobs: list, workers: int, bar) -> None:
             bar.update(n)
 
 
-def expected_files(config: GenerateConfig) -> dict[str, list[str]]:
-    """Relative paths of every data file a complete dataset has, by kind."""
+def instance_order(config: GenerateConfig) -> list[tuple[str, int]]:
+    """Every ``(category, index)`` of the dataset, flattened category by category: the order
+    of the files in ``SHA256SUMS`` and the order shards deal the instances out in."""
+    return [(cat, i) for cat in config.categories for i in range(config.instances)]
+
+
+def expected_files(config: GenerateConfig, instances: Collection[str] | None = None) -> dict[str, list[str]]:
+    """Relative paths of every data file a complete dataset has, by kind; with ``instances``
+    (instance ids), only the files of those instances (a shard's)."""
     out: dict[str, list[str]] = {"instances": [], "grasps": [], "samples": []}
-    for cat in config.categories:
-        for i in range(config.instances):
-            iid = fmt.instance_id(cat, i)
-            out["instances"].append(f"instances/{iid}.npz")
-            for g in range(config.grasps):
-                gid = fmt.grasp_id(iid, g)
-                out["grasps"].append(f"grasps/{gid}.npz")
-                out["samples"] += [f"samples/{fmt.sample_id(gid, v)}.npz" for v in range(config.views)]
+    for cat, i in instance_order(config):
+        iid = fmt.instance_id(cat, i)
+        if instances is not None and iid not in instances:
+            continue
+        out["instances"].append(f"instances/{iid}.npz")
+        for g in range(config.grasps):
+            gid = fmt.grasp_id(iid, g)
+            out["grasps"].append(f"grasps/{gid}.npz")
+            out["samples"] += [f"samples/{fmt.sample_id(gid, v)}.npz" for v in range(config.views)]
     return out
 
 
-def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progress: bool = True, log=print) -> dict:
-    """Generate (or resume) a dataset in ``root``; returns the final manifest.
+def all_files(files: dict[str, list[str]]) -> list[str]:
+    """The paths of :func:`expected_files` in ``SHA256SUMS`` order: instances, grasps, samples."""
+    return [p for kind in ("instances", "grasps", "samples") for p in files[kind]]
+
+
+def base_manifest(config: GenerateConfig) -> dict:
+    """The manifest of a dataset being generated (status ``"in progress"``); a function of the
+    config alone, so every run and every shard of a config writes the same one."""
+    return {
+        "format": fmt.FORMAT_NAME,
+        "version": fmt.FORMAT_VERSION,
+        "config": to_dict(config),
+        "seed": config.seed,
+        "splits": make_splits(config),
+        "status": "in progress",
+        "counts": {k: len(v) for k, v in expected_files(config).items()},
+    }
+
+
+def refuse_other_dataset(root: Path, config: GenerateConfig) -> None:
+    """Refuse to write into ``root`` if its manifest records another format version or config.
 
     Raises:
-        ValueError: ``root`` holds a dataset made with a different config.
+        ValueError: naming the version, or every differing config field.
     """
-    root = Path(root)
+    if not (root / "manifest.json").exists():
+        return
+    old = fmt.read_manifest(root)
+    if old.get("version") != fmt.FORMAT_VERSION:
+        raise ValueError(f"{root} holds a dataset of format version {old.get('version')}; this chord writes "
+                         f"version {fmt.FORMAT_VERSION} and cannot resume it: use another --out")
+    require_same(old["config"], config, f"the dataset in {root}")
+
+
+def finish_dataset(root: Path, config: GenerateConfig, digests: dict[str, str], seconds: float) -> dict:
+    """Write ``SHA256SUMS`` (every data file's ``digests``, in :func:`all_files` order), then the
+    complete manifest; returns the manifest. Single runs, shard finalisation and
+    ``chord data merge`` all end here, so their outputs are the same bytes (but for
+    ``seconds_last_run``)."""
+    sums = "".join(f"{digests[p]}  {p}\n" for p in all_files(expected_files(config)))
+    with atomic_path(root / "SHA256SUMS") as tmp:
+        tmp.write_text(sums)
+    manifest = {**base_manifest(config), "status": "complete", "sha256sums": sha256_file(root / "SHA256SUMS"),
+                "seconds_last_run": round(seconds, 1)}
+    fmt.write_json(root / "manifest.json", manifest)
+    return manifest
+
+
+def make_items(root: Path, config: GenerateConfig, items: list[tuple[str, int]], workers: int, progress: bool) -> None:
+    """Make what is missing of ``items`` (``(category, index)``): instance files first, then
+    every grasp with its views."""
+    inst_jobs = [("instance", str(root), config, (c, i)) for c, i in items
+                 if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()]
+    with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
+        _run(inst_jobs, workers, bar)
+    todo = [("grasp", str(root), config, (c, i, g)) for c, i in items for g in range(config.grasps)
+            if not grasp_complete(root, config, c, i, g)]
+    total = len(items) * config.grasps * config.views
+    with _progress(total, "samples", progress) as bar:
+        bar.update(total - len(todo) * config.views)
+        _run(todo, workers, bar)
+
+
+def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collection[str] | None = None,
+              label: str = "") -> tuple[dict[str, list[str]], int]:
+    """Everything a run does before it makes files: check the renderer, refuse another
+    dataset in ``root``, delete stale temporaries, log what it will make and write the
+    in-progress manifest; returns the files the run makes (:func:`expected_files`) and how
+    many of their samples are already on disk.
+
+    With ``instances`` (a shard run: ``chord.data.shards``) the run makes only those
+    instances' files, deletes only their temporaries, and writes the manifest only if
+    ``root`` has none (every shard of a config writes the same one).
+    """
     if config.renderer == "blender":
         from chord.render.blender import blender_python
 
         blender_python()  # fail now, in one line, if no Blender Python is configured
     root.mkdir(parents=True, exist_ok=True)
-    stale = fmt.remove_stale_temporaries(root)
-    manifest_path = root / "manifest.json"
-    config_dict = to_dict(config)
-    if manifest_path.exists():
-        old = fmt.read_manifest(root)
-        if old.get("version") != fmt.FORMAT_VERSION:
-            raise ValueError(f"{root} holds a dataset of format version {old.get('version')}; this chord writes "
-                             f"version {fmt.FORMAT_VERSION} and cannot resume it: use another --out")
-        require_same(old["config"], config, f"the dataset in {root}")
-    files = expected_files(config)
+    refuse_other_dataset(root, config)
+    stale = fmt.remove_stale_temporaries(root, instances)
+    files = expected_files(config, instances)
     done = sum((root / p).is_file() for p in files["samples"])
-    total = len(files["samples"])
     log(
-        f"chord data generate: {len(files['instances'])} instances, {len(files['grasps'])} grasps, "
-        f"{total} samples at {config.res}px -> {root}"
+        f"chord data generate: {label}{len(files['instances'])} instances, {len(files['grasps'])} grasps, "
+        f"{len(files['samples'])} samples at {config.res}px -> {root}"
         + (f" (resuming: {done} samples on disk, {stale} stale temporary files removed)" if done or stale else "")
     )
-    manifest = {
-        "format": fmt.FORMAT_NAME,
-        "version": fmt.FORMAT_VERSION,
-        "config": config_dict,
-        "seed": config.seed,
-        "splits": make_splits(config),
-        "status": "in progress",
-        "counts": {k: len(v) for k, v in files.items()},
-    }
-    fmt.write_json(manifest_path, manifest)
+    if instances is None or not (root / "manifest.json").exists():
+        fmt.write_json(root / "manifest.json", base_manifest(config))
+    return files, done
+
+
+def generate(root: str | Path, config: GenerateConfig, workers: int = 1, progress: bool = True, log=print) -> dict:
+    """Generate (or resume) a dataset in ``root``; returns the final manifest.
+
+    (``chord.data.shards.generate_shard`` makes one of N slices of it instead.)
+
+    Raises:
+        ValueError: ``root`` holds a dataset made with a different config.
+    """
+    root = Path(root)
+    files, done = begin_run(root, config, log)
     start = time.time()
-    inst_jobs = [
-        ("instance", str(root), config, (c, i))
-        for c in config.categories
-        for i in range(config.instances)
-        if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()
-    ]
-    with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
-        _run(inst_jobs, workers, bar)
-    todo = [
-        ("grasp", str(root), config, (c, i, g))
-        for c in config.categories
-        for i in range(config.instances)
-        for g in range(config.grasps)
-        if not grasp_complete(root, config, c, i, g)
-    ]
-    with _progress(total, "samples", progress) as bar:
-        bar.update(total - len(todo) * config.views)
-        _run(todo, workers, bar)
+    make_items(root, config, instance_order(config), workers, progress)
     elapsed = time.time() - start
-    all_files = [p for kind in ("instances", "grasps", "samples") for p in files[kind]]
-    sums = "".join(f"{sha256_file(root / p)}  {p}\n" for p in all_files)
-    with atomic_path(root / "SHA256SUMS") as tmp:
-        tmp.write_text(sums)
-    manifest.update(
-        status="complete",
-        sha256sums=sha256_file(root / "SHA256SUMS"),
-        seconds_last_run=round(elapsed, 1),
-    )
-    fmt.write_json(manifest_path, manifest)
+    manifest = finish_dataset(root, config, {p: sha256_file(root / p) for p in all_files(files)}, elapsed)
+    total = len(files["samples"])
     log(f"chord data generate: complete, {total} samples ({total - done} new in {elapsed:.1f} s)")
     return manifest
