@@ -1,0 +1,349 @@
+"""``chord bench``: train, evaluate and report every row of one of the paper's tables (:mod:`chord.bench.tables`).
+
+:func:`run_table` turns each row into a :class:`chord.train.chord.ChordExperiment` (the
+preset's, with the row's overrides), trains what the row needs, evaluates it on the test
+split with ground-truth poses (``+GT.pose``; no preceding model is shipped) and writes::
+
+    OUT/runs/gn-<key>/gn/      a G_N run, shared by every row whose G_N config, data and priors agree
+    OUT/runs/row-<key>/gn      -> ../gn-<key>/gn (a relative symlink; a copy where links are refused)
+    OUT/runs/row-<key>/gs/     the row's G_S run (trained on that G_N's predicted maps)
+    OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of its evaluation
+    OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done)
+    OUT/results.csv, OUT/table.md         the table (:mod:`chord.bench.table_report`)
+
+Keys. A row's key is a short SHA-256 of its resolved experiment (:func:`chord.config.to_dict`),
+the dataset's manifest ``sha256sums`` and the SHA-256 of each prior file it reads; G_N's key
+is the same over the G_N stage's config only, with the data settings that only G_S reads
+(``object_maps``, ``sdf_points``) at their defaults. Rows of different tables with the same
+configuration (Table C's ``dit`` is Table B's ``I+S``; Table F is B's ``I+A+S+P``) share
+runs and evaluations when they share OUT.
+
+Resuming. A row whose record exists with the same key and evaluation settings is skipped. A
+stage whose last checkpoint holds its final epoch is reused; one with a run folder but
+fewer epochs resumes from its last checkpoint (``resume=True``); an evaluation whose
+metrics.json exists is read back. A killed run therefore picks up at the row (and stage) it
+was on. Two processes must not share one OUT at the same time.
+
+Budget. Every row of a table trains with the preset's epochs, batch and schedule (rows may
+not override ``*.train.*``). Presets (:data:`PRESETS`):
+
+* ``tiny`` -- tests: 32^2 images, a tiny G_N and G_S (a width-8 ResNet-18), one epoch, batch 2,
+  2 test samples, a 16^3 coarse grid; ~20 s a row on the tests' tiny dataset (2 CPU cores).
+* ``cpu`` -- a whole table in at most about 3 hours on a 2-core CPU: the shipped cpu networks
+  (G_N 9 epochs, measured ~25 min on comic6's 1344 training images, trained once per
+  G_N config), G_S cut from 14 to 5 epochs (the shipped cpu G_S takes ~40 min for 14, so
+  ~14 min per row, estimated), evaluated on 36 test samples (~6.5 s each: ~4 min). Table B:
+  25 + 8 x 18 = ~170 min; Table C needs a G_N per prior method: 3 x (25 + 18) = ~130 min
+  (estimates from those measurements, not a measured table).
+* ``paper`` -- Appendix A on a GPU (``train.chord.paper``: ResNet-34, 256^2 images, batch 32,
+  100 epochs, lr 1e-4 decayed to 1e-5 after 70), every test sample.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
+from pathlib import Path
+
+from chord.bench.chord import METRICS, ChordEvalConfig, evaluate_chord, write_chord_report
+from chord.bench.report import write_json
+from chord.bench.table_report import write_table
+from chord.bench.tables import Row, Table, row_overrides_ok
+from chord.config import Config, resolve, setting, to_dict
+from chord.models.backbone import BackboneConfig
+from chord.recon.pipeline import ReconConfig
+from chord.train.chord import PRESETS as CHORD_PRESETS
+from chord.train.chord import ChordDataConfig, ChordExperiment, dataset_categories, stage_experiment, train_chord
+
+
+@dataclass(frozen=True)
+class BenchPreset(Config):
+    """What every row of a table is trained and evaluated with."""
+
+    experiment: ChordExperiment = setting(factory=ChordExperiment)
+    """Both stages' networks and training (each row overrides some fields of it)."""
+    eval: ChordEvalConfig = setting(factory=ChordEvalConfig)
+    """The evaluation of each row on the test split (pose, extraction, sample limit)."""
+
+
+def _tiny_experiment() -> ChordExperiment:
+    e = CHORD_PRESETS["cpu"]
+    t = replace(e.gn.train, epochs=1, batch_size=2, num_workers=0)
+    return ChordExperiment(
+        data=replace(e.data, image_size=32, sdf_points=64),
+        gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
+        gs=replace(e.gs, model=replace(e.gs.model, backbone=BackboneConfig(depth=18, width=8), input_size=32, width=16,
+                                       anchors=16, shape_resolution=8, shape_channels=4, prior_grid=8), train=t))
+
+
+_CPU = CHORD_PRESETS["cpu"]
+PRESETS: dict[str, BenchPreset] = {
+    "tiny": BenchPreset(_tiny_experiment(), ChordEvalConfig(limit=2, recon=ReconConfig(coarse=16))),
+    "cpu": BenchPreset(replace(_CPU, gs=replace(_CPU.gs, train=replace(_CPU.gs.train, epochs=5, lr_milestones=(4,)))),
+                       ChordEvalConfig(limit=36)),
+    "paper": BenchPreset(CHORD_PRESETS["paper"], ChordEvalConfig()),
+}
+"""The harness's presets (see the module docstring for their times)."""
+
+
+# ----------------------------------------------------------------------------- keys
+
+
+def short_hash(data: object) -> str:
+    """12 hex digits of the SHA-256 of ``data`` as canonical JSON."""
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def data_fingerprint(data: str | Path) -> str:
+    """The dataset's manifest ``sha256sums`` field (the checksum over its files).
+
+    Raises:
+        FileNotFoundError: no manifest. ValueError: a manifest without ``sha256sums``.
+    """
+    from chord.data import comic_format as fmt
+
+    manifest = fmt.read_manifest(Path(data))
+    if not manifest.get("sha256sums"):
+        raise ValueError(f"{data}/manifest.json has no sha256sums; regenerate the dataset (chord data generate)")
+    return str(manifest["sha256sums"])
+
+
+def priors_fingerprint(config: ChordDataConfig, categories: Sequence[str]) -> dict[str, str]:
+    """``{file name: SHA-256}`` of the prior files a run reads (``<category>_<method>.prior``).
+
+    Raises:
+        ValueError: no priors folder. FileNotFoundError: a category's prior file is missing.
+    """
+    if not config.priors:
+        raise ValueError("no priors folder: pass --priors DIR holding <category>_<method>.prior files")
+    out = {}
+    for c in categories:
+        path = Path(config.priors) / f"{c}_{config.prior_method}.prior"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no {config.prior_method} prior of {c}; build it with `chord prior "
+                                    f"build --category {c} --method {config.prior_method} --data DIR --out {path}`")
+        out[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def row_experiment(base: ChordExperiment, row: Row, priors: str | Path | None) -> ChordExperiment:
+    """The row's resolved experiment: ``base`` with ``data.priors`` (absolute) and the row's overrides.
+
+    Raises:
+        ValueError: an override of the training budget. ConfigError: a bad override.
+    """
+    row_overrides_ok(row)
+    if priors is not None:
+        base = replace(base, data=replace(base.data, priors=str(Path(priors).resolve())))
+    return resolve(base, overrides=row.overrides)
+
+
+def gn_experiment(experiment: ChordExperiment) -> ChordExperiment:
+    """The experiment G_N is trained with: ``experiment`` with the data settings only G_S reads at their defaults."""
+    d = ChordDataConfig()
+    return replace(experiment, data=replace(experiment.data, object_maps=d.object_maps, sdf_points=d.sdf_points))
+
+
+@dataclass(frozen=True)
+class RowPlan:
+    """Where one row's runs live and what identifies them."""
+
+    experiment: ChordExperiment
+    key: str
+    gn_key: str
+    run: Path
+    gn_run: Path
+
+
+def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, priors: str | Path | None,
+             data_sha: str | None = None) -> RowPlan:
+    """The row's experiment, its keys and run folders under ``out/runs`` (see the module docstring)."""
+    e = row_experiment(base, row, priors)
+    sha = data_sha or data_fingerprint(data)
+    prior_sha = priors_fingerprint(e.data, dataset_categories(data, e.data.categories))
+    key = short_hash({"experiment": to_dict(e), "data": sha, "priors": prior_sha})
+    gn_key = short_hash({"gn": to_dict(stage_experiment(gn_experiment(e), "gn")), "data": sha, "priors": prior_sha})
+    return RowPlan(e, key, gn_key, out / "runs" / f"row-{key}", out / "runs" / f"gn-{gn_key}")
+
+
+# ----------------------------------------------------------------------------- training and evaluation
+
+
+def stage_done(stage_dir: Path, epochs: int) -> bool:
+    """Whether the run folder ``stage_dir`` holds a last checkpoint of its final epoch (``epochs``)."""
+    import torch
+
+    last = Path(stage_dir) / "checkpoints" / "last.ckpt"
+    if not last.is_file():
+        return False
+    return int(torch.load(last, map_location="cpu", weights_only=True)["epoch"]) + 1 >= epochs
+
+
+def _timing(run: Path) -> dict:
+    path = run / "timing.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _train(data: str | Path, run: Path, experiment: ChordExperiment, stage: str, progress: bool,
+           log: Callable[[str], None], what: str) -> dict:
+    """Train (or resume, or reuse) one stage in ``run/<stage>``; returns ``{"seconds", "reused", "resumed"}``."""
+    folder = run / stage
+    epochs = (experiment.gn if stage == "gn" else experiment.gs).train.epochs
+    if stage_done(folder, epochs):
+        log(f"  {what}: reusing {folder}")
+        return {"seconds": _timing(run).get(stage, float("nan")), "reused": True, "resumed": False}
+    resume = (folder / "config.yaml").is_file()
+    log(f"  {what}: {'resuming' if resume else 'training'} in {folder}")
+    t = time.perf_counter()
+    train_chord(data, run, experiment, stage=stage, resume=resume, progress=progress)
+    seconds = time.perf_counter() - t
+    write_json(run / "timing.json", {**_timing(run), stage: seconds})
+    return {"seconds": seconds, "reused": False, "resumed": resume}
+
+
+def _link_gn(plan: RowPlan) -> None:
+    """``RUN/gn`` -> the shared G_N run (a relative symlink, else a copy)."""
+    link, target = plan.run / "gn", plan.gn_run / "gn"
+    if link.exists():
+        return
+    plan.run.mkdir(parents=True, exist_ok=True)
+    if link.is_symlink():  # dangling
+        link.unlink()
+    try:
+        link.symlink_to(os.path.relpath(target, plan.run), target_is_directory=True)
+    except OSError:
+        shutil.copytree(target, link)
+
+
+def hardware(accelerator: str) -> dict:
+    """The machine a row ran on: the device's name, CPU count, torch version, platform."""
+    import torch
+
+    gpu = accelerator in ("gpu", "cuda", "auto") and torch.cuda.is_available()
+    return {"device": torch.cuda.get_device_name(0) if gpu else (platform.processor() or platform.machine()),
+            "accelerator": "cuda" if gpu else "cpu", "cpus": os.cpu_count(), "torch": torch.__version__,
+            "platform": platform.platform()}
+
+
+def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
+                 log: Callable[[str], None]) -> tuple[dict, float, bool]:
+    """Reconstruct and score the test split with ``run``'s G_N and G_S (or read back a finished evaluation).
+
+    Returns:
+        (the metrics of :func:`chord.bench.chord.write_chord_report`, seconds, whether it was read back).
+    """
+    from chord.hand import load_hand_model
+    from chord.recon.models import load_chord, stage_checkpoint
+    from chord.recon.pipeline import Reconstructor
+
+    folder = run / "eval" / short_hash(to_dict(config))
+    if (folder / "metrics.json").is_file():
+        metrics = json.loads((folder / "metrics.json").read_text())
+        log(f"  evaluation: reusing {folder}")
+        return metrics, float(metrics.get("seconds", float("nan"))), True
+    log(f"  evaluation: {config.limit or 'every'} test samples into {folder}")
+    t = time.perf_counter()
+    hand = load_hand_model()
+    models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
+    rows, refs, _ = evaluate_chord(Reconstructor(models, hand, config.recon), hand, data, "test", config,
+                                   progress=progress)
+    seconds = time.perf_counter() - t
+    metrics = write_chord_report(rows, refs, folder, {"ckpt": str(run), "data": str(data), "split": "test",
+                                                      "config": to_dict(config), "seconds": seconds})
+    return metrics, seconds, False
+
+
+def _means(summary: dict) -> dict:
+    return {m: summary[m]["mean"] for m in METRICS if m in summary}
+
+
+def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, out: Path, preset: str, config: BenchPreset,
+            data_sha: str, progress: bool, log: Callable[[str], None]) -> dict:
+    """Train (or reuse) and evaluate one row; writes and returns its record ``OUT/rows/<table>-<row>.json``."""
+    e = plan.experiment
+    gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
+    _link_gn(plan)
+    gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
+    metrics, eval_s, eval_reused = evaluate_run(plan.run, data, config.eval, progress, log)
+    model = metrics["model"]
+    record = {
+        "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
+        "eval": to_dict(config.eval), "data": str(data), "data_sha256sums": data_sha,
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "metrics": {"overall": _means(model["overall"]),
+                    "per_category": {c: _means(s) for c, s in model["per_category"].items()},
+                    "reference": _means(metrics["reference"]["overall"]),
+                    "samples": model["samples"], "no_surface": metrics["no_surface"]},
+        "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s},
+        "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused},
+        "seeds": {"gn": e.gn.train.seed, "gs": e.gs.train.seed},
+        "hardware": hardware(e.gs.train.accelerator),
+        "run": str(plan.run), "overrides": list(row.overrides), "config": to_dict(e),
+    }
+    write_json(row_record_path(out, table, row), record)
+    return record
+
+
+def row_record_path(out: Path, table: Table, row: Row) -> Path:
+    """``OUT/rows/<table>-<row>.json``."""
+    return Path(out) / "rows" / f"{table.name}-{row.name}.json"
+
+
+def finished_record(path: Path, key: str, config: BenchPreset) -> dict | None:
+    """The row record at ``path`` when it is of ``key`` and the same evaluation settings, else None."""
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return record if record.get("key") == key and record.get("eval") == to_dict(config.eval) else None
+
+
+def run_table(table: Table, data: str | Path, out: str | Path, preset: str | BenchPreset = "cpu",
+              priors: str | Path | None = None, progress: bool = True, log: Callable[[str], None] = print,
+              rows: Sequence[str] | None = None) -> list[dict]:
+    """Train, evaluate and report the rows of ``table`` (all, or those named in ``rows``) on dataset ``data``.
+
+    Args:
+        table: from :data:`chord.bench.tables.TABLES`. data: a chord dataset (train/val/test splits).
+        out: the output folder (see the module docstring). preset: a :data:`PRESETS` name or a
+            :class:`BenchPreset`. priors: the folder of ``<category>_<method>.prior`` files (default: the
+            preset experiment's ``data.priors``). progress: progress bars. log: one call per line of news.
+        rows: row names to run (default: every row).
+    Returns:
+        The rows' records (those of ``OUT/rows/*.json``), in the table's order.
+    Raises:
+        TableUnavailable: the table needs what chord does not have yet. ValueError: an unknown
+            preset or row name, no priors folder. FileNotFoundError: a missing dataset or prior file.
+    """
+    table.check_available()
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"no bench preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        name, config = preset, PRESETS[preset]
+    else:
+        name, config = "custom", preset
+    out, selected = Path(out), table.select(rows)
+    data_sha = data_fingerprint(data)
+    plans = [plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected]
+    records = []
+    for i, (row, plan) in enumerate(zip(selected, plans, strict=True), 1):
+        record = finished_record(row_record_path(out, table, row), plan.key, config)
+        if record is not None:
+            log(f"[table {table.name}] row {i}/{len(selected)} {row.name}: done before, reusing its record")
+        else:
+            log(f"[table {table.name}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
+            record = run_row(table, row, plan, data, out, name, config, data_sha, progress, log)
+        records.append(record)
+    write_table(out, table, records, {"preset": name, "data": str(data), "data_sha256sums": data_sha,
+                                      "pose": config.eval.pose, "limit": config.eval.limit})
+    log(f"[table {table.name}] wrote {out}/results.csv, {out}/table.md")
+    return records

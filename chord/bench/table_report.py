@@ -1,0 +1,112 @@
+"""What ``chord bench`` writes for a table: ``results.csv``, ``table.md`` and the data of its bar chart.
+
+One line per row (for a ``per_category`` table such as F: one line per category of its one row,
+then ``overall``), in the paper's row order: the row's descriptive cells, our means over the
+evaluated test samples -- CD in mm^2 and in the paper's unit (10 mm^2), F@5mm, F@10mm, PD
+(cm), PV (cm^3) -- the paper's figures beside them, the sample counts, the seconds (training
+G_N, G_S; evaluation), the seeds, the run key and the device. ``table.md`` starts with the
+preset, the data, the date and the hardware. The chart itself is drawn by the command line
+(``chord.viz.charts``, a layer above this one) from :func:`chart_series`.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import UTC, datetime
+from pathlib import Path
+
+from chord.bench.report import write_csv
+from chord.bench.tables import PAPER_UNIT_MM2, POSE_LABELS, Table
+from chord.io.atomic import atomic_path
+
+OURS = ("cd_mm2", "cd_10mm2", "f5", "f10", "pd_cm", "pv_cm3")
+HEADERS = {"cd_mm2": "CD (mm²)", "cd_10mm2": "CD (10 mm²)", "f5": "F@5mm", "f10": "F@10mm", "pd_cm": "PD (cm)",
+           "pv_cm3": "PV (cm³)"}
+NAN = float("nan")
+
+
+def _ours(means: dict) -> dict:
+    cd = means.get("cd_mm2", NAN)
+    return {"cd_mm2": cd, "cd_10mm2": cd / PAPER_UNIT_MM2, **{m: means.get(m, NAN) for m in OURS[2:]}}
+
+
+def table_lines(table: Table, records: list[dict]) -> list[dict]:
+    """The table's lines (see the module docstring) from the rows' records; missing figures are NaN."""
+    lines = []
+    for record in records:
+        row = next(r for r in table.rows if r.name == record["row"])
+        common = {"table": table.name, "samples": record["metrics"]["samples"],
+                  "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
+                  "train_gs_s": record["seconds"]["train_gs"], "eval_s": record["seconds"]["eval"],
+                  "seed_gn": record["seeds"]["gn"], "seed_gs": record["seeds"]["gs"], "key": record["key"],
+                  "device": record["hardware"]["device"]}
+        if table.per_category:
+            per = record["metrics"]["per_category"]
+            for name, means in [*per.items(), ("overall", record["metrics"]["overall"])]:
+                paper = table.category_paper.get(name, {})
+                lines.append({"row": name, "cells": (), **_ours(means),
+                              **{f"paper_{k}": paper.get(k, NAN) for k, _ in table.paper_columns}, **common})
+        else:
+            lines.append({"row": row.name, "cells": row.cells, **_ours(record["metrics"]["overall"]),
+                          **{f"paper_{k}": row.paper.get(k, NAN) for k, _ in table.paper_columns}, **common})
+    return lines
+
+
+def _fmt(value, digits: int) -> str:
+    if isinstance(value, float):
+        return "—" if math.isnan(value) else f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown(table: Table, lines: list[dict], meta: dict) -> str:
+    """``table.md``: a header (preset, data, date, hardware, what is compared) and the table."""
+    hw = meta.get("hardware") or {}
+    pose = POSE_LABELS.get(meta.get("pose", "gt"), meta.get("pose", ""))
+    has_paper = any(not math.isnan(line[f"paper_{k}"]) for line in lines for k, _ in table.paper_columns)
+    head = [f"# Table {table.name}: {table.title}", "",
+            f"- preset: {meta.get('preset')}; data: {meta.get('data')} (sha256sums {str(meta.get('data_sha256sums'))[:16]}…)",
+            f"- date: {meta.get('date')}; hardware: {hw.get('device', '?')} ({hw.get('accelerator', '?')}, "
+            f"{hw.get('cpus', '?')} CPUs, torch {hw.get('torch', '?')})",
+            f"- ours: {pose}, test split, {meta.get('limit') or 'every'} samples per row, the same training budget "
+            "for every row; CD in mm² and in the paper's unit (10 mm²)",
+            f"- paper: chord-iccv2023.tex, the paper's main column is {POSE_LABELS[table.pose]}"
+            + ("" if has_paper else "; the paper source we have holds no numbers for this table"), ""]
+    cols = ["row", *table.columns, *[HEADERS[m] for m in OURS[:2]], *[h for _, h in table.paper_columns],
+            *[HEADERS[m] for m in OURS[2:]], "samples", "train G_N (s)", "train G_S (s)", "eval (s)"]
+    body = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for line in lines:
+        cells = [line["row"], *line["cells"], _fmt(line["cd_mm2"], 1), _fmt(line["cd_10mm2"], 2),
+                 *[_fmt(line[f"paper_{k}"], 2) for k, _ in table.paper_columns],
+                 _fmt(line["f5"], 3), _fmt(line["f10"], 3), _fmt(line["pd_cm"], 2), _fmt(line["pv_cm3"], 2),
+                 str(line["samples"]), _fmt(line["train_gn_s"], 0), _fmt(line["train_gs_s"], 0),
+                 _fmt(line["eval_s"], 0)]
+        body.append("| " + " | ".join(cells) + " |")
+    return "\n".join(head + body) + "\n"
+
+
+def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> list[dict]:
+    """Write ``OUT/results.csv`` and ``OUT/table.md`` (atomically); returns the lines."""
+    lines = table_lines(table, records)
+    meta = {"date": datetime.now(UTC).isoformat(timespec="seconds"),
+            "hardware": records[0]["hardware"] if records else {}, **meta}
+    fields = ["table", "row", *table.columns, *OURS, *[f"paper_{k}" for k, _ in table.paper_columns], "samples",
+              "no_surface", "train_gn_s", "train_gs_s", "eval_s", "seed_gn", "seed_gs", "key", "device"]
+    csv_rows = [{**line, **dict(zip(table.columns, line["cells"], strict=False))} for line in lines]
+    write_csv(Path(out) / "results.csv", csv_rows, fields)
+    with atomic_path(Path(out) / "table.md") as tmp:
+        tmp.write_text(markdown(table, lines, meta))
+    return lines
+
+
+def chart_series(table: Table, lines: list[dict], pose: str = "gt") -> tuple[list[str], dict[str, list[float]]]:
+    """The bar chart's groups (rows) and series, CD in mm^2: ours, and the paper's x 10 where it has numbers
+    (its column of our ``pose`` if it has one, else its main column)."""
+    groups = [line["row"] for line in lines]
+    series = {f"ours ({POSE_LABELS[pose]})": [line["cd_mm2"] for line in lines]}
+    keys = [k for k, _ in table.paper_columns]
+    key = f"cd_{pose}" if f"cd_{pose}" in keys else f"cd_{table.pose}"
+    if key in keys:
+        values = [line[f"paper_{key}"] * PAPER_UNIT_MM2 for line in lines]
+        if any(not math.isnan(v) for v in values):
+            series[f"paper × 10 ({POSE_LABELS[key.split('_')[1]]})"] = values
+    return groups, series

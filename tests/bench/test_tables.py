@@ -1,0 +1,171 @@
+"""``chord bench``: the table registry, the harness on the tiny preset (rows, reuse, a killed run), the command."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+
+import pytest
+from PIL import Image
+
+import chord.bench.harness as harness
+from chord.bench.harness import PRESETS, plan_row, run_table, stage_done
+from chord.bench.tables import TABLES, Row, TableUnavailable, get_table, row_overrides_ok
+from chord.cli import main
+
+B_ROWS = ["I", "I+A+S+P"]
+
+
+@pytest.fixture(scope="module")
+def priors(tiny_priors, tmp_path_factory):
+    """The tiny priors as all three methods' files (the voxel 'mean' a little larger, to differ)."""
+    import trimesh
+
+    from chord.prior.base import save_prior
+
+    folder = tmp_path_factory.mktemp("bench_priors")
+    for f in tiny_priors.glob("*_dit.prior"):
+        shutil.copy(f, folder / f.name)
+    box, bottle = trimesh.creation.box(extents=[0.08, 0.12, 0.05]), trimesh.creation.cylinder(radius=0.03, height=0.2)
+    for method, scale in (("voxel", 1.1), ("deepsdf", 1.0)):
+        save_prior(folder / f"box_{method}.prior", method, "box", box.copy().apply_scale(scale), {}, {})
+        save_prior(folder / f"bottle_{method}.prior", method, "bottle", bottle.copy().apply_scale(scale), {}, {})
+    return folder
+
+
+@pytest.fixture(scope="module")
+def bench_b(tiny_dataset, priors, tmp_path_factory):
+    """Two rows of Table B in one OUT: a run killed when its second row starts training, the rerun, a third run."""
+    out = tmp_path_factory.mktemp("bench") / "out"
+    real, calls = harness.train_chord, []
+
+    def killed_at_second_gs(*args, stage="all", **kwargs):
+        calls.append(stage)
+        if calls.count("gs") == 2:
+            raise KeyboardInterrupt("killed")
+        return real(*args, stage=stage, **kwargs)
+
+    logs: list[list[str]] = [[], [], []]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(harness, "train_chord", killed_at_second_gs)
+        with pytest.raises(KeyboardInterrupt):
+            run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs[0].append, rows=B_ROWS)
+    logs[0].append("records after the kill: " + ",".join(sorted(p.name for p in (out / "rows").glob("*.json"))))
+    records = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs[1].append,
+                        rows=B_ROWS)
+    again = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs[2].append,
+                      rows=B_ROWS)
+    return out, records, again, logs
+
+
+def _trained(log: list[str]) -> list[str]:
+    return [line for line in log if ": training in " in line or ": resuming in " in line]
+
+
+def test_registry_rows_and_unavailable_tables():
+    b = get_table("b")
+    assert [r.name for r in b.rows] == ["I", "I+A", "I+S", "I+P", "I+A+S", "I+A+P", "I+S+P", "I+A+S+P"]
+    assert len({r.overrides for r in b.rows}) == 8 and b.rows[-1].paper == {"cd_est": 7.69, "cd_gt": 3.11}
+    assert b.rows[0].paper == {"cd_est": 12.88, "cd_gt": 8.16}
+    assert [r.name for r in TABLES["C"].rows] == ["voxel", "deepsdf", "dit"]
+    for name in "ADE":
+        with pytest.raises(TableUnavailable, match=f"table {name} .* cannot run yet: it needs"):
+            TABLES[name].check_available()
+    TABLES["F"].check_available()
+    with pytest.raises(ValueError, match=r"has no row X \(its rows: I, I\+A"):
+        b.select(["X"])
+    with pytest.raises(ValueError, match="changes the training budget"):
+        row_overrides_ok(Row("r", ("gs.train.epochs=3",)))
+
+
+def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
+    out, records, _, _ = bench_b
+    with open(out / "results.csv") as f:
+        lines = list(csv.DictReader(f))
+    assert [line["row"] for line in lines] == B_ROWS
+    for line in lines:
+        cd, f5, f10 = float(line["cd_mm2"]), float(line["f5"]), float(line["f10"])
+        assert math.isfinite(cd) and cd > 0 and float(line["cd_10mm2"]) == pytest.approx(cd / 10)
+        assert 0 <= f5 <= f10 <= 1 and math.isfinite(float(line["pd_cm"])) and math.isfinite(float(line["pv_cm3"]))
+        assert int(line["samples"]) == 2
+    assert [float(lines[0]["paper_cd_est"]), float(lines[0]["paper_cd_gt"])] == [12.88, 8.16]
+    assert (lines[0]["appearance"], lines[1]["appearance"]) == ("✗", "✓")
+    md = (out / "table.md").read_text()
+    assert all(s in md for s in ("12.88", "8.16", "7.69", "3.11", "preset: tiny", "+GT.pose", "hardware:"))
+    first, full = records
+    assert first["config"]["gs"]["model"]["use_appearance"] is False and full["config"]["gs"]["model"]["use_pose"]
+    assert first["gn_key"] == full["gn_key"] and first["key"] != full["key"]  # one G_N for both rows
+    assert set(first["metrics"]["per_category"]) == {"box", "bottle"}
+    assert first["seeds"] == {"gn": 0, "gs": 0} and first["hardware"]["cpus"] == os.cpu_count()
+    assert first["seconds"]["train_gs"] > 0 and first["seconds"]["eval"] > 0
+    stored = json.loads((out / "rows" / "B-I+A+S+P.json").read_text())
+    assert stored["key"] == full["key"] and stored["metrics"] == full["metrics"]
+    assert os.path.islink(out / "runs" / f"row-{full['key']}" / "gn")
+
+
+def test_a_killed_run_resumes_at_its_row_and_a_rerun_trains_nothing(bench_b):
+    out, records, again, (killed, rerun, third) = bench_b
+    trained = _trained(killed)  # G_N and row I's G_S, then the kill as the second row's G_S starts
+    assert len(trained) == 3 and f"row-{records[1]['key']}" in trained[2]
+    assert killed[-1] == "records after the kill: B-I.json"
+    assert any("row 1/2 I: done before" in line for line in rerun)
+    trained = _trained(rerun)
+    assert len(trained) == 1 and f"row-{records[1]['key']}" in trained[0]  # only the second row's G_S
+    assert _trained(third) == [] and sum("done before" in line for line in third) == 2
+    assert [r["metrics"] for r in again] == [r["metrics"] for r in records]
+    gs = out / "runs" / f"row-{records[0]['key']}" / "gs"
+    assert stage_done(gs, 1) and not stage_done(gs, 2) and not stage_done(out / "nothing", 1)
+
+
+def test_table_c_plans_one_g_n_per_prior_and_shares_table_b_s(bench_b, tiny_dataset, priors):
+    """Table C's rows as planned (training them is what Table B's test already exercises): shape feature only,
+    one G_N per prior method (G_N sees the rendered prior), the DIT row is Table B's I+S run."""
+    out, b_records, _, _ = bench_b
+    base = PRESETS["tiny"].experiment
+    plans = [plan_row(base, row, tiny_dataset, out, priors) for row in TABLES["C"].rows]
+    assert [p.experiment.data.prior_method for p in plans] == ["voxel", "deepsdf", "dit"]
+    assert all(p.experiment.gs.model.use_shape and not p.experiment.gs.model.use_pose for p in plans)
+    assert len({p.gn_key for p in plans}) == 3 and plans[2].gn_key == b_records[0]["gn_key"]
+    (i_s,) = [r for r in TABLES["B"].rows if r.name == "I+S"]
+    assert plans[2].key == plan_row(base, i_s, tiny_dataset, out, priors).key
+    assert all(r.paper == {} for r in TABLES["C"].rows)  # the paper source lacks the table file (tables.py)
+
+
+def test_table_f_reports_chord_per_category_from_table_b_s_run(bench_b, tiny_dataset, priors):
+    out, b_records, _, _ = bench_b
+    log: list[str] = []
+    (record,) = run_table(TABLES["F"], tiny_dataset, out, "tiny", priors, progress=False, log=log.append)
+    assert record["key"] == b_records[1]["key"] and _trained(log) == []  # the I+A+S+P row's run
+    assert any("evaluation: reusing" in line for line in log)
+    with open(out / "results.csv") as f:
+        lines = {line["row"]: line for line in csv.DictReader(f)}
+    assert set(lines) == {"box", "bottle", "overall"}
+    assert float(lines["bottle"]["paper_cd_est"]) == 19.86 and float(lines["box"]["paper_cd_est"]) == 15.5
+    for c in ("box", "bottle"):
+        assert float(lines[c]["cd_mm2"]) == pytest.approx(record["metrics"]["per_category"][c]["cd_mm2"])
+
+
+def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, priors, capsys):
+    out, _, _, _ = bench_b
+    assert main(["bench", "--table", "b", "--data", str(tiny_dataset), "--out", str(out), "--preset", "tiny",
+                 "--priors", str(priors), "--rows", ",".join(B_ROWS), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("done before") == 2 and ": training in " not in text and "| I+A+S+P |" in text
+    assert Image.open(out / "chart.png").size[0] > 100
+
+
+@pytest.mark.parametrize("name, needs", [("D", "ContactPose 23-d"), ("A", "AlignSDF_C"), ("E", "normals only")])
+def test_tables_chord_cannot_run_yet_exit_2_with_one_line(name, needs, tiny_dataset, tmp_path, capsys):
+    assert main(["bench", "--table", name, "--data", str(tiny_dataset), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needs in err and err.startswith(f"chord: error: table {name} ")
+    assert not (tmp_path / "o").exists()
+
+
+def test_presets_share_the_budget_rules():
+    assert set(PRESETS) == {"tiny", "cpu", "paper"}
+    assert PRESETS["cpu"].experiment.gs.train.epochs == 5 and PRESETS["cpu"].eval.limit == 36
+    assert PRESETS["paper"].experiment.gs.train.epochs == 100 and PRESETS["paper"].experiment.gs.train.batch_size == 32
