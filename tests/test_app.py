@@ -21,7 +21,7 @@ os.environ["GRADIO_ANALYTICS_ENABLED"] = "False"  # before gradio is imported
 pytest.importorskip("gradio")
 gradio_client = pytest.importorskip("gradio_client")
 
-from chord.app import NO_HAND, NO_IMAGE, build_app, parse_intrinsics, serve, shrink, write_glb  # noqa: E402
+from chord.app import NO_HAND, NO_IMAGE, parse_intrinsics, shrink, write_glb  # noqa: E402
 from chord.cli import main  # noqa: E402
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
 from chord.recon.landmarks import default_bundle  # noqa: E402
@@ -40,21 +40,41 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def server():
-    """The app with the shipped weights, served on a free port: (URL, API client)."""
-    from chord.hand import load_hand_model
-    from chord.io.weights import shipped_weights
-    from chord.models.grasp_pose import load_grasp_pose
-    from chord.recon.models import load_chord
+    """``chord app`` with the shipped weights, served by its own process on a free port: (URL, API client).
 
-    models = load_chord(shipped_weights("chord-gn"), shipped_weights("chord-gs"))
-    app = build_app(models, load_hand_model(), load_grasp_pose(shipped_weights("grasp-pose")))
+    A separate process, as users start it (and so native code of one test module cannot take the whole
+    test process down with it)."""
+    import subprocess
+    import time
+    import urllib.request
+
+    if not default_bundle().is_file():
+        pytest.skip("chord app needs the hand landmarker: chord setup landmarker")
     port = _free_port()
-    url = serve(app, "127.0.0.1", port, block=False)
-    assert url == f"http://127.0.0.1:{port}/"
+    url = f"http://127.0.0.1:{port}/"
+    proc = subprocess.Popen([sys.executable, "-m", "chord.cli", "app", "--port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env={**os.environ, "GRADIO_ANALYTICS_ENABLED": "False"})
     try:
+        deadline = time.time() + 180
+        while True:
+            if proc.poll() is not None:
+                pytest.fail(f"chord app exited with status {proc.returncode}: {proc.stdout.read()[-2000:]}")
+            try:
+                with urllib.request.urlopen(url, timeout=5) as page:
+                    if page.status == 200:
+                        break
+            except OSError:
+                pass
+            if time.time() > deadline:
+                pytest.fail("chord app did not answer within 180 s")
+            time.sleep(0.5)
         yield url, gradio_client.Client(url, verbose=False)
     finally:
-        app.close()
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 @pytest.fixture(scope="module")

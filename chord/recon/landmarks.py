@@ -102,6 +102,21 @@ def native_stderr_silenced():
         os.close(saved)
 
 
+def ignore_stray_profiling_signals() -> None:
+    """Ignore SIGPROF when nothing handles it (from the main thread; elsewhere a no-op).
+
+    mediapipe 1.4's native library carries Google's CPU profiler (per-thread SIGPROF timers); once,
+    in a long test process that had opened and closed several landmarkers, a SIGPROF arrived with no
+    handler and its default action ended the process ("Profiling timer expired"). chord runs no
+    profiler, so an unhandled SIGPROF can only be such a stray one.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGPROF) == signal.SIG_DFL:
+        signal.signal(signal.SIGPROF, signal.SIG_IGN)
+
+
 @dataclass
 class HandLandmarks:
     """One detected hand: ``uv`` (21,2) pixels and ``world`` (21,3) metres (MediaPipe's, about the hand's
@@ -134,6 +149,7 @@ class HandLandmarker:
         options = vision.HandLandmarkerOptions(base_options=BaseOptions(model_asset_path=str(bundle)),
                                                num_hands=max_hands, min_hand_detection_confidence=min_confidence,
                                                min_hand_presence_confidence=min_confidence)
+        ignore_stray_profiling_signals()
         with native_stderr_silenced():
             self._landmarker = vision.HandLandmarker.create_from_options(options)
 
