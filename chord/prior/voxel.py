@@ -6,6 +6,15 @@ prior's SDF is the voxel-wise mean, its surface the zero level (marching cubes).
 distance is measured to dense surface samples (``surface_samples`` per instance, so a few
 tenths of a millimetre off the exact distance, far below a voxel) and signed by the
 generalised winding number; truncation keeps far-away voxels from outvoting the shapes.
+
+Alignment (``align="extent"``, the default): averaging instances as they are blurs thin
+walls away: mugs of different radii have walls that do not overlap, so their mean TSDF is
+positive almost everywhere and the "prior" is a blob. Each instance is therefore first
+mapped onto the mean bounding box of the category (per axis, ``x' = (x - c_i) * e / e_i + c``
+with ``c_i, e_i`` its box centre and extents and ``c, e`` their means), and the mean is taken
+of the aligned instances: walls, handles and necks then land on one another, and the prior
+has the category's mean size. This is our reading of the paper's "voxel mean" (it does not
+say how instances are aligned); ``align="none"`` averages the instances as they are.
 """
 
 from __future__ import annotations
@@ -35,6 +44,8 @@ class VoxelConfig(Config):
     """Surface samples per instance that the distances are measured to."""
     seed: int = 0
     """Seeds the surface samples (instance i uses seed + i)."""
+    align: str = setting("extent", choices=("extent", "none"))
+    """Map each instance onto the mean bounding box before averaging (extent), or average them as they are."""
 
 
 PRESETS = {"cpu": VoxelConfig()}
@@ -48,6 +59,17 @@ def tsdf_on_points(mesh, points: np.ndarray, truncation: float, surface_samples:
     dist = np.minimum(dist, truncation)  # inf beyond the bound
     inside = MeshSDF(mesh).inside(points)
     return np.where(inside, -dist, dist)
+
+
+def aligned_to_mean_box(meshes: list) -> list:
+    """The meshes each mapped per axis onto the mean bounding box of all of them (see the module docstring)."""
+    import trimesh
+
+    boxes = np.array([m.bounds for m in meshes])  # (n, 2, 3)
+    centres, extents = boxes.mean(1), boxes[:, 1] - boxes[:, 0]
+    centre, extent = centres.mean(0), extents.mean(0)
+    return [trimesh.Trimesh((np.asarray(m.vertices) - c) * (extent / e) + centre, np.asarray(m.faces), process=False)
+            for m, c, e in zip(meshes, centres, extents, strict=True)]
 
 
 def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), progress: bool = True, checkpoint_dir=None):
@@ -64,7 +86,8 @@ def build(shapes: ShapeSet, config: VoxelConfig = VoxelConfig(), progress: bool 
     pts, spacing = grid_points(lo, -lo, config.resolution)
     trunc = config.truncation_voxels * spacing
     total = np.zeros(len(pts))
-    for i, mesh in enumerate(tqdm(shapes.meshes, desc="voxel grids", disable=not progress, unit="shape")):
+    meshes = aligned_to_mean_box(shapes.meshes) if config.align == "extent" else shapes.meshes
+    for i, mesh in enumerate(tqdm(meshes, desc="voxel grids", disable=not progress, unit="shape")):
         total += tsdf_on_points(mesh, pts, trunc, config.surface_samples, config.seed + i)
     mean = (total / len(shapes)).reshape((config.resolution,) * 3)
     mesh = mesh_from_grid(mean, lo, spacing)

@@ -18,7 +18,8 @@ def test_build_from_a_dataset_train_split_and_show(tiny_dataset, tmp_path, capsy
                  "--no-progress"]) == 0
     prior = load_prior(out)
     # the resolved config is stored: the file, then the flag, then --set
-    assert prior.metadata["config"] == {"resolution": 24, "truncation_voxels": 4.0, "surface_samples": 20000, "seed": 3}
+    assert prior.metadata["config"] == {"resolution": 24, "truncation_voxels": 4.0, "surface_samples": 20000, "seed": 3,
+                                        "align": "extent"}
     import json
 
     splits = json.loads((tiny_dataset / "manifest.json").read_text())["splits"]

@@ -39,6 +39,18 @@ def test_mean_of_two_spheres_is_the_middle_sphere():
     assert radius.mean() == pytest.approx(0.045, abs=6e-4)  # mean of two SDFs: zero half-way
 
 
+def test_thin_walls_of_different_radii_survive_the_aligned_mean():
+    """Two open tubes (4 mm walls, radii 3 and 5 cm): as they are, the walls do not overlap and the mean has
+    no wall; mapped onto the mean box first, both walls land near radius 4 cm and the mean keeps a tube."""
+    tubes = [trimesh.creation.annulus(r - 0.004, r, height=0.1) for r in (0.03, 0.05)]
+    wall, cavity = np.array([[0.039, 0, 0]]), np.array([[0.0, 0, 0]])
+    aligned = build_prior("voxel", _shapes(tubes, "mug"), progress=False, resolution=64, surface_samples=20_000)
+    assert aligned.sdf(wall)[0] < 0 < aligned.sdf(cavity)[0]
+    assert np.ptp(aligned.vertices[:, 0]) == pytest.approx(0.08, abs=0.004)  # the mean size: 2 x 4 cm
+    with pytest.raises(ValueError, match="no 0.0 level set"):  # as they are: no wall anywhere, no surface at all
+        build_prior("voxel", _shapes(tubes, "mug"), progress=False, resolution=64, surface_samples=20_000, align="none")
+
+
 def test_prior_file_round_trip_and_metadata(tmp_path):
     box = sample_instance("box", 5).mesh
     path = tmp_path / "box.prior"
