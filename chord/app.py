@@ -35,7 +35,7 @@ from chord.models.grasp_pose import GraspPose  # noqa: E402
 from chord.models.iknet import IKNet  # noqa: E402
 from chord.recon.landmarks import HandLandmarker  # noqa: E402
 from chord.recon.models import ChordModels  # noqa: E402
-from chord.recon.photo import NoHandError, default_intrinsics, image_tensor, reconstruct_photo  # noqa: E402
+from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, reconstruct_photo  # noqa: E402
 from chord.recon.pipeline import PRESETS, ReconConfig, Reconstructor  # noqa: E402
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction  # noqa: E402
 
@@ -55,23 +55,6 @@ GLTF_FROM_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
 def format_intrinsics(K: np.ndarray) -> str:
     """``"fx,fy,cx,cy"`` of a (3,3) K, as the intrinsics box takes it."""
     return ",".join(f"{v:.6g}" for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
-
-
-def parse_intrinsics(text: str | None, width: int, height: int) -> np.ndarray:
-    """(3,3) K from ``"fx,fy,cx,cy"`` (pixels); empty: :func:`chord.recon.photo.default_intrinsics`.
-
-    Raises:
-        ValueError: not four numbers, or a focal length that is not positive.
-    """
-    if not (text or "").strip():
-        return default_intrinsics(width, height)
-    try:
-        fx, fy, cx, cy = (float(v) for v in text.replace(" ", "").split(","))
-    except ValueError:
-        raise ValueError(f"Intrinsics must be four numbers fx,fy,cx,cy (pixels), got {text!r}.") from None
-    if not (fx > 0 and fy > 0):
-        raise ValueError(f"Intrinsics: the focal lengths must be positive, got {text!r}.")
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
 def read_photo(upload: dict | str | Path) -> np.ndarray:

@@ -524,18 +524,13 @@ def _read_json_array(path: Path, key: str, shape: tuple[int, ...]):
 
 
 def _intrinsics(text: str | None, width: int, height: int):
-    """--K fx,fy,cx,cy, else the photo default (chord.recon.photo.default_intrinsics)."""
-    import numpy as np
+    """--K fx,fy,cx,cy, else the photo default (chord.recon.photo.parse_intrinsics)."""
+    from chord.recon.photo import parse_intrinsics
 
-    from chord.recon.photo import default_intrinsics
-
-    if text is None:
-        return default_intrinsics(width, height)
     try:
-        fx, fy, cx, cy = (float(v) for v in text.split(","))
-    except ValueError:
-        raise CLIError(f"--K wants fx,fy,cx,cy (pixels), got {text!r}") from None
-    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+        return parse_intrinsics(text, width, height)
+    except ValueError as e:
+        raise CLIError(f"--K: {e}") from None
 
 
 def cmd_reconstruct(args) -> int:

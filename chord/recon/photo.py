@@ -50,6 +50,23 @@ def default_intrinsics(width: int, height: int, focal: float = DEFAULT_FOCAL) ->
     return np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
 
 
+def parse_intrinsics(text: str | None, width: int, height: int) -> np.ndarray:
+    """(3,3) K from ``"fx,fy,cx,cy"`` (pixels); empty: :func:`default_intrinsics`.
+
+    Raises:
+        ValueError: not four numbers, or a focal length that is not positive.
+    """
+    if not (text or "").strip():
+        return default_intrinsics(width, height)
+    try:
+        fx, fy, cx, cy = (float(v) for v in text.replace(" ", "").split(","))
+    except ValueError:
+        raise ValueError(f"Intrinsics must be four numbers fx,fy,cx,cy (pixels), got {text!r}.") from None
+    if not (fx > 0 and fy > 0):
+        raise ValueError(f"Intrinsics: the focal lengths must be positive, got {text!r}.")
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
 def mirror_intrinsics(K: np.ndarray, width: int) -> np.ndarray:
     """K of the horizontally mirrored image: ``u' = width - u`` for the point mirrored ``x -> -x``."""
     M = np.asarray(K, np.float64).copy()

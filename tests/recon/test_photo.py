@@ -85,3 +85,9 @@ def test_unknown_categories_and_unreadable_files_exit_2(tmp_path, capsys):
     image, _, _ = _example(tmp_path)
     assert main(["reconstruct", str(image), "--category", "teapot", "--out", str(tmp_path / "o")]) == 2
     assert "unknown category 'teapot'" in capsys.readouterr().err
+
+
+def test_malformed_intrinsics_are_a_one_line_error(tmp_path, capsys):
+    image, _, _ = _example(tmp_path)
+    assert main(["reconstruct", str(image), "--category", "bottle", "--K", "500,500,128", "--out", str(tmp_path / "o")]) == 2
+    assert "--K: Intrinsics must be four numbers fx,fy,cx,cy (pixels), got '500,500,128'." in capsys.readouterr().err
