@@ -6,6 +6,7 @@ import argparse
 import logging
 import os
 import platform
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -1194,14 +1195,32 @@ def _log_to_stderr() -> None:
         logger.setLevel(logging.INFO)
 
 
+AXIS_FLAGS = ("--up", "--front")
+"""Flags whose values are signed axes (``-x``), which argparse would otherwise take for options."""
+
+
+def join_axis_values(argv: list[str]) -> list[str]:
+    """``["--up", "-x"]`` -> ``["--up=-x"]`` for the :data:`AXIS_FLAGS` (``--up=-x`` and ``--up +z`` pass as they are)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in AXIS_FLAGS and i + 1 < len(argv) and re.fullmatch(r"[+-][xyzXYZ]", argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``chord`` console script; returns the exit status."""
-    argv = sys.argv[1:] if argv is None else list(argv)
+    argv = join_axis_values(sys.argv[1:] if argv is None else list(argv))
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         # a group without its subcommand: show that group's help
-        if args.command in ("hand", "objects", "data", "prior", "train", "eval", "config"):
+        if args.command in ("hand", "objects", "data", "prior", "train", "eval", "config", "setup"):
             parser.parse_args([args.command, "--help"])
         parser.print_help()
         return 0

@@ -214,7 +214,8 @@ def _orient_by_skew(vertices, faces, mean, axes: np.ndarray, scale: np.ndarray) 
 def _estimated_rotation(mesh: trimesh.Trimesh, cat: Category) -> np.ndarray:
     """(3,3) R with canonical = R @ source, from principal axes and skewness."""
     if cat.principal_axes is None:
-        raise ValueError(f"category {cat.name!r} has no principal-axis rule; give up= (and front=) to import_mesh")
+        raise ValueError(f"a {cat.name}'s axes cannot be estimated from its shape: give them "
+                         "(chord objects import --up AXIS [--front AXIS], e.g. --up +z; import_mesh(up=, front=))")
     mean, cov, total = _surface_moments(mesh.vertices, mesh.faces)
     w, vecs = np.linalg.eigh(cov)
     order = np.argsort(w)[::-1]

@@ -3,7 +3,7 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from chord.io.mesh import write_obj
+from chord.io.mesh import read_obj, write_obj
 from chord.objects.canonical import choose_units, import_mesh, parse_axis
 from chord.objects.categories import get_category
 
@@ -188,3 +188,21 @@ def test_units_and_axis_helpers():
     assert choose_units(expected * 1000 / 2.5, box) == "mm"
     np.testing.assert_array_equal(parse_axis("-Y"), [0, -1, 0])
     np.testing.assert_array_equal(parse_axis("z"), [0, 0, 1])
+
+
+def test_the_import_command_takes_signed_axes_and_names_its_flags(tmp_path, capsys):
+    from chord.cli import join_axis_values, main
+
+    assert join_axis_values(["objects", "import", "m.obj", "--up", "-x", "--front=+z", "--out", "o.obj"]) == [
+        "objects", "import", "m.obj", "--up=-x", "--front=+z", "--out", "o.obj"]
+    cyl = trimesh.creation.cylinder(radius=0.035, height=0.25, sections=32)  # its axis along source z
+    write_obj(tmp_path / "c.obj", cyl.vertices @ np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]]).T, cyl.faces)
+    # its axis now runs along source x: "--up -x" (the value a separate argument) must parse
+    assert main(["objects", "import", str(tmp_path / "c.obj"), "--category", "bottle", "--up", "-x", "--units", "m",
+                 "--out", str(tmp_path / "b.obj")]) == 0
+    v, _ = read_obj(tmp_path / "b.obj")
+    assert np.ptp(v[:, 1]) == pytest.approx(0.25, abs=1e-6)  # the cylinder's length is canonical y
+    assert main(["objects", "import", str(tmp_path / "c.obj"), "--category", "mug", "--units", "m",
+                 "--out", str(tmp_path / "m.obj")]) == 2
+    err = capsys.readouterr().err
+    assert "give them (chord objects import --up AXIS [--front AXIS]" in err and len(err.strip().splitlines()) == 1
