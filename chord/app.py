@@ -27,7 +27,7 @@ import gradio as gr  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import trimesh  # noqa: E402
-from PIL import Image, ImageOps  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
 from chord.hand import HandModel  # noqa: E402
@@ -35,7 +35,7 @@ from chord.models.grasp_pose import GraspPose  # noqa: E402
 from chord.models.iknet import IKNet  # noqa: E402
 from chord.recon.landmarks import HandLandmarker  # noqa: E402
 from chord.recon.models import ChordModels  # noqa: E402
-from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, reconstruct_photo  # noqa: E402
+from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, read_photo, reconstruct_photo  # noqa: E402
 from chord.recon.pipeline import PRESETS, ReconConfig, Reconstructor  # noqa: E402
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction  # noqa: E402
 
@@ -57,18 +57,18 @@ def format_intrinsics(K: np.ndarray) -> str:
     return ",".join(f"{v:.6g}" for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
 
 
-def read_photo(upload: dict | str | Path) -> np.ndarray:
+def read_upload(upload: dict | str | Path) -> np.ndarray:
     """(H,W,3) uint8 RGB of an uploaded image (gradio's file payload or a path), upright as its EXIF says.
 
     Raises:
-        ValueError: the file is not a readable image.
+        ValueError: the file is not a readable image (the message says what to upload).
     """
     path = upload.get("path") if isinstance(upload, dict) else upload
     try:
-        with Image.open(path) as im:
-            return np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
-    except (OSError, ValueError, TypeError) as e:  # PIL's UnidentifiedImageError is an OSError
-        raise ValueError(f"Not a readable image ({type(e).__name__}): upload a JPEG, PNG or WebP photo.") from None
+        return read_photo(path)
+    except ValueError as e:
+        why = str(e)
+        raise ValueError(f"{why[:1].upper()}{why[1:]}: upload a JPEG, PNG or WebP photo.") from None
 
 
 def shrink(rgb: np.ndarray, K: np.ndarray, max_side: int = MAX_SIDE) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +146,7 @@ def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landm
         if photo_file is None:
             return *nothing, NO_IMAGE
         try:
-            rgb = read_photo(photo_file)
+            rgb = read_upload(photo_file)
             K = parse_intrinsics(intrinsics, rgb.shape[1], rgb.shape[0])
         except ValueError as e:
             return *nothing, str(e)
@@ -203,7 +203,7 @@ def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landm
                                       camera_position=(90, 90, None), height=300)  # seen from the photo's camera
                 files = gr.File(label="Meshes (.ply, .obj; camera frame, metres)", file_count="multiple",
                                 interactive=False)
-        # preprocess=False: the upload arrives as gradio's file payload and read_photo reports unreadable files
+        # preprocess=False: the upload arrives as gradio's file payload and read_upload reports unreadable files
         button.click(reconstruct, [image, category, intrinsics], [overlay, view, files, status],
                      api_name="reconstruct", preprocess=False, concurrency_limit=1)
     return app

@@ -90,6 +90,17 @@ def _add_eval_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _add_photo_model_options(p: argparse.ArgumentParser) -> None:
+    """--ckpt, --grasp-pose and --landmarker: what `chord reconstruct` and `chord app` run on photos."""
+    p.add_argument("--ckpt", type=Path, default=None,
+                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
+    p.add_argument("--grasp-pose", type=Path, default=None,
+                   help="grasp-pose file giving the object's pose from the hand (benchmarks/grasp_pose.py --out; "
+                   "default: the shipped one)")
+    p.add_argument("--landmarker", type=Path, default=None,
+                   help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
+
+
 def _flag_value_text(value) -> str:
     return ",".join(str(v) for v in value) if isinstance(value, tuple) else str(value)
 
@@ -499,15 +510,13 @@ def _preceding_models(ckpt: Path | None, ik: str, hand, ik_key: str):
 
 
 def _read_image(path: Path):
-    """A photo or rendered image as (H,W,3) uint8 RGB."""
-    import numpy as np
-    from PIL import Image, UnidentifiedImageError
+    """A photo or rendered image as (H,W,3) uint8 RGB (chord.recon.photo.read_photo)."""
+    from chord.recon.photo import read_photo
 
     try:
-        with Image.open(path) as im:
-            return np.asarray(im.convert("RGB"))
-    except (FileNotFoundError, UnidentifiedImageError, OSError) as e:
-        raise CLIError(f"{path}: not a readable image ({type(e).__name__})") from None
+        return read_photo(path)
+    except ValueError as e:
+        raise CLIError(f"{path}: {e}") from None
 
 
 def _read_json_array(path: Path, key: str, shape: tuple[int, ...]):
@@ -1022,14 +1031,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--object-from", choices=("auto", "grasp", "preceding"), default="auto",
                    help="where the prior's pose comes from without --object-pose: the preceding network or the "
                    "category's typical grasp (default auto: preceding when --preceding is given or weights ship)")
-    p.add_argument("--ckpt", type=Path, default=None,
-                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
+    _add_photo_model_options(p)
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint (default: the shipped one, when chord ships one)")
-    p.add_argument("--grasp-pose", type=Path, default=None,
-                   help="grasp-pose file (benchmarks/grasp_pose.py --out; default: the shipped one)")
-    p.add_argument("--landmarker", type=Path, default=None,
-                   help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
     p.add_argument("--turntable", action="store_true", help="also write turntable.gif: the meshes turning")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     if full("reconstruct"):
@@ -1147,12 +1151,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1: this computer only; 0.0.0.0 opens it to your "
                    "network, without any login)")
-    p.add_argument("--ckpt", type=Path, default=None,
-                   help="a `chord train chord --out RUN` folder (RUN/gn, RUN/gs; default: the shipped weights)")
-    p.add_argument("--grasp-pose", type=Path, default=None,
-                   help="grasp-pose file giving the object's pose from the hand (default: the shipped one)")
-    p.add_argument("--landmarker", type=Path, default=None,
-                   help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
+    _add_photo_model_options(p)
     p.set_defaults(func=cmd_app)
 
     setup = sub.add_parser("setup", help="one-time set-up of optional parts (the photo hand landmarker)")

@@ -44,6 +44,21 @@ class NoHandError(ValueError):
     """The landmarker found no hand in the photo."""
 
 
+def read_photo(path) -> np.ndarray:
+    """(H,W,3) uint8 RGB of an image file, turned upright as its EXIF orientation says (phone photos).
+
+    Raises:
+        ValueError: ``not a readable image (<why>)``: missing, not an image, or corrupt.
+    """
+    from PIL import Image, ImageOps
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
+    except (OSError, ValueError, TypeError) as e:  # PIL's UnidentifiedImageError is an OSError
+        raise ValueError(f"not a readable image ({type(e).__name__})") from None
+
+
 def default_intrinsics(width: int, height: int, focal: float = DEFAULT_FOCAL) -> np.ndarray:
     """(3,3) K of a ``width`` x ``height`` photo: ``f = focal * max(width, height)``, centred principal point."""
     f = focal * max(width, height)
