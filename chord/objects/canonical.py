@@ -21,6 +21,10 @@ SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl")
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 _AXIS_RE = re.compile(r"^\s*([+-]?)\s*([xyz])\s*$", re.IGNORECASE)
 _SKEW_REL_TOL = 1e-4  # |skewness| below this counts as symmetric: fall back to a sign convention
+STRAY_BODY_AREA = 0.002
+"""A body with less than this fraction of the surface area (or under 4 faces) is a stray and is removed."""
+REMESH_STEPS = 128
+"""Grid steps per axis of the winding-number remesh that closes meshes repair left open."""
 
 
 @dataclass
@@ -105,9 +109,10 @@ def repair_mesh(mesh: trimesh.Trimesh, keep_largest: bool = False) -> list[str]:
     """Repair ``mesh`` in place and return the report lines.
 
     Steps: merge duplicate vertices (exact up to 1e-8), remove degenerate and duplicate faces and
-    unreferenced vertices, make the winding consistent, fill holes (``trimesh.repair.fill_holes``),
-    orient every body outwards (positive volume about its centroid), optionally keep only the
-    connected component with the largest area. Then list what is still wrong.
+    unreferenced vertices, make the winding consistent, fill holes (``trimesh.repair.fill_holes``;
+    undone if it closes none), orient every body outwards (positive volume about its centroid),
+    remove stray bodies (under :data:`STRAY_BODY_AREA` of the area or under 4 faces), optionally
+    keep only the connected component with the largest area. Then list what is still wrong.
     """
     report: list[str] = []
     n = len(mesh.vertices)
@@ -132,12 +137,25 @@ def repair_mesh(mesh: trimesh.Trimesh, keep_largest: bool = False) -> list[str]:
     if flipped:
         report.append(f"flipped {flipped} faces for consistent winding")
 
+    n_bodies, label = _face_components(mesh)
+    if n_bodies > 1:  # slivers and single stray faces are not bodies of the object: drop them
+        area = np.bincount(label, weights=mesh.area_faces, minlength=n_bodies)
+        count = np.bincount(label, minlength=n_bodies)
+        stray = (area < STRAY_BODY_AREA * area.sum()) | (count < 4)
+        if stray.any() and not stray.all():
+            mesh.update_faces(~stray[label])
+            mesh.remove_unreferenced_vertices()
+            report.append(f"removed {int(stray.sum())} stray {'body' if stray.sum() == 1 else 'bodies'} "
+                          f"({int(count[stray].sum())} face{'s' if count[stray].sum() > 1 else ''}, "
+                          f"{100 * area[stray].sum() / area.sum():.2f}% of the area)")
     if not mesh.is_watertight:
         loops, n_faces = boundary_loop_count(mesh), len(mesh.faces)
         trimesh.repair.fill_holes(mesh)
-        if len(mesh.faces) > n_faces:
-            filled = loops - boundary_loop_count(mesh)
-            report.append(f"filled {filled} holes with {len(mesh.faces) - n_faces} faces")
+        added, left = len(mesh.faces) - n_faces, boundary_loop_count(mesh)
+        if added and left < loops:
+            report.append(f"filled {loops - left} of {loops} holes with {added} faces")
+        elif added:  # faces went in but closed nothing (e.g. they made non-manifold edges): undo
+            mesh.update_faces(np.arange(n_faces))
 
     n_bodies, label = _face_components(mesh)
     flip = np.zeros(len(mesh.faces), bool)
@@ -214,8 +232,9 @@ def _orient_by_skew(vertices, faces, mean, axes: np.ndarray, scale: np.ndarray) 
 def _estimated_rotation(mesh: trimesh.Trimesh, cat: Category) -> np.ndarray:
     """(3,3) R with canonical = R @ source, from principal axes and skewness."""
     if cat.principal_axes is None:
-        raise ValueError(f"a {cat.name}'s axes cannot be estimated from its shape: give them "
-                         "(chord objects import --up AXIS [--front AXIS], e.g. --up +z; import_mesh(up=, front=))")
+        flags = "--up AXIS (the handle gives the front)" if cat.name == "mug" else "--up AXIS --front AXIS"
+        raise ValueError(f"a {cat.name}'s axes cannot be estimated from its shape: give {flags}, e.g. --up +z "
+                         f"({cat.frame}; import_mesh(up=, front=))")
     mean, cov, total = _surface_moments(mesh.vertices, mesh.faces)
     w, vecs = np.linalg.eigh(cov)
     order = np.argsort(w)[::-1]
@@ -254,18 +273,148 @@ def _rotation_from_up(mesh: trimesh.Trimesh, cat: Category, up: np.ndarray) -> n
     return R
 
 
+_FLIP_X = np.diag([-1.0, 1.0, -1.0])  # half turn about y: x and z change sign
+_FLIP_Y = np.diag([1.0, -1.0, -1.0])  # half turn about x: y and z change sign
+
+
+def _knife_flips(v: np.ndarray, flip_up: bool) -> np.ndarray:
+    """The handle (thicker along z) at -x; the spine at +y: where the blade leaves the handle, its
+    back (spine) runs close to the handle's top while its edge hangs well below the handle."""
+    from chord.objects.anchors import knife_handle_bins, profile
+
+    R = np.eye(3)
+    centres, thick = profile(v[:, 0], v[:, 2], 40, np.ptp)
+    if np.nanmean(thick[-8:]) > np.nanmean(thick[:8]):
+        R = _FLIP_X
+        v = v @ R.T
+        centres, thick = profile(v[:, 0], v[:, 2], 40, np.ptp)
+    n = knife_handle_bins(np.nan_to_num(thick))
+    if not flip_up or n is None or n + 4 > len(centres):
+        return R
+    step = centres[1] - centres[0]
+    x_end = centres[n - 1] + step / 2
+    handle = v[(v[:, 0] > x_end - 5 * step) & (v[:, 0] < x_end - 2 * step)]  # the last bins may hold the heel
+    heel = v[(v[:, 0] > x_end + step) & (v[:, 0] < x_end + 5 * step)]
+    if len(handle) < 10 or len(heel) < 10:
+        return R
+    top_gap = abs(heel[:, 1].max() - handle[:, 1].max())
+    bottom_gap = abs(heel[:, 1].min() - handle[:, 1].min())
+    return _FLIP_Y @ R if top_gap > bottom_gap else R
+
+
+def _radius_profile_ends(v: np.ndarray) -> tuple[float, float]:
+    y = v[:, 1]
+    lo, hi = y.min(), y.max()
+    r = np.linalg.norm(v[:, [0, 2]] - np.median(v[:, [0, 2]], axis=0), axis=1)
+    return float(r[y < lo + 0.15 * (hi - lo)].max()), float(r[y > hi - 0.15 * (hi - lo)].max())
+
+
+def _bottle_flips(v: np.ndarray, flip_up: bool) -> np.ndarray:
+    """The cap (the narrower end) at +y."""
+    bottom, top = _radius_profile_ends(v)
+    return _FLIP_Y if flip_up and top > bottom else np.eye(3)
+
+
+def _sprayer_flips(v: np.ndarray, flip_up: bool) -> np.ndarray:
+    """The bottle (the end wider along z, the thin axis) at -y, so the head is at +y; the nozzle
+    (the head's reach out sideways past the bottle's mid-height axis) towards +x."""
+    R = np.eye(3)
+    y = v[:, 1]
+    lo, hi = y.min(), y.max()
+    if flip_up and np.ptp(v[y > hi - 0.3 * (hi - lo), 2]) > np.ptp(v[y < lo + 0.3 * (hi - lo), 2]):
+        R = _FLIP_Y
+        v = v @ R.T
+    mid = v[(v[:, 1] > lo + 0.3 * (hi - lo)) & (v[:, 1] < lo + 0.6 * (hi - lo)), 0]
+    axis = (mid.min() + mid.max()) / 2
+    head = v[v[:, 1] > hi - 0.3 * (hi - lo), 0]
+    if (head.max() - axis) + (head.min() - axis) < 0:
+        R = _FLIP_X @ R
+    return R
+
+
+ORIENTATION_RULES = {"knife": _knife_flips, "bottle": _bottle_flips, "trigger_sprayer": _sprayer_flips}
+"""Per category, the half turns that fix what principal axes and skewness leave to chance
+(the knife's handle end and edge side, the bottle's cap end, the sprayer's head and nozzle).
+Each takes surface points in the canonical frame and whether the up axis may flip (it was not given)."""
+
+
+def _surface_samples(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Area-weighted surface points (vertex density varies with the tessellation); the same
+    points, moved, for any pose of the mesh."""
+    from chord.objects.sdf import sample_surface_points
+
+    return sample_surface_points(mesh.vertices, mesh.faces, 20_000, np.random.default_rng(0))
+
+
+def _mug_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
+    """Source axis (signed, normal to ``up``) pointing from the body's axis to the handle: of the
+    four, the one along which the surface reaches farthest from the surface's median."""
+    v = _surface_samples(mesh)
+    v = v - np.median(v, axis=0)
+    best, reach = None, -np.inf
+    for i in range(3):
+        if up[i] != 0:
+            continue
+        for sign in (1.0, -1.0):
+            a = np.zeros(3)
+            a[i] = sign
+            r = float((v @ a).max())
+            if r > reach:
+                best, reach = a, r
+    return best
+
+
 def _rotation(mesh: trimesh.Trimesh, cat: Category, up: str | None, front: str | None) -> np.ndarray:
     if up is None:
         if front is not None:
-            raise ValueError("front= needs up= as well")
-        return _estimated_rotation(mesh, cat)
-    u = parse_axis(up)
-    if front is None:
-        return _rotation_from_up(mesh, cat, u)
-    f = parse_axis(front)
-    if abs(float(u @ f)) > 0:
-        raise ValueError(f"up={up!r} and front={front!r} must be different axes")
-    return np.stack([f, u, np.cross(f, u)])
+            raise ValueError("--front needs --up as well (import_mesh: front= needs up=)")
+        R = _estimated_rotation(mesh, cat)
+    else:
+        u = parse_axis(up)
+        if front is not None:
+            f = parse_axis(front)
+            if abs(float(u @ f)) > 0:
+                raise ValueError(f"up {up!r} and front {front!r} must be different axes")
+            return np.stack([f, u, np.cross(f, u)])
+        if cat.name == "mug":  # the handle gives the front
+            f = _mug_front(mesh, u)
+            return np.stack([f, u, np.cross(f, u)])
+        if cat.principal_axes is None:
+            raise ValueError(f"a {cat.name}'s front cannot be estimated from its shape: give --front AXIS too "
+                             f"({cat.frame}; import_mesh(front=))")
+        R = _rotation_from_up(mesh, cat, u)
+    rule = ORIENTATION_RULES.get(cat.name)
+    return R if rule is None else rule(_surface_samples(mesh) @ R.T, up is None) @ R
+
+
+def remesh_watertight(mesh: trimesh.Trimesh, steps: int = REMESH_STEPS) -> trimesh.Trimesh:
+    """A closed surface of an open mesh: the 0.5 level of its generalised winding number (which
+    stays meaningful with holes) on a grid of ``steps`` points along every axis of its box."""
+    from chord.geometry.marching import evaluate_points, mesh_from_grid
+    from chord.objects.sdf import MeshSDF
+
+    msdf = MeshSDF(mesh)
+    pad = 3.0 * mesh.extents / (steps - 7) + 1e-5  # three steps of margin: the grid's border is outside
+    lo, hi = mesh.bounds[0] - pad, mesh.bounds[1] + pad
+    axes = [np.linspace(lo[i], hi[i], steps) for i in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    values = evaluate_points(lambda p: 0.5 - msdf.winding_number(p), points).reshape((steps,) * 3)
+    if not (values < 0).any():
+        raise ValueError("the mesh encloses no volume (winding number below 0.5 everywhere): it cannot be closed")
+    out = mesh_from_grid(values, lo, (hi - lo) / (steps - 1), 0.0)
+    if len(out.faces) == 0:
+        raise ValueError("the mesh encloses no volume (winding number below 0.5 everywhere): it cannot be closed")
+    return out
+
+
+def size_warnings(extents: np.ndarray, cat: Category) -> list[str]:
+    """One line per canonical axis whose extent (m) lies outside ``cat.extent_range``."""
+    out = []
+    for axis, e, (lo, hi) in zip("xyz", extents, cat.extent_range, strict=True):
+        if not lo <= e <= hi:
+            out.append(f"size: {e * 100:.1f} cm along {axis} is outside the {cat.name} range "
+                       f"{lo * 100:.1f}-{hi * 100:.1f} cm (kept: only unit conversion ever scales a mesh)")
+    return out
 
 
 def choose_units(diagonal: float, cat: Category) -> str:
@@ -284,6 +433,7 @@ def import_mesh(
     front: str | None = None,
     units: str = "auto",
     keep_largest: bool = False,
+    remesh: bool = True,
 ) -> ImportedMesh:
     """Load a real mesh (.obj/.ply/.stl), repair it and put it into ``category``'s canonical frame.
 
@@ -303,8 +453,14 @@ def import_mesh(
     expected diagonal (norm of the ``extent_range`` midpoints). The only scaling ever applied is
     that unit conversion: the metric size of the object is kept, even if outside ``extent_range``.
 
+    Automatic frames are then fixed by the category's :data:`ORIENTATION_RULES` (a knife's handle
+    at -x and edge at -y, a bottle's cap at +y, a sprayer's head at +y and nozzle at +x); a mug
+    given only ``up`` takes its front (+x) from the handle; a camera needs both axes.
+
     The result is centred on its axis-aligned bounding box (as the generators' instances are).
-    Repairs (see :func:`repair_mesh`) and remaining problems are listed in ``report``.
+    Repairs (see :func:`repair_mesh`) and remaining problems are listed in ``report``; a mesh
+    repair leaves open is, with ``remesh``, replaced by the closed surface of
+    :func:`remesh_watertight`; sizes outside the category's ``extent_range`` are reported.
 
     Raises:
         FileNotFoundError: missing file. ValueError: unsupported extension, empty mesh, bad
@@ -327,5 +483,10 @@ def import_mesh(
     T[:3, :3] = s * R
     T[:3, 3] = -centre
     out = trimesh.Trimesh(vertices=scaled - centre, faces=mesh.faces.copy(), process=False)
+    if remesh and not out.is_watertight:
+        out = remesh_watertight(out)
+        report.append(f"remeshed as a closed surface (the winding number's 0.5 level on a {REMESH_STEPS}-step grid): "
+                      f"{len(out.faces)} faces, watertight {out.is_watertight}")
+    report += size_warnings(out.extents, cat)
     return ImportedMesh(mesh=out, T_canon_source=T, units=units, watertight=bool(out.is_watertight), report=report,
                         category=cat.name)

@@ -88,15 +88,16 @@ def test_given_up_and_front(tmp_path):
     R = np.stack([[0, -1, 0], [0, 0, 1], [-1, 0, 0]]).astype(float)
     src = canon.vertices @ R + [0.2, 0.0, 0.1]
     write_obj(tmp_path / "mug.obj", src, canon.faces)
-    with pytest.raises(ValueError, match="up="):
+    with pytest.raises(ValueError, match="give --up AXIS"):
         import_mesh(tmp_path / "mug.obj", "mug")
     im = import_mesh(tmp_path / "mug.obj", "mug", up="+z", front="-y", units="m")
     np.testing.assert_allclose(im.T_canon_source[:3, :3], R, atol=1e-12)
     assert same_points(im.mesh.vertices, canon.vertices, 1e-5)
     check_transform(im, src)
-    # up only, no principal-axis rule: x = source +x, z = x cross y
-    im = import_mesh(tmp_path / "mug.obj", "mug", up="+z", units="m")
-    np.testing.assert_allclose(im.T_canon_source[:3, :3], [[1, 0, 0], [0, 0, 1], [0, -1, 0]], atol=1e-12)
+    # up only, no principal-axis rule and no handle to go by: the front must be given, by CLI flag
+    write_obj(tmp_path / "camera.obj", src, canon.faces)
+    with pytest.raises(ValueError, match="give --front AXIS"):
+        import_mesh(tmp_path / "camera.obj", "camera", up="+z", units="m")
     with pytest.raises(ValueError, match="different axes"):
         import_mesh(tmp_path / "mug.obj", "mug", up="+z", front="-z")
     with pytest.raises(ValueError, match="bad axis"):
@@ -125,7 +126,7 @@ def test_repair_report_hole_duplicates_and_bodies(tmp_path):
     im = import_mesh(tmp_path / "broken.obj", "box")
     report = "\n".join(im.report)
     for expected in ("duplicate vertices", "removed 1 degenerate faces", "removed 1 duplicate faces",
-                     "flipped 1 faces", "filled 1 holes with 1 faces"):
+                     "flipped 1 faces", "filled 1 of 1 holes with 1 faces"):
         assert expected in report, report
     assert len(im.mesh.vertices) == 8 and len(im.mesh.faces) == 12
     assert im.watertight and im.mesh.volume == pytest.approx(0.1 * 0.15 * 0.04, rel=1e-6)
@@ -138,16 +139,38 @@ def test_repair_report_hole_duplicates_and_bodies(tmp_path):
     V = np.concatenate([sphere.vertices, small.vertices + [0.1, 0, 0]])
     F = np.concatenate([inverted, small.faces + len(sphere.vertices)])
     write_obj(tmp_path / "two.obj", V, F)
-    im = import_mesh(tmp_path / "two.obj", "bottle", up="+y", units="m")
+    im = import_mesh(tmp_path / "two.obj", "bottle", up="+y", units="m", remesh=False)
     report = "\n".join(im.report)
     assert not im.watertight
     assert "not watertight after repair: 1 boundary loops" in report, report
+    assert "filled" not in report  # fill_holes closes nothing here: no line claims it did
     assert "2 disconnected bodies" in report
     assert "inverted" in report and "open" in report
-    im = import_mesh(tmp_path / "two.obj", "bottle", up="+y", units="m", keep_largest=True)
+    # by default the open sphere is closed by the winding-number remesh
+    im = import_mesh(tmp_path / "two.obj", "bottle", up="+y", units="m")
+    assert im.watertight and any("remeshed as a closed surface" in line for line in im.report), im.report
+    np.testing.assert_allclose(im.mesh.extents[1], 0.06, atol=0.002)  # the cut sphere spans y -4..2 cm
+    im = import_mesh(tmp_path / "two.obj", "bottle", up="+y", units="m", keep_largest=True, remesh=False)
     assert "kept the largest of 2 bodies by area" in im.report
     assert len(im.mesh.vertices) < len(sphere.vertices)
     assert not any("disconnected" in line for line in im.report)
+
+
+def test_stray_faces_are_removed_and_sizes_checked(tmp_path):
+    box = trimesh.creation.box(extents=(0.12, 0.20, 0.05))
+    stray = np.array([[0.3, 0, 0], [0.301, 0, 0], [0.3, 0.001, 0]])
+    V = np.concatenate([box.vertices, stray])
+    F = np.concatenate([box.faces, [[8, 9, 10]]])
+    write_obj(tmp_path / "box.obj", V, F)
+    im = import_mesh(tmp_path / "box.obj", "box", units="m")
+    assert im.report[0].startswith("removed 1 stray body (1 face, ") and im.watertight, im.report
+    assert not any("bodies" in line for line in im.report)
+    np.testing.assert_allclose(im.mesh.extents, [0.12, 0.20, 0.05], atol=1e-9)
+    big = trimesh.creation.box(extents=(0.12, 0.40, 0.05))
+    write_obj(tmp_path / "big.obj", big.vertices, big.faces)
+    im = import_mesh(tmp_path / "big.obj", "box", units="m")
+    assert im.report == ["size: 40.0 cm along y is outside the box range 6.0-26.0 cm "
+                         "(kept: only unit conversion ever scales a mesh)"]
 
 
 def test_open_mesh_orientation_is_outward(tmp_path):
@@ -205,4 +228,31 @@ def test_the_import_command_takes_signed_axes_and_names_its_flags(tmp_path, caps
     assert main(["objects", "import", str(tmp_path / "c.obj"), "--category", "mug", "--units", "m",
                  "--out", str(tmp_path / "m.obj")]) == 2
     err = capsys.readouterr().err
-    assert "give them (chord objects import --up AXIS [--front AXIS]" in err and len(err.strip().splitlines()) == 1
+    assert "give --up AXIS (the handle gives the front)" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("category,seed", [("knife", 4), ("knife", 0), ("bottle", 2), ("trigger_sprayer", 4)])
+def test_automatic_frames_of_generated_shapes_are_the_right_way_round(tmp_path, category, seed):
+    """A generated instance, turned and written in cm, comes back in its own canonical frame: the
+    knife's handle at -x and edge at -y, the bottle's cap and the sprayer's head up, the nozzle at +x
+    (within the tilt principal axes leave, not a half turn off)."""
+    from chord.objects.categories import sample_instance
+
+    inst = sample_instance(category, seed)
+    R = rotation(100 + seed)
+    write_obj(tmp_path / "m.obj", inst.mesh.vertices @ R.T * 100, inst.mesh.faces)
+    im = import_mesh(tmp_path / "m.obj", category)
+    A = im.T_canon_source[:3, :3] / 0.01 @ R  # canonical(import) <- canonical(generator)
+    assert A[1, 1] > np.cos(np.radians(16))  # up stays up
+    if category != "bottle":  # a bottle may turn freely about its axis
+        assert A[0, 0] > np.cos(np.radians(16))
+
+
+def test_mug_given_up_takes_its_front_from_the_handle(tmp_path):
+    from chord.objects.categories import sample_instance
+
+    inst = sample_instance("mug", 4)
+    P = np.eye(3)[[2, 0, 1]]  # source = P @ canonical: canonical y -> source x, canonical x -> source z
+    write_obj(tmp_path / "m.obj", inst.mesh.vertices @ P.T * 1000, inst.mesh.faces)
+    im = import_mesh(tmp_path / "m.obj", "mug", up="+x")
+    np.testing.assert_allclose(im.T_canon_source[:3, :3] / 0.001 @ P, np.eye(3), atol=1e-12)
