@@ -252,7 +252,7 @@ def test_mug_given_up_takes_its_front_from_the_handle(tmp_path):
     from chord.objects.categories import sample_instance
 
     inst = sample_instance("mug", 4)
-    P = np.eye(3)[[2, 0, 1]]  # source = P @ canonical: canonical y -> source x, canonical x -> source z
+    P = np.eye(3)[[2, 0, 1]]  # source = P @ canonical: canonical y -> source z, canonical x -> source y
     write_obj(tmp_path / "m.obj", inst.mesh.vertices @ P.T * 1000, inst.mesh.faces)
-    im = import_mesh(tmp_path / "m.obj", "mug", up="+x")
+    im = import_mesh(tmp_path / "m.obj", "mug", up="+z")
     np.testing.assert_allclose(im.T_canon_source[:3, :3] / 0.001 @ P, np.eye(3), atol=1e-12)
