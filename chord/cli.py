@@ -283,10 +283,13 @@ def cmd_objects_import(args) -> int:
 
 
 def cmd_grasp(args) -> int:
-    """``chord grasp``: synthesise grasps of generated instances; write meshes, figures, a sheet."""
+    """``chord grasp``: synthesise grasps of generated instances or of an imported mesh; write
+    meshes, quality and stability figures, a contact sheet."""
     import torch
 
     from chord.config import to_dict
+    from chord.grasp.physics import SIM_MAX_DISPLACEMENT_CM, simulate_instance_grasp
+    from chord.grasp.quality import hand_part_labels
     from chord.grasp.synthesis import HandGeometry, synthesize_grasp
     from chord.io.mesh import write_obj
     from chord.objects import get_category, sample_instance
@@ -296,30 +299,65 @@ def cmd_grasp(args) -> int:
     if args.n < 1:
         raise CLIError(f"-n must be at least 1, got {args.n}")
     settings = _resolve_config(args)
+    imported = None
+    if args.mesh is not None:
+        from chord.objects.anchors import imported_instance
+        from chord.objects.canonical import import_mesh
+
+        try:
+            imported = imported_instance(import_mesh(args.mesh, cat.name, up=args.up, front=args.front,
+                                                     units=args.units))
+        except (OSError, ValueError) as e:
+            raise CLIError(str(e)) from None
+        for line in imported.params["anchor_notes"]:
+            print(f"{args.mesh.name}: {line}")
+    elif args.up or args.front or args.units != "auto":
+        raise CLIError("--up, --front and --units apply to --mesh only")
     hand = _load_hand(args)
     geo = HandGeometry(hand)
     faces = hand.faces.cpu().numpy()
-    items, records = [], []
+    labels = hand_part_labels(hand.weights.detach().cpu().numpy())
+    items, records, names, notes = [], [], [], []
     for i in range(args.n):
         seed = args.seed + i
-        inst = sample_instance(cat.name, seed)
+        inst = imported if imported is not None else sample_instance(cat.name, seed)
         grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, settings=settings, geometry=geo)
-        name = f"{cat.name}_{seed:05d}"
-        write_obj(args.out / f"{name}_object.obj", inst.mesh.vertices, inst.mesh.faces)
+        name = f"{args.mesh.stem}_g{seed:03d}" if imported is not None else f"{cat.name}_{seed:05d}"
+        if imported is None or i == 0:
+            object_file = f"{args.mesh.stem}_object.obj" if imported is not None else f"{name}_object.obj"
+            write_obj(args.out / object_file, inst.mesh.vertices, inst.mesh.faces)
         write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
         q = grasp.quality
-        records.append({"object": f"{name}_object.obj", "hand": f"{name}_hand.obj", "seed": seed,
-                        "template": grasp.template, "hand_model": hand.backend,
-                        "pose": grasp.pose.tolist(), "shape": grasp.shape.tolist(), "transl": grasp.transl.tolist(),
-                        "quality": q.to_dict()})
+        record = {"object": object_file, "hand": f"{name}_hand.obj", "seed": seed,
+                  "template": grasp.template, "hand_model": hand.backend,
+                  "pose": grasp.pose.tolist(), "shape": grasp.shape.tolist(), "transl": grasp.transl.tolist(),
+                  "quality": q.to_dict(), "plausible": q.plausible}
+        line = (f"[{i + 1}/{args.n}] {name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
+                f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
+                f"{', '.join(q.contact_fingers) or 'none'}, thumb opposition {q.opposition_deg:.0f} deg")
+        note = f"opp {q.opposition_deg:.0f}"
+        if not args.no_sim:
+            sim = simulate_instance_grasp(grasp.vertices, labels, inst)
+            record["simulation"] = {"displacement_cm": sim.displacement_cm, "rotation_deg": sim.rotation_deg,
+                                    "stable": sim.stable, "object_parts": sim.object_parts}
+            record["plausible"] = q.plausible and sim.stable
+            line += f", simulation displacement {sim.displacement_cm:.1f} cm"
+            note += f" sim {sim.displacement_cm:.1f}cm"
+        line += f"; plausible {record['plausible']}"
+        records.append(record)
         items.append((inst, grasp))
-        print(f"[{i + 1}/{args.n}] {name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
-              f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
-              f"{', '.join(q.contact_fingers) or 'none'}", flush=True)
-    _write_json(args.out / "grasps.json", {"category": cat.name, "frame": "object canonical (m)",
-                                           "settings": to_dict(settings), "grasps": records})
+        names.append(f"{name} {grasp.template}")
+        notes.append(note)
+        print(line, flush=True)
+    out = {"category": cat.name, "frame": "object canonical (m)", "settings": to_dict(settings),
+           "plausible_rule": "penetration <= 5 mm, intersection <= 2 cm3, >= 3 fingers in contact, thumb opposition "
+           f">= 90 deg{'' if args.no_sim else f', simulation displacement <= {SIM_MAX_DISPLACEMENT_CM} cm'}",
+           "grasps": records}
+    if imported is not None:
+        out["mesh"] = {"file": str(args.mesh), "anchor_notes": imported.params["anchor_notes"]}
+    _write_json(args.out / "grasps.json", out)
     with torch.no_grad():
-        save_image_atomic(grasp_contact_sheet(items, faces), args.out / "contact_sheet.png")
+        save_image_atomic(grasp_contact_sheet(items, faces, names=names, notes=notes), args.out / "contact_sheet.png")
     print(f"wrote {args.n} grasps (hand + object OBJ), grasps.json and contact_sheet.png to {args.out}")
     return 0
 
@@ -840,10 +878,24 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output .obj")
     p.set_defaults(func=cmd_objects_import)
 
-    p = sub.add_parser("grasp", help="synthesise hand grasps of generated instances of a category")
+    p = sub.add_parser("grasp", help="synthesise hand grasps of generated instances of a category, or of your mesh",
+                       description="Synthesise grasps: of N generated instances (one each), or N grasps of one "
+                       "imported mesh (--mesh), whose grasp anchors are estimated from its geometry. Each grasp is "
+                       "scored (penetration, intersection, contacts, thumb opposition) and simulated (the object "
+                       "under gravity in the fixed hand, MuJoCo); 'plausible' needs all of them.")
     p.add_argument("--category", required=True, help=f"one of: {cats}")
-    p.add_argument("-n", type=int, default=8, help="number of grasps, one per instance (default: 8)")
+    p.add_argument("-n", type=int, default=8, help="number of grasps: one per generated instance, or of the --mesh "
+                   "(default: 8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first instance and grasp (default: 0)")
+    p.add_argument("--mesh", type=Path, default=None,
+                   help="grasp this mesh (.obj/.ply/.stl) instead of generated instances; imported as `chord objects "
+                   "import` does (--up, --front, --units)")
+    p.add_argument("--up", default=None, help="with --mesh: source axis that becomes canonical +y (default: estimated)")
+    p.add_argument("--front", default=None, help="with --mesh: source axis that becomes canonical +x")
+    p.add_argument("--units", choices=("auto", "m", "cm", "mm"), default="auto",
+                   help="with --mesh: its units (default: auto, from the category's size range)")
+    p.add_argument("--no-sim", action="store_true",
+                   help="skip the physics simulation (faster; 'plausible' then omits the stability test)")
     p.add_argument("--template", default=None, help="force one of the category's grasp templates by name")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _add_hand_options(p)

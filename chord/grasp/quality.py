@@ -1,5 +1,6 @@
 """Grasp quality figures of a posed hand mesh against an object mesh: penetration, intersection
-volume, contacts per hand part and finger, and a plausibility flag.
+volume, contacts per hand part and finger, thumb opposition, and a plausibility flag (the
+physics test, simulation displacement, is :mod:`chord.grasp.physics`).
 
 Hand parts follow the MANO joint order: 0 wrist/palm; 1-3 index; 4-6 middle; 7-9 little (pinky);
 10-12 ring; 13-15 thumb. Part j > 0 is the phalanx rotated by joint j (3 = index distal, ...).
@@ -28,7 +29,10 @@ PLAUSIBLE_MAX_PENETRATION_MM = 5.0
 PLAUSIBLE_MAX_INTERSECTION_CM3 = 2.0
 """... a hand/object intersection volume of at most this (cm^3) ..."""
 PLAUSIBLE_MIN_CONTACT_FINGERS = 3
-"""... and at least this many fingers (thumb included) in contact."""
+"""... at least this many fingers (thumb included) in contact ..."""
+PLAUSIBLE_MIN_OPPOSITION_DEG = 90.0
+"""... and the thumb opposing the fingers: the angle between the object's mean surface normal
+under the thumb's contacts and under the other fingers' and the palm's at least this."""
 
 _GRID_CHUNK = 1_000_000  # grid points per winding-number call (bounds memory)
 
@@ -45,8 +49,12 @@ class GraspQuality:
         fingertip_contacts: finger names whose distal part is in contact, same order.
         n_contact_fingers: ``len(contact_fingers)``.
         palm_contact: whether part 0 (wrist/palm) is in contact.
-        plausible: penetration and intersection within the ``PLAUSIBLE_*`` limits and at least
-            :data:`PLAUSIBLE_MIN_CONTACT_FINGERS` fingers in contact.
+        opposition_deg: angle (deg) between the mean outward object normal at the thumb's
+            contacts and the mean one at the other fingers' and the palm's; 180 is a perfect
+            opposition (an antipodal pinch), 0 none; 0 when the thumb or all others lack contact.
+        plausible: penetration and intersection within the ``PLAUSIBLE_*`` limits, at least
+            :data:`PLAUSIBLE_MIN_CONTACT_FINGERS` fingers in contact and the thumb opposed
+            (:data:`PLAUSIBLE_MIN_OPPOSITION_DEG`).
     """
 
     penetration_depth_mm: float
@@ -56,6 +64,7 @@ class GraspQuality:
     fingertip_contacts: tuple[str, ...]
     n_contact_fingers: int
     palm_contact: bool
+    opposition_deg: float
     plausible: bool
 
     def to_dict(self) -> dict:
@@ -113,6 +122,28 @@ def intersection_volume(hand: MeshSDF, obj: MeshSDF, voxel: float) -> float:
     return count * voxel**3
 
 
+def thumb_opposition_deg(contact: np.ndarray, labels: np.ndarray, obj: MeshSDF, hand_vertices: np.ndarray) -> float:
+    """Angle (deg) between the mean outward object normal under the thumb's contact vertices and
+    under the other contact vertices (fingers and palm); 0 if either set is empty.
+
+    Args:
+        contact: (V,) bool, the hand vertices in contact; labels: (V,) part ids.
+        obj: the object's :class:`MeshSDF`; hand_vertices: (V,3), object frame.
+    """
+    thumb = contact & np.isin(labels, FINGERS["thumb"])
+    others = contact & ~np.isin(labels, FINGERS["thumb"])
+    if not thumb.any() or not others.any():
+        return 0.0
+    _, face, _ = obj.closest(hand_vertices[thumb | others])
+    normals = np.zeros_like(hand_vertices)
+    normals[thumb | others] = obj.face_normals[face]
+    a, b = normals[thumb].mean(0), normals[others].mean(0)
+    denom = np.linalg.norm(a) * np.linalg.norm(b)
+    if not denom > 0:
+        return 0.0
+    return float(np.degrees(np.arccos(np.clip(a @ b / denom, -1.0, 1.0))))
+
+
 def grasp_quality(
     hand_vertices: np.ndarray,
     hand_faces: np.ndarray,
@@ -156,10 +187,12 @@ def grasp_quality(
     parts = tuple(int(p) for p in np.flatnonzero(in_contact))
     fingers = tuple(name for name, ids in FINGERS.items() if in_contact[list(ids)].any())
     tips = tuple(name for name, ids in FINGERS.items() if in_contact[ids[-1]])
+    opposition = thumb_opposition_deg(sdf <= contact_threshold, labels, msdf, hv)
     plausible = (
         depth_mm <= PLAUSIBLE_MAX_PENETRATION_MM
         and volume_cm3 <= PLAUSIBLE_MAX_INTERSECTION_CM3
         and len(fingers) >= PLAUSIBLE_MIN_CONTACT_FINGERS
+        and opposition >= PLAUSIBLE_MIN_OPPOSITION_DEG
     )
     return GraspQuality(
         penetration_depth_mm=depth_mm,
@@ -169,5 +202,6 @@ def grasp_quality(
         fingertip_contacts=tips,
         n_contact_fingers=len(fingers),
         palm_contact=bool(in_contact[PALM]),
+        opposition_deg=float(opposition),
         plausible=bool(plausible),
     )

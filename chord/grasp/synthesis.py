@@ -177,7 +177,10 @@ def synthesize_grasp(
 
     Args:
         hand: a :class:`chord.hand.HandModel`.
-        instance: the object (its category picks the templates; anchors place them).
+        instance: the object (its category picks the templates; anchors place them): an
+            :class:`ObjectInstance`, or an :class:`~chord.objects.canonical.ImportedMesh`, whose
+            anchors are then estimated from its geometry (:mod:`chord.objects.anchors`; where that
+            fails, the generic wrap).
         seed: picks the template and its random placement (same seed, same grasp).
         template: force a template by name (see :mod:`chord.grasp.templates`).
         settings: optimisation settings; geometry / grid / exact: precomputed helpers to
@@ -187,6 +190,10 @@ def synthesize_grasp(
     Returns:
         :class:`GraspResult` in the object's canonical frame.
     """
+    if not isinstance(instance, ObjectInstance):  # an ImportedMesh: anchors from its geometry
+        from chord.objects.anchors import imported_instance
+
+        instance = imported_instance(instance)
     get_category(instance.category)
     s = settings or GraspSettings()
     if geometry is None or (shape is not None and not torch.equal(

@@ -144,21 +144,25 @@ def object_contact_sheet(instances, tile: int = 200, columns: int = 8) -> Image.
 GRASP_VIEWS = ((1.0, 0.9, 1.6), (-1.0, 0.5, -1.2))
 
 
-def grasp_contact_sheet(items, hand_faces: np.ndarray, tile: int = 220) -> Image.Image:
+def grasp_contact_sheet(items, hand_faces: np.ndarray, tile: int = 220, names: list[str] | None = None,
+                        notes: list[str] | None = None) -> Image.Image:
     """Two views (front-right and back-left) of each grasp: object blue, hand skin-coloured.
 
     Args:
         items: list of (:class:`chord.objects.ObjectInstance`, :class:`chord.grasp.GraspResult`).
         hand_faces: (F,3) hand triangles.
+        names: per grasp, the first view's label (default ``#seed template``).
+        notes: per grasp, appended to the second view's label (e.g. the simulation displacement).
     """
     tiles, labels = [], []
-    for inst, grasp in items:
+    for i, (inst, grasp) in enumerate(items):
         parts = [(inst.mesh.vertices, inst.mesh.faces, OBJECT_COLOR), (grasp.vertices, hand_faces, HAND_COLOR)]
         q = grasp.quality
         for k, direction in enumerate(GRASP_VIEWS):
             tiles.append(render_meshes(parts, direction=direction, tile=tile))
-            labels.append(f"#{inst.seed} {grasp.template}" if k == 0 else
-                          f"PD {q.penetration_depth_mm:.1f}mm IV {q.intersection_volume_cm3:.1f} n{q.n_contact_fingers}")
+            labels.append((names[i] if names else f"#{inst.seed} {grasp.template}") if k == 0 else
+                          f"PD {q.penetration_depth_mm:.1f}mm IV {q.intersection_volume_cm3:.1f} n{q.n_contact_fingers}"
+                          + (f" {notes[i]}" if notes else ""))
     return grid_image(tiles, labels, columns=min(6, len(tiles)))
 
 

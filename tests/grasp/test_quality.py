@@ -94,7 +94,7 @@ def test_contact_parts_and_fingers_from_synthetic_labels(ball):
     assert q.contact_parts == (2, 15)
     assert q.contact_fingers == ("thumb", "index") and q.fingertip_contacts == ("thumb",)
 
-    # three fingers and palm in contact, no penetration: plausible
+    # three fingers and palm in contact, no penetration, but all on one patch: the thumb opposes nothing
     labels3 = labels.copy()
     near = np.flatnonzero(sdf_exact <= 0.002)
     labels3[near] = np.resize([0, 3, 6, 13], len(near))
@@ -102,7 +102,14 @@ def test_contact_parts_and_fingers_from_synthetic_labels(ball):
     assert q.contact_parts == (0, 3, 6, 13)
     assert q.contact_fingers == ("thumb", "index", "middle")
     assert q.fingertip_contacts == ("index", "middle")
-    assert q.palm_contact and q.n_contact_fingers == 3 >= PLAUSIBLE_MIN_CONTACT_FINGERS and q.plausible
+    assert q.palm_contact and q.n_contact_fingers == 3 >= PLAUSIBLE_MIN_CONTACT_FINGERS
+    assert q.opposition_deg < 10 and not q.plausible
+    # the thumb's contacts moved to the far side of the ball: opposed, plausible
+    far_side = v[near] * np.array([-1.0, 1.0, 1.0])  # mirrored through the ball's centre plane x = 0
+    v4 = np.concatenate([v, far_side])
+    labels4 = np.concatenate([np.where(labels3 == 13, 3, labels3), np.full(len(near), 13)])
+    q = grasp_quality(v4, hand.faces, labels4, ball)
+    assert q.opposition_deg > 150 and q.plausible
     d = json.loads(json.dumps(q.to_dict()))
     assert d["contact_fingers"] == ["thumb", "index", "middle"] and d["plausible"] is True
 
