@@ -370,6 +370,12 @@ def cmd_data_generate(args) -> int:
     if args.workers < 1:
         raise CLIError(f"--workers must be at least 1, got {args.workers}")
     shard = None if args.shard is None else parse_shard(args.shard)
+    if args.config_flag_objects and args.config_flag_categories is None:
+        from chord.objects.library import scan_library
+
+        # the categories of the meshes (``--categories`` adds procedural ones of others)
+        found = dict.fromkeys(src.category for src in scan_library(args.config_flag_objects))
+        args.config_flag_categories = ",".join(found)
     config = _resolve_config(args)
     if args.blender_python is not None:
         os.environ["CHORD_BLENDER_PYTHON"] = str(args.blender_python)  # inherited by the workers
@@ -911,10 +917,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p = data_sub.add_parser(
         "generate",
         help="render a dataset: instances x grasps x camera views (resumable, seeded)",
-        description="Render a COMIC-style dataset: for each category, INSTANCES procedural objects, GRASPS "
+        description="Render a COMIC-style dataset: for each category, INSTANCES procedural objects (and, with "
+        "--objects DIR, your meshes of DIR/<category>/, imported and grasped from their own geometry), GRASPS "
         "synthesised grasps each, VIEWS random camera views each; RGB, hand/object depth, normals, masks, K, hand "
-        "pose/shape/joints, T_cam_obj; splits by instance. Interrupted runs resume where they stopped; the same seed "
-        "gives the same arrays. Format: docs/data_format.md.",
+        "pose/shape/joints, T_cam_obj; splits by instance. With --objects and no --categories, the categories are "
+        "those of the meshes. Interrupted runs resume where they stopped; the same seed gives the same arrays. "
+        "Format: docs/data_format.md.",
     )
     p.add_argument("--out", type=Path, required=True, help="dataset folder (created; an existing one is resumed)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default: 2); the data do not depend on it")
@@ -929,7 +937,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         from chord.data.generate import PRESETS as DATA_PRESETS
 
         _add_config_options(p, DATA_PRESETS, "default",
-                            flags=("categories", "instances", "grasps", "views", "res", "seed", "sdf_points", "renderer"),
+                            flags=("categories", "instances", "objects", "grasps", "views", "res", "seed", "sdf_points",
+                                   "renderer"),
                             what="the dataset (GenerateConfig; 'fast' has short grasp optimisations for smoke runs)",
                             example="view.max_tries=10 grasp.close_iters=60 hand_shape_clip=2")
     p.set_defaults(func=cmd_data_generate)

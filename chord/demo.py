@@ -83,8 +83,11 @@ def shipped_examples(config, directory: Path = SHIPPED_EXAMPLES) -> Path | None:
     manifest = directory / "manifest.json"
     if not manifest.is_file():
         return None
+    from chord.data.generate import config_of_manifest
+
     wanted = json.loads(json.dumps(to_dict(config)))
-    return directory if json.loads(manifest.read_text()).get("config") == wanted else None
+    stored = json.loads(json.dumps(to_dict(config_of_manifest(json.loads(manifest.read_text())))))
+    return directory if stored == wanted else None
 
 
 def make_examples(out: Path, config, workers: int = 2, progress: bool = True, log=print) -> str:

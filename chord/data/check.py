@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from chord.data import comic_format as fmt
 from chord.io.checksum import sha256_file
@@ -131,6 +132,8 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
         V, F = d["vertices"], d["faces"]
         if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or F.min() < 0 or F.max() >= len(V):
             problems.append(f"{path}: mesh arrays are malformed")
+        elif not trimesh.Trimesh(V, F, process=False).is_watertight:  # the format promises closed instances
+            problems.append(f"{path}: the object mesh is not watertight (its SDF samples have no inside)")
         if d["sdf_points"].shape != (config.sdf_points, 3) or d["sdf"].shape != (config.sdf_points,):
             problems.append(f"{path}: SDF samples are not ({config.sdf_points},3) and ({config.sdf_points},)")
     # grasps: the hand shapes

@@ -53,8 +53,12 @@ class GenerateConfig(Config):
 
     categories: tuple[str, ...] = ("mug", "bottle")
     """Categories to generate (chord's names; case and '-'/'_' are normalised)."""
-    instances: int = setting(10, ge=1)
-    """Object instances per category."""
+    instances: int = setting(10, ge=0)
+    """Procedural object instances per category (0: only the meshes of ``objects``)."""
+    objects: str = ""
+    """A folder of your own meshes per category (``DIR/mug/*.obj|ply|stl``, axes in
+    ``DIR/objects.json``; :mod:`chord.objects.library`), imported and added to each category
+    after its procedural instances; '' for procedural instances only."""
     grasps: int = setting(2, ge=1)
     """Synthesised grasps per instance."""
     views: int = setting(4, ge=1)
@@ -102,6 +106,8 @@ class GenerateConfig(Config):
             raise ConfigError("categories", f"categories repeat: {list(self.categories)}")
         if abs(sum(self.split_fractions) - 1) > 1e-6:
             raise ConfigError("split_fractions", f"must sum to 1, got {self.split_fractions}")
+        if self.instances == 0 and not self.objects:
+            raise ConfigError("instances", "must be at least 1 unless objects names a folder of meshes")
 
 
 PRESETS = {
@@ -137,11 +143,41 @@ def _category_key(category: str) -> int:
     return category_names().index(category)
 
 
+_LIBRARIES: dict[tuple, tuple[dict, list]] = {}
+
+
+def library(config: GenerateConfig) -> tuple[dict[str, list], list[dict]]:
+    """The imported meshes of ``config.objects`` by category (``{category: [LibraryObject]}``, only
+    the config's categories) and the skipped ones; loaded once per process."""
+    if not config.objects:
+        return {}, []
+    from chord.objects.library import load_library, scan_library
+
+    root = Path(config.objects)
+    files = tuple((src.file, (root / src.file).stat().st_mtime_ns, (root / src.file).stat().st_size)
+                  for src in scan_library(root))
+    key = (str(root.resolve()), config.categories, files)  # a changed file is read again
+    if key not in _LIBRARIES:
+
+        usable, skipped = load_library(config.objects, config.categories)
+        by_cat: dict[str, list] = {}
+        for obj in usable:
+            by_cat.setdefault(obj.source.category, []).append(obj)
+        _LIBRARIES[key] = by_cat, skipped
+    return _LIBRARIES[key]
+
+
+def instance_count(config: GenerateConfig, category: str) -> int:
+    """Instances of ``category``: the procedural ones, then the usable imported meshes."""
+    return config.instances + len(library(config)[0].get(category, []))
+
+
 def make_splits(config: GenerateConfig) -> dict[str, list[str]]:
-    """Instance ids per split, drawn per category from the dataset seed."""
+    """Instance ids per split, drawn per category from the dataset seed (imported meshes are
+    split like procedural instances)."""
     splits: dict[str, list[str]] = {s: [] for s in fmt.SPLITS}
     for cat in config.categories:
-        n = config.instances
+        n = instance_count(config, cat)
         order = np.random.default_rng(derive_seed(config.seed, _SPLIT, _category_key(cat))).permutation(n)
         n_test = max(int(round(config.split_fractions[2] * n)), 1 if n >= 2 else 0)
         n_val = max(int(round(config.split_fractions[1] * n)), 1 if n >= 3 else 0)
@@ -159,7 +195,8 @@ INSTANCE_ATTEMPTS = 5
 
 
 def build_instance(config: GenerateConfig, category: str, index: int):
-    """The dataset's instance ``index`` of ``category`` (a :class:`ObjectInstance`).
+    """The dataset's instance ``index`` of ``category`` (a :class:`ObjectInstance`): procedural
+    below ``config.instances``, else the imported mesh ``index - config.instances`` of the library.
 
     Its seed is derived from the dataset seed; in the rare case the family's generator
     fails its watertightness check for that seed, the next derived seed is taken (up to
@@ -167,6 +204,11 @@ def build_instance(config: GenerateConfig, category: str, index: int):
     """
     from chord.objects.categories import sample_instance
 
+    if index >= config.instances:  # an imported mesh, anchors estimated from its geometry
+        from chord.objects.anchors import imported_instance
+
+        obj = library(config)[0][category][index - config.instances]
+        return imported_instance(obj.imported, seed=derive_seed(config.seed, _INSTANCE, _category_key(category), index))
     for attempt in range(INSTANCE_ATTEMPTS):
         seed = derive_seed(config.seed, _INSTANCE, _category_key(category), index, attempt)
         try:
@@ -442,7 +484,7 @@ def _run(jobs: list, workers: int, bar) -> None:
 def instance_order(config: GenerateConfig) -> list[tuple[str, int]]:
     """Every ``(category, index)`` of the dataset, flattened category by category: the order
     of the files in ``SHA256SUMS`` and the order shards deal the instances out in."""
-    return [(cat, i) for cat in config.categories for i in range(config.instances)]
+    return [(cat, i) for cat in config.categories for i in range(instance_count(config, cat))]
 
 
 def expected_files(config: GenerateConfig, instances: Collection[str] | None = None) -> dict[str, list[str]]:
@@ -477,7 +519,19 @@ def base_manifest(config: GenerateConfig) -> dict:
         "splits": make_splits(config),
         "status": "in progress",
         "counts": {k: len(v) for k, v in expected_files(config).items()},
+        **_objects_record(config),
     }
+
+
+def _objects_record(config: GenerateConfig) -> dict:
+    """The manifest's record of the imported meshes: per instance id the file, checksum, import
+    report and anchor notes; and the meshes skipped, with their reasons."""
+    if not config.objects:
+        return {}
+    by_cat, skipped = library(config)
+    objects = {fmt.instance_id(cat, config.instances + k): obj.record()
+               for cat in config.categories for k, obj in enumerate(by_cat.get(cat, []))}
+    return {"objects": objects, "skipped_objects": skipped}
 
 
 def refuse_other_dataset(root: Path, config: GenerateConfig) -> None:
@@ -492,7 +546,15 @@ def refuse_other_dataset(root: Path, config: GenerateConfig) -> None:
     if old.get("version") != fmt.FORMAT_VERSION:
         raise ValueError(f"{root} holds a dataset of format version {old.get('version')}; this chord writes "
                          f"version {fmt.FORMAT_VERSION} and cannot resume it: use another --out")
-    require_same(old["config"], config, f"the dataset in {root}")
+    # through config_of_manifest: fields added since (e.g. objects) read as their defaults
+    require_same(to_dict(config_of_manifest(old)), config, f"the dataset in {root}")
+    if config.objects:
+        now = {iid: rec["sha256"] for iid, rec in _objects_record(config)["objects"].items()}
+        was = {iid: rec["sha256"] for iid, rec in old.get("objects", {}).items()}
+        if now != was:
+            changed = sorted(set(now.items()) ^ set(was.items()))
+            raise ValueError(f"the meshes in {config.objects} changed since {root} was started "
+                             f"({', '.join(sorted({i for i, _ in changed}))}): use another --out")
 
 
 def finish_dataset(root: Path, config: GenerateConfig, digests: dict[str, str], seconds: float) -> dict:
@@ -549,6 +611,11 @@ def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collecti
         f"{len(files['samples'])} samples at {config.res}px -> {root}"
         + (f" (resuming: {done} samples on disk, {stale} stale temporary files removed)" if done or stale else "")
     )
+    for cat in config.categories:
+        if instance_count(config, cat) == 0:
+            raise ValueError(f"no {cat} instances: instances=0 and {config.objects} holds no usable {cat} mesh")
+    for rec in library(config)[1]:
+        log(f"chord data generate: skipped {rec['file']} ({rec['category']}): {rec['reason']}")
     if instances is None or not (root / "manifest.json").exists():
         fmt.write_json(root / "manifest.json", base_manifest(config))
     return files, done
