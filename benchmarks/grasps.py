@@ -2,6 +2,7 @@
 
 Usage: .venv/bin/python benchmarks/grasps.py [--per-category 20] [--categories mug,box] [--out DIR]
        [--shape-clip 2.5] [--preset fast] [--set close_iters=60 ...] [--plot PATH.png]
+       [--objects DIR [--per-mesh 3] [--sheet PATH.png]] [--no-sim]
 
 Each grasp uses a fresh instance (seed i) and grasp seed i, the open hand with a shape drawn
 as the dataset generator draws it (standard normal per coefficient, clipped at
@@ -11,6 +12,13 @@ Prints one table row per category and an overall row, and the hand lengths; the 
 volume <= 1 cm^3, >= 3 fingers in contact in >= 90% of grasps. With --out, writes the
 resolved settings and the per-grasp figures as JSON. With --plot, draws the table's figures per
 category as bars (penetration, intersection volume, contact), the targets in the titles.
+
+Every grasp is also checked for thumb opposition (the angle between the object normals under the
+thumb and under the other contacts, >= 90 deg) and simulated (chord.grasp.physics: the object under
+gravity in the fixed hand, MuJoCo, 1 s; its centre's displacement in cm, stable when <= 2 cm);
+"plausible" needs every test. With --objects DIR (a folder of your meshes, as for
+`chord data generate --objects`), --per-mesh grasps of each imported mesh follow as rows
+"imported <category>", and --sheet draws them as a contact sheet.
 """
 
 from __future__ import annotations
@@ -24,6 +32,8 @@ import numpy as np
 import torch
 
 from chord.config import resolve, to_dict
+from chord.grasp.physics import SIM_MAX_DISPLACEMENT_CM, simulate_instance_grasp
+from chord.grasp.quality import PLAUSIBLE_MIN_OPPOSITION_DEG, hand_part_labels
 from chord.grasp.synthesis import PRESETS, HandGeometry, synthesize_grasp
 from chord.hand import load_hand_model
 from chord.hand.measure import hand_length
@@ -35,10 +45,14 @@ def row(name: str, recs: list[dict]) -> str:
     vol = np.array([r["intersection_volume_cm3"] for r in recs])
     three = np.mean([r["n_contact_fingers"] >= 3 for r in recs]) * 100
     tips = np.mean([len(r["fingertip_contacts"]) for r in recs])
+    opposed = np.mean([r["opposition_deg"] >= PLAUSIBLE_MIN_OPPOSITION_DEG for r in recs]) * 100
+    sim = np.array([r.get("sim_displacement_cm", np.nan) for r in recs])
+    stable = np.mean(sim <= SIM_MAX_DISPLACEMENT_CM) * 100
     plaus = np.mean([r["plausible"] for r in recs]) * 100
     t = np.mean([r["seconds"] for r in recs])
     return (f"| {name} | {len(recs)} | {np.median(pen):.2f} | {np.percentile(pen, 95):.2f} | {np.median(vol):.2f} | "
-            f"{np.percentile(vol, 95):.2f} | {three:.0f} % | {tips:.1f} | {plaus:.0f} % | {t:.1f} s |")
+            f"{np.percentile(vol, 95):.2f} | {three:.0f} % | {tips:.1f} | {opposed:.0f} % | {np.median(sim):.2f} | "
+            f"{stable:.0f} % | {plaus:.0f} % | {t:.1f} s |")
 
 
 def plot(by_category: dict[str, list[dict]], path: Path, title: str) -> Path:
@@ -86,45 +100,91 @@ def main() -> None:
     ap.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                     help="override grasp settings, e.g. --set close_iters=60")
     ap.add_argument("--plot", type=Path, default=None, metavar="PATH.png", help="also draw the table as bar charts")
+    ap.add_argument("--objects", type=Path, default=None, metavar="DIR",
+                    help="also grasp the meshes of this folder (DIR/<category>/*.obj|ply|stl, DIR/objects.json)")
+    ap.add_argument("--per-mesh", type=int, default=3, help="grasps per imported mesh (default 3)")
+    ap.add_argument("--sheet", type=Path, default=None, metavar="PATH.png",
+                    help="with --objects: a contact sheet of the imported meshes' grasps")
+    ap.add_argument("--no-sim", action="store_true", help="skip the physics simulation")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     settings = resolve(PRESETS[args.preset], overrides=args.set)
     hand = load_hand_model()
+    labels = hand_part_labels(hand.weights.detach().numpy())
     rng = np.random.default_rng(0)
-    header = ("| category | grasps | median PD mm | p95 PD mm | median IV cm3 | p95 IV cm3 | >=3 fingers | "
-              "tips in contact | plausible | time/grasp |\n|---|---|---|---|---|---|---|---|---|---|")
+    header = ("| objects | grasps | median PD mm | p95 PD mm | median IV cm3 | p95 IV cm3 | >=3 fingers | "
+              "tips in contact | thumb opposed | median sim. displacement cm | stable | plausible | time/grasp |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+    def grasp(inst, seed: int, name: str) -> tuple[dict, object]:
+        shape = np.clip(rng.standard_normal(hand.num_betas), -args.shape_clip, args.shape_clip)
+        t = time.perf_counter()
+        g = synthesize_grasp(hand, inst, seed=seed, settings=settings,
+                             geometry=HandGeometry(hand, torch.as_tensor(shape, dtype=torch.float32)))
+        rec = g.quality.to_dict() | {"object": name, "seed": seed, "template": g.template, "shape": shape.tolist(),
+                                      "seconds": time.perf_counter() - t}
+        line = (f"{name} {seed}: {g.template}, PD {rec['penetration_depth_mm']:.2f} mm, "
+                f"IV {rec['intersection_volume_cm3']:.2f} cm3, fingers {rec['n_contact_fingers']}, "
+                f"opposition {rec['opposition_deg']:.0f} deg")
+        if not args.no_sim:
+            sim = simulate_instance_grasp(g.vertices, labels, inst)
+            rec |= {"sim_displacement_cm": sim.displacement_cm, "sim_rotation_deg": sim.rotation_deg,
+                    "plausible": rec["plausible"] and sim.stable}
+            line += f", simulation {sim.displacement_cm:.2f} cm"
+        print(line + f", {rec['seconds']:.1f} s", flush=True)
+        return rec, g
+
     rows, everything, by_category = [], [], {}
     for cat in args.categories.split(","):
-        recs = []
-        for i in range(args.per_category):
-            inst = sample_instance(cat, i)
-            shape = np.clip(rng.standard_normal(hand.num_betas), -args.shape_clip, args.shape_clip)
-            t = time.perf_counter()
-            g = synthesize_grasp(hand, inst, seed=i, settings=settings,
-                                 geometry=HandGeometry(hand, torch.as_tensor(shape, dtype=torch.float32)))
-            rec = g.quality.to_dict() | {"category": cat, "seed": i, "template": g.template, "shape": shape.tolist(),
-                                          "seconds": time.perf_counter() - t}
-            recs.append(rec)
-            print(f"{cat} {i}: {g.template}, PD {rec['penetration_depth_mm']:.2f} mm, "
-                  f"IV {rec['intersection_volume_cm3']:.2f} cm3, fingers {rec['n_contact_fingers']}, "
-                  f"{rec['seconds']:.1f} s", flush=True)
+        recs = [grasp(sample_instance(cat, i), i, cat)[0] for i in range(args.per_category)]
         rows.append(row(cat, recs))
         everything += recs
         by_category[cat] = recs
+    imported_recs, sheet_items, sheet_names = [], [], []
+    if args.objects is not None:
+        from chord.objects.anchors import imported_instance
+        from chord.objects.library import load_library
+
+        usable, skipped = load_library(args.objects)
+        for rec in skipped:
+            print(f"skipped {rec['file']}: {rec['reason']}")
+        by_imported: dict[str, list[dict]] = {}
+        for obj in usable:
+            inst = imported_instance(obj.imported)
+            print(f"{obj.source.file}: " + "; ".join(inst.params["anchor_notes"]))
+            for k in range(args.per_mesh):
+                rec, g = grasp(inst, k, obj.source.file)
+                by_imported.setdefault(obj.source.category, []).append(rec)
+                imported_recs.append(rec)
+                sheet_items.append((inst, g))
+                sheet_names.append(f"{obj.source.file} {g.template}")
+        rows += [row(f"imported {cat}", recs) for cat, recs in by_imported.items()]
     print("\n" + header)
     print("\n".join(rows))
-    print(row("all", everything))
-    lengths = hand_length(hand, torch.tensor([r["shape"] for r in everything])).numpy() * 1000.0
+    if everything:
+        print(row("all procedural", everything))
+    if imported_recs:
+        print(row("all imported", imported_recs))
+    lengths = hand_length(hand, torch.tensor([r["shape"] for r in everything + imported_recs])).numpy() * 1000.0
     print(f"hands: shape clip {args.shape_clip}, wrist to middle fingertip {lengths.mean():.1f} +- {lengths.std():.1f} mm "
           f"({lengths.min():.1f}-{lengths.max():.1f})")
-    if args.plot:
+    if args.plot and everything:
         plot(by_category | {"all": everything}, args.plot,
              f"grasp synthesis, {args.per_category} grasps per category (preset {args.preset}, shape clip {args.shape_clip})")
         print(f"wrote {args.plot}")
+    if args.sheet and sheet_items:
+        from chord.viz.contact_sheet import grasp_contact_sheet, save_image_atomic
+
+        notes = [f"opp {r['opposition_deg']:.0f}" + (f" sim {r['sim_displacement_cm']:.1f}cm" if not args.no_sim else "")
+                 for r in imported_recs]
+        with torch.no_grad():
+            save_image_atomic(grasp_contact_sheet(sheet_items, hand.faces.numpy(), names=sheet_names, notes=notes),
+                              args.sheet)
+        print(f"wrote {args.sheet}")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "grasps.json").write_text(json.dumps({"settings": to_dict(settings), "shape_clip": args.shape_clip,
-                                                          "grasps": everything}, indent=1))
+                                                          "grasps": everything, "imported": imported_recs}, indent=1))
 
 
 if __name__ == "__main__":

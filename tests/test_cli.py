@@ -2,11 +2,12 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from chord.cli import main
 from chord.geometry.mesh import is_watertight
-from chord.io.mesh import read_obj
+from chord.io.mesh import read_obj, write_obj
 
 
 def test_help_and_info(capsys):
@@ -78,3 +79,32 @@ def test_grasp_writes_hand_object_and_figures(tmp_path, capsys):
     assert hand_v.shape == (1609, 3) and np.asarray(rec["pose"]).shape == (16, 3)
     assert rec["quality"]["penetration_depth_mm"] <= 5.0 and rec["quality"]["n_contact_fingers"] >= 3
     assert (out / "contact_sheet.png").exists()
+    assert rec["simulation"]["object_parts"] >= 1 and rec["plausible"] == (
+        rec["quality"]["plausible"] and rec["simulation"]["displacement_cm"] <= 2.0)
+
+
+def test_grasp_of_an_imported_mesh_uses_its_category_template(tmp_path, capsys):
+    import json
+
+    from chord.objects.example_meshes import chef_knife
+
+    knife = chef_knife()
+    turned = knife.vertices @ np.array([[0, 0, 1.0], [0, 1, 0], [-1, 0, 0]]).T * 1000  # handle along +z, in mm
+    write_obj(tmp_path / "chef.obj", turned, knife.faces)
+    out = tmp_path / "g"
+    assert main(["grasp", "--category", "knife", "--mesh", str(tmp_path / "chef.obj"), "-n", "1", "--preset", "fast",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "chef.obj: knife: handle 11." in printed and "simulation displacement" in printed
+    data = json.loads((out / "grasps.json").read_text())
+    assert data["mesh"]["anchor_notes"][0].startswith("knife: handle 11.")
+    rec = data["grasps"][0]
+    assert rec["template"] == "knife handle power grasp" and rec["object"] == "chef_object.obj"
+    obj_v, _ = read_obj(out / rec["object"])
+    hand_v, _ = read_obj(out / rec["hand"])
+    assert np.ptp(obj_v[:, 0]) == pytest.approx(0.30, abs=1e-3)  # canonical x: the knife's length
+    assert hand_v[:, 0].mean() < 0  # the hand is on the handle (-x), not the blade
+    assert main(["grasp", "--category", "knife", "--mesh", str(tmp_path / "none.obj"), "--out", str(out)]) == 2
+    assert "mesh file not found" in capsys.readouterr().err
+    assert main(["grasp", "--category", "knife", "--up", "+z", "--out", str(out)]) == 2
+    assert "--up, --front and --units apply to --mesh only" in capsys.readouterr().err
