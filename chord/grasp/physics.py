@@ -13,8 +13,10 @@ does not squeeze; without it a contact carries no force and friction holds nothi
 simulated with its cavity filled (its grasp stand-in), which the hand never enters anyway.
 Gravity points along the object's canonical -y (every category's up axis is +y: a mug or a
 bottle is held upright). Choices the papers leave open and we fixed: 1 s at a 2 ms step, sliding
-friction 0.8 (skin on plastic or glazed ceramic), density 600 kg/m^3 over the object's enclosed
-volume (a household object: an empty mug, a half-full bottle).
+friction 0.8 (skin on plastic or glazed ceramic), MuJoCo's elliptic friction cones with
+``impratio`` 10 (its advice for grasping), density 600 kg/m^3 over the object's enclosed volume
+(a household object: an empty mug, a half-full bottle), CoACD at concavity 0.05 with at most 16
+parts (coarser parts bridge an object's hollows and push the hand's fingers off).
 """
 
 from __future__ import annotations
@@ -43,11 +45,14 @@ class SimSettings(Config):
     """Gravity (m/s^2), along the object's canonical -y."""
     friction: float = setting(0.8, ge=0)
     """Sliding friction coefficient of every contact."""
+    impratio: float = setting(10.0, ge=1)
+    """MuJoCo's frictional-to-normal impedance ratio: 10, as MuJoCo advises for grasping with
+    elliptic cones, stops the slow creep of soft contacts (at 1 a held object slides out)."""
     density: float = setting(600.0, gt=0)
     """Object density over its enclosed volume, kg/m^3."""
-    coacd_threshold: float = setting(0.1, gt=0)
+    coacd_threshold: float = setting(0.05, gt=0)
     """CoACD concavity threshold (smaller: more, tighter parts, slower)."""
-    max_parts: int = setting(12, ge=1)
+    max_parts: int = setting(16, ge=1)
     """Most convex parts of the object."""
     hand_squeeze: float = setting(0.0015)
     """Each hand part's points move this far (m) out from the part's centroid: the grip's squeeze.
@@ -143,7 +148,7 @@ def simulate_grasp(
     obj_geoms = "".join(f'<geom type="mesh" mesh="o{i}" density="{s.density}" contype="2" conaffinity="1"/>'
                         for i in range(len(obj)))
     xml = f"""<mujoco>
-  <option timestep="{s.timestep_s}" gravity="0 {-s.gravity} 0" cone="elliptic"/>
+  <option timestep="{s.timestep_s}" gravity="0 {-s.gravity} 0" cone="elliptic" impratio="{s.impratio}"/>
   <default><geom friction="{s.friction} 0.005 0.0001" condim="4"/></default>
   <asset>{"".join(assets)}</asset>
   <worldbody>{hand_geoms}<body name="object"><freejoint/>{obj_geoms}</body></worldbody>
