@@ -319,6 +319,10 @@ def require_same(stored: Mapping, current: Config, what: str, ignore: Iterable[s
         ConfigError: naming every differing field with its stored and asked value.
     """
     now = to_dict(current)
+    try:  # fields added since the stored config was written read as their defaults
+        stored = to_dict(from_dict(type(current), stored))
+    except Exception:  # noqa: BLE001 -- a stored config this version cannot read: compare it as it is
+        pass
     diff = differences(stored, now, ignore)
     if diff:
         def get(d, key):

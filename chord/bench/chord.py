@@ -44,6 +44,9 @@ class ChordEvalConfig(Config):
     """Surface extraction and IK."""
     limit: int = setting(0, ge=0)
     """Evaluate at most this many samples per split, spread evenly (0: all)."""
+    object_maps: str = setting("gn", choices=("gn", "gt"))
+    """G_S's object depth and normal maps: G_N's predictions ('gn', the method) or the sample's true ones ('gt',
+    as the paper's Table E evaluates its appearance variants)."""
 
 
 PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est")}
@@ -87,6 +90,8 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             else:
                 box = hand_box(s["joints_cam"], s["K"], preceding.config.crop_expand or 1.5)
                 est = estimate_from_image(preceding, s["image"], s["K"], s["category"], hand, config.recon, iknet, box)
+            if config.object_maps == "gt":
+                est.obj_maps = (s["obj_depth"].numpy(), s["obj_normal"].numpy())
             rec = reconstructor.reconstruct(s["image"], s["K"], est)
             T = s["T_cam_obj"].double().numpy()
             target = ds.instance_mesh(s["instance_id"]).apply_transform(T)

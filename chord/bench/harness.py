@@ -162,14 +162,36 @@ class RowPlan:
     gn_run: Path
 
 
+KEY_NEUTRAL_DEFAULTS: dict[tuple[str, ...], object] = {
+    ("gs", "model", "appearance_maps"): "separate",  # ChordExperiment
+    ("gs", "appearance_maps"): "separate",  # StageExperiment (G_N's key)
+    ("object_maps",): "gn",  # ChordEvalConfig
+}
+"""Settings added after rows were first run: at these values they are left out of the keys, so the rows and
+evaluations made before keep their keys (and are reused)."""
+
+
+def key_dict(config) -> dict:
+    """:func:`chord.config.to_dict` of ``config`` without the :data:`KEY_NEUTRAL_DEFAULTS` at their defaults:
+    what keys and records are computed from."""
+    d = to_dict(config)
+    for path, default in KEY_NEUTRAL_DEFAULTS.items():
+        node = d
+        for part in path[:-1]:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and node.get(path[-1], object()) == default:
+            del node[path[-1]]
+    return d
+
+
 def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, priors: str | Path | None,
              data_sha: str | None = None) -> RowPlan:
     """The row's experiment, its keys and run folders under ``out/runs`` (see the module docstring)."""
     e = row_experiment(base, row, priors)
     sha = data_sha or data_fingerprint(data)
     prior_sha = priors_fingerprint(e.data, dataset_categories(data, e.data.categories))
-    key = short_hash({"experiment": to_dict(e), "data": sha, "priors": prior_sha})
-    gn_key = short_hash({"gn": to_dict(stage_experiment(gn_experiment(e), "gn")), "data": sha, "priors": prior_sha})
+    key = short_hash({"experiment": key_dict(e), "data": sha, "priors": prior_sha})
+    gn_key = short_hash({"gn": key_dict(stage_experiment(gn_experiment(e), "gn")), "data": sha, "priors": prior_sha})
     return RowPlan(e, key, gn_key, out / "runs" / f"row-{key}", out / "runs" / f"gn-{gn_key}")
 
 
@@ -243,7 +265,7 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     from chord.recon.models import load_chord, stage_checkpoint
     from chord.recon.pipeline import Reconstructor
 
-    folder = run / "eval" / short_hash(to_dict(config))
+    folder = run / "eval" / short_hash(key_dict(config))
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
         log(f"  evaluation: reusing {folder}")
@@ -275,7 +297,7 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, out: Path, 
     model = metrics["model"]
     record = {
         "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
-        "eval": to_dict(config.eval), "data": str(data), "data_sha256sums": data_sha,
+        "eval": key_dict(config.eval), "data": str(data), "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "metrics": {"overall": _means(model["overall"]),
                     "per_category": {c: _means(s) for c, s in model["per_category"].items()},
@@ -304,7 +326,7 @@ def finished_record(path: Path, key: str, config: BenchPreset) -> dict | None:
         record = json.loads(path.read_text())
     except json.JSONDecodeError:
         return None
-    return record if record.get("key") == key and record.get("eval") == to_dict(config.eval) else None
+    return record if record.get("key") == key and record.get("eval") == key_dict(config.eval) else None
 
 
 def run_table(table: Table, data: str | Path, out: str | Path, preset: str | BenchPreset = "cpu",
@@ -331,6 +353,8 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         name, config = preset, PRESETS[preset]
     else:
         name, config = "custom", preset
+    if table.eval_overrides:
+        config = replace(config, eval=resolve(config.eval, overrides=table.eval_overrides))
     out, selected = Path(out), table.select(rows)
     data_sha = data_fingerprint(data)
     plans = [plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected]

@@ -62,6 +62,8 @@ class Table:
         columns: headers of the rows' descriptive :attr:`Row.cells`.
         per_category: report the (single) row per category (Table F) instead of one line per row.
         category_paper: the paper's figures per category (``{"bottle": {"cd_est": 19.86}}``) for ``per_category``.
+        eval_overrides: ``key=value`` overrides of the evaluation (:class:`chord.bench.chord.ChordEvalConfig`)
+            for every row of the table (Table E: ``object_maps=gt``).
         missing: empty when chord can run the table, else the one-line reason it cannot yet.
     """
 
@@ -73,6 +75,7 @@ class Table:
     columns: tuple[str, ...] = ()
     per_category: bool = False
     category_paper: dict[str, dict[str, float]] = field(default_factory=dict)
+    eval_overrides: tuple[str, ...] = ()
     missing: str = ""
 
     def select(self, names: list[str] | tuple[str, ...] | None) -> tuple[Row, ...]:
@@ -168,14 +171,23 @@ TABLE_D = Table(
 )
 
 # The paper's Table 5 (\label{table:normal_depth_ablation}, "E. Different Appearance Feature", +Est.pose, with
-# ground-truth maps as G_S's inputs): CD in 10 mm^2.
+# ground-truth maps as G_S's inputs): CD in 10 mm^2. Every row trains and evaluates G_S on the true object maps
+# (data.object_maps=gt, eval object_maps=gt); "joint" is the z-buffer of the true hand and object maps, what
+# rendering them together gives (chord.models.features.joint_maps).
+_GT_MAPS = ("data.object_maps=gt",)
 TABLE_E = Table(
-    "E", "appearance features of G_S: no maps, normals only, depths only, joint vs separate hand/object renders",
-    rows=(Row("none", (), {"cd_est": 7.88}), Row("normals", (), {"cd_est": 8.03}), Row("depths", (), {"cd_est": 7.58}),
-          Row("joint", (), {"cd_est": 7.45}), Row("separate", (), {"cd_est": 7.07})),
+    "E", "appearance features of G_S: no maps, normals only, depths only, joint vs separate hand/object renders "
+         "(true maps)",
+    rows=(Row("none", (*_GT_MAPS, "gs.model.use_appearance=false"), {"cd_est": 7.88}, ("none",)),
+          Row("normals", (*_GT_MAPS, "gs.model.appearance_maps=normals"), {"cd_est": 8.03}, ("normals",)),
+          Row("depths", (*_GT_MAPS, "gs.model.appearance_maps=depths"), {"cd_est": 7.58}, ("depths",)),
+          Row("joint", (*_GT_MAPS, "gs.model.appearance_maps=joint"), {"cd_est": 7.45}, ("normal + depth, joint",)),
+          Row("separate", (*_GT_MAPS, "gs.model.appearance_maps=separate"), {"cd_est": 7.07},
+              ("normals + depths, separate",))),
     pose="est",
-    missing="G_S map variants: no maps, normals only, depths only, and hand and object rendered jointly into one "
-            "map pair (chord always feeds the separate hand and object depth and normal maps)",
+    paper_columns=(("cd_est", "paper CD (10 mm², +Est.pose)"),),
+    columns=("maps",),
+    eval_overrides=("object_maps=gt",),
 )
 
 # The paper's Table 6 (\label{tab:all_cat}, "F. Generalization Ability"), the COMIC column: CD (10 mm^2) per

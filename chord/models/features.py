@@ -51,20 +51,39 @@ def map_pyramid(pyramid: list[torch.Tensor], weight: torch.Tensor) -> list[torch
     return out
 
 
+APPEARANCE_MAPS = {"separate": 8, "joint": 4, "normals": 6, "depths": 2}
+"""The appearance stream's variants (the paper's Table E) and their widths."""
+
+
+def joint_maps(hand_depth: torch.Tensor, hand_normal: torch.Tensor, obj_depth: torch.Tensor,
+               obj_normal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Hand and object rendered together: per pixel the nearer of the two surfaces (a z-buffer of
+    the separate maps, which is what one render of both gives). Returns ``(depth (B,H,W), normal (B,3,H,W))``."""
+    hand_first = (hand_depth > 0) & ((obj_depth <= 0) | (hand_depth <= obj_depth))
+    depth = torch.where(hand_first, hand_depth, obj_depth)
+    normal = torch.where(hand_first[:, None], hand_normal, obj_normal) * (depth > 0)[:, None]
+    return depth, normal
+
+
 def appearance_features(points_cam: torch.Tensor, K: torch.Tensor, hand_depth: torch.Tensor, hand_normal: torch.Tensor,
-                        obj_depth: torch.Tensor, obj_normal: torch.Tensor) -> torch.Tensor:
+                        obj_depth: torch.Tensor, obj_normal: torch.Tensor, maps: str = "separate") -> torch.Tensor:
     """CHORD's appearance-aware feature (Eq. 2): the hand's and the object's normal and depth maps at pi(x).
 
     Args:
         points_cam: (B,N,3); K: (B,3,3) of the maps' image.
         hand_depth, obj_depth: (B,H,W) camera z (m), 0 where empty.
         hand_normal, obj_normal: (B,3,H,W) unit camera-frame normals, 0 where empty.
+        maps: ``"separate"`` (CHORD), ``"joint"`` (hand and object in one map pair, :func:`joint_maps`),
+            ``"normals"`` or ``"depths"`` only (the paper's Table E).
     Returns:
-        (B,N,8) ``[n_hand (3), n_obj (3), d_hand, d_obj]``. A normal is the bilinear sample (0
-        off the surface). A depth feature is ``(D(pi(x)) - z) / DEPTH_SCALE``: where the point
-        lies relative to the visible surface along its ray (positive: in front of it), with
-        ``D`` the mean depth of the covered pixels around pi(x); 0 where the map is empty there.
+        (B,N,W) with W from :data:`APPEARANCE_MAPS`: ``[n_hand (3), n_obj (3), d_hand, d_obj]``
+        (separate), ``[n (3), d]`` (joint), the normals or the depths of the separate maps. A normal is
+        the bilinear sample (0 off the surface). A depth feature is ``(D(pi(x)) - z) / DEPTH_SCALE``:
+        where the point lies relative to the visible surface along its ray (positive: in front of it),
+        with ``D`` the mean depth of the covered pixels around pi(x); 0 where the map is empty there.
     """
+    if maps not in APPEARANCE_MAPS:
+        raise ValueError(f"unknown appearance maps {maps!r}; choose one of {', '.join(APPEARANCE_MAPS)}")
     size = tuple(hand_depth.shape[-2:])
     grid = project_normalised(points_cam, K, size)
     z = points_cam[..., 2]
@@ -74,7 +93,14 @@ def appearance_features(points_cam: torch.Tensor, K: torch.Tensor, hand_depth: t
         sampled = sample_maps(torch.stack([depth, covered], dim=1), grid)  # (B,N,2)
         weight = sampled[..., 1]
         mean_depth = sampled[..., 0] / weight.clamp_min(1e-6)
-        return torch.where(weight > 0.5, (mean_depth - z) / DEPTH_SCALE, torch.zeros_like(z))
+        return torch.where(weight > 0.5, (mean_depth - z) / DEPTH_SCALE, torch.zeros_like(z))[..., None]
 
-    normals = sample_maps(torch.cat([hand_normal, obj_normal], dim=1), grid)
-    return torch.cat([normals, depth_feature(hand_depth)[..., None], depth_feature(obj_depth)[..., None]], dim=-1)
+    if maps == "joint":
+        depth, normal = joint_maps(hand_depth, hand_normal, obj_depth, obj_normal)
+        return torch.cat([sample_maps(normal, grid), depth_feature(depth)], dim=-1)
+    parts = []
+    if maps in ("separate", "normals"):
+        parts.append(sample_maps(torch.cat([hand_normal, obj_normal], dim=1), grid))
+    if maps in ("separate", "depths"):
+        parts += [depth_feature(hand_depth), depth_feature(obj_depth)]
+    return torch.cat(parts, dim=-1)

@@ -8,7 +8,8 @@ stream          width what
 points          6     x relative to the prior's centre (camera axes) and x~, x in the
                       prior's canonical frame (``inv(T_cam_prior) x``), both / point_scale
 image           16    the backbone's four pyramid levels sampled at pi(x), mapped to 16
-appearance      8     hand and object normal and depth maps at pi(x) (features.py)
+appearance      8     hand and object normal and depth maps at pi(x) (features.py; the
+                      variants of ``appearance_maps``: joint 4, normals 6, depths 2)
 shape           16    the prior-anchored latent codes' diffused volume at x~ (shape_codes.py)
 pose            48    x in the hand's 16 joint frames, / point_scale
 =============== ===== ==============================================================
@@ -40,12 +41,13 @@ from chord.config import Config, setting
 from chord.geometry import invert_transform
 from chord.hand.pose_features import points_in_joint_frames
 from chord.models.backbone import BackboneConfig, ResNetBackbone
-from chord.models.features import appearance_features, map_pyramid, project_normalised, sample_maps
+from chord.models.features import APPEARANCE_MAPS, appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
 
-STREAM_WIDTHS = {"points": 6, "appearance": 8, "pose": 48}
-"""Fixed widths of the streams that are not learned mappings (image and shape widths are settings)."""
+STREAM_WIDTHS = {"points": 6, "pose": 48}
+"""Fixed widths of the streams that are not learned mappings (image and shape widths are settings; the
+appearance width is :data:`chord.models.features.APPEARANCE_MAPS` of ``appearance_maps``)."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,10 @@ class GSConfig(Config):
     """The image stream: pixel-aligned backbone features."""
     use_appearance: bool = True
     """The appearance stream: hand and object depth and normal maps at pi(x) (8)."""
+    appearance_maps: str = setting("separate", choices=tuple(APPEARANCE_MAPS))
+    """Which maps the appearance stream samples (the paper's Table E): 'separate' hand and object normals and
+    depths (8, CHORD), 'joint' one normal and depth map of hand and object rendered together (4), 'normals' (6) or
+    'depths' (2) of the separate maps only."""
     use_shape: bool = True
     """The shape stream: the prior-anchored latent codes' volume at canonical x."""
     use_pose: bool = True
@@ -97,7 +103,7 @@ class GSConfig(Config):
     def input_width(self) -> int:
         """The decoder's input width: the sum of the enabled streams' widths."""
         return (STREAM_WIDTHS["points"] * self.use_points + self.image_dim * self.use_image
-                + STREAM_WIDTHS["appearance"] * self.use_appearance + self.shape_dim * self.use_shape
+                + APPEARANCE_MAPS[self.appearance_maps] * self.use_appearance + self.shape_dim * self.use_shape
                 + STREAM_WIDTHS["pose"] * self.use_pose)
 
     def check(self) -> None:
@@ -314,7 +320,7 @@ class ChordSDF(nn.Module):
             grid = project_normalised(points_cam, ctx.K, ctx.size)
             parts.append(sum(sample_maps(level, grid) for level in ctx.pyramid) + self.image_map.bias)
         if c.use_appearance:
-            parts.append(appearance_features(points_cam, ctx.K, *ctx.maps))
+            parts.append(appearance_features(points_cam, ctx.K, *ctx.maps, maps=c.appearance_maps))
         if c.use_shape:
             parts.append(self.shape.sample(ctx.volumes, points_can, ctx.category_index))
         if c.use_pose:

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 import trimesh
 
 from chord.render.maps import MeshRenderer, render_surface_maps
@@ -55,3 +57,17 @@ def render_pose_maps(hand_vertices_cam: np.ndarray, hand_faces: np.ndarray, prio
     prior = priors.render(category, T_cam_prior, K, size)
     chw = lambda n: np.ascontiguousarray(n.transpose(2, 0, 1), dtype=np.float32)  # noqa: E731
     return PoseMaps(hand.depth, chw(hand.normal), prior.depth, chw(prior.normal))
+
+
+def downsample_maps(depth: torch.Tensor, normal: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Block averages of (H,W) depth and (3,H,W) normal maps over ``factor``^2 pixels, over the
+    covered pixels only; a block at least half covered keeps the (renormalised) mean, others are empty."""
+    if factor == 1:
+        return depth, normal
+    covered = (depth > 0).float()
+    cover = F.avg_pool2d(covered[None, None], factor)[0, 0]
+    d = F.avg_pool2d((depth * covered)[None, None], factor)[0, 0] / cover.clamp_min(1e-6)
+    n = F.avg_pool2d(normal[None] * covered, factor)[0]
+    n = n / n.norm(dim=0, keepdim=True).clamp_min(1e-6)
+    keep = cover >= 0.5
+    return torch.where(keep, d, torch.zeros_like(d)), torch.where(keep[None], n, torch.zeros_like(n))

@@ -33,7 +33,7 @@ from chord.models.gs import stack_contexts
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import category_names
-from chord.recon.inputs import PriorRenderer, render_pose_maps
+from chord.recon.inputs import PriorRenderer, downsample_maps, render_pose_maps
 from chord.recon.models import ChordModels
 
 
@@ -66,7 +66,9 @@ class Estimate:
 
     Attributes: category; T_cam_prior (4,4); hand_vertices (V,3); hand_transforms (16,4,4)
     ``T_cam_joint``; joints_cam (21,3); hand_pose (16,3), hand_shape (10,), hand_transl (3,) the
-    hand model's parameters.
+    hand model's parameters; obj_maps: None, or the object's true depth (H,W) and normal (3,H,W)
+    maps at the image's resolution, which G_S then takes instead of G_N's (``object_maps=gt``,
+    the paper's Table E).
     """
 
     category: str
@@ -77,6 +79,7 @@ class Estimate:
     hand_pose: np.ndarray
     hand_shape: np.ndarray
     hand_transl: np.ndarray
+    obj_maps: tuple | None = None
 
 
 def hand_estimate(hand: HandModel, pose, shape, transl) -> dict:
@@ -204,11 +207,19 @@ class Reconstructor:
                        "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])], device=self.device)})
         seconds["gn"] = time.perf_counter() - start
         start = time.perf_counter()
+        obj_depth, obj_normal = gn.obj_depth, gn.obj_normal
+        if estimate.obj_maps is not None:
+            factor = image.shape[-1] // m.image_size
+            if factor * m.image_size != image.shape[-1]:
+                raise ValueError(f"true object maps need an image side ({image.shape[-1]}) that is a multiple of "
+                                 f"the networks' {m.image_size}")
+            d, n = downsample_maps(*(torch.as_tensor(np.asarray(a, np.float32)) for a in estimate.obj_maps), factor)
+            obj_depth, obj_normal = d[None].to(self.device), n[None].to(self.device)
         with torch.no_grad():
             ctx = m.gs.encode({"image": img[None], "K": K_s[None], "T_cam_prior": t(estimate.T_cam_prior),
                                "hand_transforms": t(estimate.hand_transforms), "hand_depth": t(maps.hand_depth),
-                               "hand_normal": t(maps.hand_normal), "obj_depth": gn.obj_depth,
-                               "obj_normal": gn.obj_normal,
+                               "hand_normal": t(maps.hand_normal), "obj_depth": obj_depth,
+                               "obj_normal": obj_normal,
                                "category_index": torch.tensor([self.names.index(estimate.category)], device=self.device)})
         seconds["gs_encode"] = time.perf_counter() - start
         return ctx, gn, seconds

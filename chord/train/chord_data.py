@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
@@ -35,7 +34,7 @@ from chord.data.sample import subsample_sdf
 from chord.hand import HandModel
 from chord.models.gn import NormalDepthNet
 from chord.objects.categories import category_names
-from chord.recon.inputs import PriorRenderer, render_pose_maps
+from chord.recon.inputs import PriorRenderer, downsample_maps, render_pose_maps
 from chord.recon.pipeline import resize_image
 from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
 from chord.train.sampling import untag
@@ -43,20 +42,6 @@ from chord.train.sampling import untag
 GN_KEYS = ("image", "z_ref", "hand_depth", "hand_normal", "prior_depth", "prior_normal", "obj_depth", "obj_normal")
 GS_KEYS = ("image", "K", "T_cam_prior", "hand_transforms", "hand_depth", "hand_normal", "obj_depth", "obj_normal",
            "category_index", "points_cam", "sdf")
-
-
-def downsample_maps(depth: torch.Tensor, normal: torch.Tensor, factor: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Block averages of (H,W) depth and (3,H,W) normal maps over ``factor``^2 pixels, over the
-    covered pixels only; a block at least half covered keeps the (renormalised) mean, others are empty."""
-    if factor == 1:
-        return depth, normal
-    covered = (depth > 0).float()
-    cover = F.avg_pool2d(covered[None, None], factor)[0, 0]
-    d = F.avg_pool2d((depth * covered)[None, None], factor)[0, 0] / cover.clamp_min(1e-6)
-    n = F.avg_pool2d(normal[None] * covered, factor)[0]
-    n = n / n.norm(dim=0, keepdim=True).clamp_min(1e-6)
-    keep = cover >= 0.5
-    return torch.where(keep, d, torch.zeros_like(d)), torch.where(keep[None], n, torch.zeros_like(n))
 
 
 class ChordSamples(Dataset):

@@ -71,10 +71,15 @@ def test_registry_rows_and_unavailable_tables():
     assert len({r.overrides for r in b.rows}) == 8 and b.rows[-1].paper == {"cd_est": 7.69, "cd_gt": 3.11}
     assert b.rows[0].paper == {"cd_est": 12.88, "cd_gt": 8.16}
     assert [r.name for r in TABLES["C"].rows] == ["voxel", "deepsdf", "dit"]
-    for name in "ADE":
+    for name in "AD":
         with pytest.raises(TableUnavailable, match=f"table {name} .* cannot run yet: it needs"):
             TABLES[name].check_available()
+    TABLES["E"].check_available()
     TABLES["F"].check_available()
+    e = TABLES["E"]
+    assert [r.name for r in e.rows] == ["none", "normals", "depths", "joint", "separate"]
+    assert all("data.object_maps=gt" in r.overrides for r in e.rows) and e.eval_overrides == ("object_maps=gt",)
+    assert [r.paper["cd_est"] for r in e.rows] == [7.88, 8.03, 7.58, 7.45, 7.07]
     with pytest.raises(ValueError, match=r"has no row X \(its rows: I, I\+A"):
         b.select(["X"])
     with pytest.raises(ValueError, match="changes the training budget"):
@@ -157,7 +162,19 @@ def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, pr
     assert Image.open(out / "chart.png").size[0] > 100
 
 
-@pytest.mark.parametrize("name, needs", [("D", "ContactPose 23-d"), ("A", "AlignSDF_C"), ("E", "normals only")])
+def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny_dataset, priors):
+    out = bench_b[0]
+    logs: list[str] = []
+    (record,) = run_table(TABLES["E"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
+                          rows=["joint"])
+    assert record["config"]["gs"]["model"]["appearance_maps"] == "joint"
+    assert record["config"]["data"]["object_maps"] == "gt" and record["eval"]["object_maps"] == "gt"
+    assert record["gn_key"] == bench_b[1][0]["gn_key"] and not record["trained"]["gn"]  # Table B's G_N, reused
+    assert math.isfinite(record["metrics"]["overall"]["cd_mm2"]) and record["metrics"]["samples"] == 2
+    assert "| joint |" in (out / "table.md").read_text()
+
+
+@pytest.mark.parametrize("name, needs", [("D", "ContactPose 23-d"), ("A", "AlignSDF_C")])
 def test_tables_chord_cannot_run_yet_exit_2_with_one_line(name, needs, tiny_dataset, tmp_path, capsys):
     assert main(["bench", "--table", name, "--data", str(tiny_dataset), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()

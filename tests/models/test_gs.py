@@ -61,6 +61,32 @@ def test_appearance_feature_equals_the_map_values_at_a_pixel():
     assert torch.equal(off, torch.zeros(1, 1, 8))  # empty maps there
 
 
+def test_appearance_variants_are_parts_of_the_separate_maps_or_their_z_buffer():
+    g = torch.Generator().manual_seed(1)
+    H, W = 48, 64
+    hand_depth = torch.where(torch.rand(1, H, W, generator=g) > 0.5, 0.4 + 0.1 * torch.rand(1, H, W, generator=g), 0)
+    obj_depth = torch.where(torch.rand(1, H, W, generator=g) > 0.5, 0.4 + 0.1 * torch.rand(1, H, W, generator=g), 0)
+    hand_n, obj_n = torch.randn(1, 3, H, W, generator=g), torch.randn(1, 3, H, W, generator=g)
+    pts = torch.stack([_pixel_point(u + 0.5, v + 0.5, 0.42) for u, v in ((10, 7), (30, 20), (50, 40))])[None]
+    args = (pts, K, hand_depth, hand_n, obj_depth, obj_n)
+    sep = appearance_features(*args)
+    assert torch.equal(appearance_features(*args, maps="normals"), sep[..., :6])
+    assert torch.equal(appearance_features(*args, maps="depths"), sep[..., 6:])
+    joint = appearance_features(*args, maps="joint")
+    assert joint.shape == (1, 3, 4)
+    for k, (u, v) in enumerate(((10, 7), (30, 20), (50, 40))):  # at a pixel centre: the nearer surface's values
+        dh, do = hand_depth[0, v, u].item(), obj_depth[0, v, u].item()
+        hand_first = dh > 0 and (do <= 0 or dh <= do)
+        n = (hand_n if hand_first else obj_n)[0, :, v, u]
+        d = dh if hand_first else do
+        assert torch.allclose(joint[0, k, :3], n if d > 0 else torch.zeros(3), atol=1e-6)
+        assert joint[0, k, 3].item() == pytest.approx((d - 0.42) / 0.1 if d > 0 else 0.0, abs=1e-5)
+    with pytest.raises(ValueError, match="unknown appearance maps 'rgb'"):
+        appearance_features(*args, maps="rgb")
+    widths = {m: replace(GSConfig(), appearance_maps=m).input_width() for m in ("separate", "joint", "normals", "depths")}
+    assert widths == {"separate": 94, "joint": 90, "normals": 92, "depths": 88}
+
+
 def test_shape_volume_scatters_codes_to_their_voxels_and_samples_them_back():
     anchors = torch.tensor([[[0.01, 0.02, 0.03], [-0.05, 0.0, 0.04]]])
     vol = ShapeCodeVolume(anchors, cube_lo=torch.tensor([[-0.08, -0.08, -0.08]]), cube_side=torch.tensor([0.16]),
