@@ -165,6 +165,8 @@ class RowPlan:
 KEY_NEUTRAL_DEFAULTS: dict[tuple[str, ...], object] = {
     ("gs", "model", "appearance_maps"): "separate",  # ChordExperiment
     ("gs", "appearance_maps"): "separate",  # StageExperiment (G_N's key)
+    ("gs", "model", "pose_feature"): "chord48",
+    ("gs", "pose_feature"): "chord48",
     ("object_maps",): "gn",  # ChordEvalConfig
 }
 """Settings added after rows were first run: at these values they are left out of the keys, so the rows and

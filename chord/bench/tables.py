@@ -162,12 +162,19 @@ TABLE_A = Table(
 )
 
 # The paper's "D. Different Pose Feature" (\label{table:pose_ablation}, +Est.pose): numbers in the missing
-# tables/prior_pose.tex.
+# tables/prior_pose.tex, so the rows carry none. The full CHORD G_S with each pose feature
+# (chord.hand.pose_features.POSE_FEATURES); HALO's occupancy is not available: a signed distance to the hand
+# stands in for it.
 TABLE_D = Table(
-    "D", "pose features of G_S: ContactPose 23-d, hand SDF 1-d, iHOI 45-d, CHORD 48-d",
+    "D", "pose features of G_S: ContactPose 23-d, hand SDF 1-d (for HALO), iHOI 45-d, CHORD 48-d",
+    rows=tuple(Row(kind, (f"gs.model.pose_feature={kind}",), {}, (label,)) for kind, label in (
+        ("contactpose23", "ContactPose: joint distances, nearest hand point (23)"),
+        ("hand_sdf1", "signed distance to the hand (1, for HALO)"),
+        ("ihoi45", "iHOI: 15 finger-joint frames (45)"),
+        ("chord48", "CHORD: 16 joint frames (48)"))),
     pose="est",
-    missing="the ContactPose 23-d (joint distances and nearest hand-surface point), the 1-d hand-SDF (HALO) and "
-            "the iHOI 45-d (root-free joint frames) pose features of G_S; chord has only its 48-d one",
+    paper_columns=(("cd_est", "paper CD (10 mm², +Est.pose)"),),
+    columns=("pose feature",),
 )
 
 # The paper's Table 5 (\label{table:normal_depth_ablation}, "E. Different Appearance Feature", +Est.pose, with

@@ -11,7 +11,8 @@ image           16    the backbone's four pyramid levels sampled at pi(x), mappe
 appearance      8     hand and object normal and depth maps at pi(x) (features.py; the
                       variants of ``appearance_maps``: joint 4, normals 6, depths 2)
 shape           16    the prior-anchored latent codes' diffused volume at x~ (shape_codes.py)
-pose            48    x in the hand's 16 joint frames, / point_scale
+pose            48    x in the hand's 16 joint frames, / point_scale (the variants of
+                      ``pose_feature``: ihoi45, contactpose23, hand_sdf1)
 =============== ===== ==============================================================
 
 and a DeepSDF-style decoder (5 fully connected layers, the input concatenated again before
@@ -39,15 +40,16 @@ from torch import nn
 
 from chord.config import Config, setting
 from chord.geometry import invert_transform
-from chord.hand.pose_features import points_in_joint_frames
+from chord.hand.pose_features import POSE_FEATURES, pose_feature
 from chord.models.backbone import BackboneConfig, ResNetBackbone
 from chord.models.features import APPEARANCE_MAPS, appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
 
-STREAM_WIDTHS = {"points": 6, "pose": 48}
+STREAM_WIDTHS = {"points": 6}
 """Fixed widths of the streams that are not learned mappings (image and shape widths are settings; the
-appearance width is :data:`chord.models.features.APPEARANCE_MAPS` of ``appearance_maps``)."""
+appearance and pose widths are :data:`chord.models.features.APPEARANCE_MAPS` of ``appearance_maps`` and
+:data:`chord.hand.pose_features.POSE_FEATURES` of ``pose_feature``)."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,11 @@ class GSConfig(Config):
     """The shape stream: the prior-anchored latent codes' volume at canonical x."""
     use_pose: bool = True
     """The pose stream: x in the hand's 16 joint frames (48)."""
+    pose_feature: str = setting("chord48", choices=tuple(POSE_FEATURES))
+    """Which pose feature (the paper's Table D): 'chord48' x in the 16 joint frames (CHORD), 'ihoi45' in the 15
+    finger-joint frames (iHOI), 'contactpose23' distances to the 21 keypoints and to the nearest hand-surface
+    point with the offset's dot product with its normal (ContactPose), 'hand_sdf1' the signed distance to the
+    hand (for HALO's occupancy)."""
     backbone: BackboneConfig = setting(factory=lambda: BackboneConfig(depth=18, width=16))
     """The image encoder of the image stream (the paper: ResNet-34/50)."""
     input_size: int = setting(128, ge=32)
@@ -104,7 +111,7 @@ class GSConfig(Config):
         """The decoder's input width: the sum of the enabled streams' widths."""
         return (STREAM_WIDTHS["points"] * self.use_points + self.image_dim * self.use_image
                 + APPEARANCE_MAPS[self.appearance_maps] * self.use_appearance + self.shape_dim * self.use_shape
-                + STREAM_WIDTHS["pose"] * self.use_pose)
+                + POSE_FEATURES[self.pose_feature] * self.use_pose)
 
     def check(self) -> None:
         from chord.config import ConfigError
@@ -237,6 +244,9 @@ class GSContext:
     pyramid: list[torch.Tensor] | None = None
     """The backbone's levels after the image stream's linear map (:func:`~chord.models.features.map_pyramid`)."""
     hand_transforms: torch.Tensor | None = None
+    hand_keypoints: torch.Tensor | None = None
+    hand_surface: tuple[torch.Tensor, torch.Tensor] | None = None
+    """(points, normals) of :func:`chord.hand.pose_features.hand_surface`, for the surface pose features."""
     maps: tuple[torch.Tensor, ...] | None = None
     volumes: torch.Tensor | None = None
 
@@ -252,6 +262,9 @@ def stack_contexts(contexts: list[GSContext]) -> GSContext:
         prior_centre=cat([c.prior_centre for c in contexts]), category_index=cat([c.category_index for c in contexts]),
         pyramid=None if first.pyramid is None else [torch.cat(lv) for lv in zip(*[c.pyramid for c in contexts], strict=True)],
         hand_transforms=cat([c.hand_transforms for c in contexts]),
+        hand_keypoints=cat([c.hand_keypoints for c in contexts]),
+        hand_surface=None if first.hand_surface is None else tuple(
+            torch.cat(s) for s in zip(*[c.hand_surface for c in contexts], strict=True)),
         maps=None if first.maps is None else tuple(torch.cat(m) for m in zip(*[c.maps for c in contexts], strict=True)),
         volumes=cat([c.volumes for c in contexts]))
 
@@ -301,6 +314,9 @@ class ChordSDF(nn.Module):
             ctx.pyramid = map_pyramid(self.backbone.encode_image(image, c.input_size), self.image_map.weight)
         if c.use_pose:
             ctx.hand_transforms = batch["hand_transforms"]
+            if c.pose_feature in ("contactpose23", "hand_sdf1"):
+                ctx.hand_keypoints = batch["hand_keypoints"]
+                ctx.hand_surface = (batch["hand_surface"], batch["hand_surface_normals"])
         if c.use_appearance:
             ctx.maps = (batch["hand_depth"], batch["hand_normal"], batch["obj_depth"], batch["obj_normal"])
         if c.use_shape:
@@ -324,7 +340,9 @@ class ChordSDF(nn.Module):
         if c.use_shape:
             parts.append(self.shape.sample(ctx.volumes, points_can, ctx.category_index))
         if c.use_pose:
-            parts.append(points_in_joint_frames(points_cam, ctx.hand_transforms) / c.point_scale)
+            surface = ctx.hand_surface or (None, None)
+            parts.append(pose_feature(c.pose_feature, points_cam, ctx.hand_transforms, ctx.hand_keypoints, *surface,
+                                      scale=c.point_scale))
         return torch.cat(parts, dim=-1)
 
     def prior_distance(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:

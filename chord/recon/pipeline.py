@@ -29,6 +29,7 @@ from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
 from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
 from chord.hand import HandModel
+from chord.hand.pose_features import hand_surface
 from chord.models.gs import stack_contexts
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
@@ -216,8 +217,11 @@ class Reconstructor:
             d, n = downsample_maps(*(torch.as_tensor(np.asarray(a, np.float32)) for a in estimate.obj_maps), factor)
             obj_depth, obj_normal = d[None].to(self.device), n[None].to(self.device)
         with torch.no_grad():
+            surface, surface_normals = hand_surface(t(estimate.hand_vertices), self.hand_faces)
             ctx = m.gs.encode({"image": img[None], "K": K_s[None], "T_cam_prior": t(estimate.T_cam_prior),
-                               "hand_transforms": t(estimate.hand_transforms), "hand_depth": t(maps.hand_depth),
+                               "hand_transforms": t(estimate.hand_transforms), "hand_keypoints": t(estimate.joints_cam),
+                               "hand_surface": surface, "hand_surface_normals": surface_normals,
+                               "hand_depth": t(maps.hand_depth),
                                "hand_normal": t(maps.hand_normal), "obj_depth": obj_depth,
                                "obj_normal": obj_normal,
                                "category_index": torch.tensor([self.names.index(estimate.category)], device=self.device)})

@@ -32,6 +32,7 @@ from chord.data.augment import AugmentConfig, colour_jitter
 from chord.data.comic import ComicDataset
 from chord.data.sample import subsample_sdf
 from chord.hand import HandModel
+from chord.hand.pose_features import hand_surface
 from chord.models.gn import NormalDepthNet
 from chord.objects.categories import category_names
 from chord.recon.inputs import PriorRenderer, downsample_maps, render_pose_maps
@@ -40,7 +41,8 @@ from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
 from chord.train.sampling import untag
 
 GN_KEYS = ("image", "z_ref", "hand_depth", "hand_normal", "prior_depth", "prior_normal", "obj_depth", "obj_normal")
-GS_KEYS = ("image", "K", "T_cam_prior", "hand_transforms", "hand_depth", "hand_normal", "obj_depth", "obj_normal",
+GS_KEYS = ("image", "K", "T_cam_prior", "hand_transforms", "hand_keypoints", "hand_surface", "hand_surface_normals",
+           "hand_depth", "hand_normal", "obj_depth", "obj_normal",
            "category_index", "points_cam", "sdf")
 
 
@@ -104,8 +106,10 @@ class ChordSamples(Dataset):
                 out = hand(torch.from_numpy(pose).float()[None], s["hand_shape"][None], torch.from_numpy(transl).float()[None])
             maps = render_pose_maps(out.vertices[0].numpy(), faces, priors, s["category"], T, K_s.double().numpy(),
                                     (self.size, self.size))
+            surface, surface_normals = hand_surface(out.vertices, hand.faces)
             variant = {
                 "T_cam_prior": torch.from_numpy(T).float(), "hand_transforms": out.transforms[0],
+                "hand_keypoints": out.joints[0], "hand_surface": surface[0], "hand_surface_normals": surface_normals[0],
                 "hand_depth": torch.from_numpy(maps.hand_depth).half(), "hand_normal": torch.from_numpy(maps.hand_normal).half(),
                 "prior_depth": torch.from_numpy(maps.prior_depth).half(),
                 "prior_normal": torch.from_numpy(maps.prior_normal).half()}
@@ -144,6 +148,8 @@ class ChordSamples(Dataset):
                                  np.random.default_rng((self.seed, epoch, i, 2)))
         T = item["T_cam_obj"]
         out.update(K=item["K"], T_cam_prior=var["T_cam_prior"], hand_transforms=var["hand_transforms"],
+                   hand_keypoints=var["hand_keypoints"], hand_surface=var["hand_surface"],
+                   hand_surface_normals=var["hand_surface_normals"],
                    category_index=item["category_index"],
                    points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
         return out

@@ -71,11 +71,12 @@ def test_registry_rows_and_unavailable_tables():
     assert len({r.overrides for r in b.rows}) == 8 and b.rows[-1].paper == {"cd_est": 7.69, "cd_gt": 3.11}
     assert b.rows[0].paper == {"cd_est": 12.88, "cd_gt": 8.16}
     assert [r.name for r in TABLES["C"].rows] == ["voxel", "deepsdf", "dit"]
-    for name in "AD":
-        with pytest.raises(TableUnavailable, match=f"table {name} .* cannot run yet: it needs"):
-            TABLES[name].check_available()
-    TABLES["E"].check_available()
-    TABLES["F"].check_available()
+    with pytest.raises(TableUnavailable, match="table A .* cannot run yet: it needs"):
+        TABLES["A"].check_available()
+    for name in "DEF":
+        TABLES[name].check_available()
+    assert [r.overrides for r in TABLES["D"].rows] == [(f"gs.model.pose_feature={k}",) for k in
+                                                       ("contactpose23", "hand_sdf1", "ihoi45", "chord48")]
     e = TABLES["E"]
     assert [r.name for r in e.rows] == ["none", "normals", "depths", "joint", "separate"]
     assert all("data.object_maps=gt" in r.overrides for r in e.rows) and e.eval_overrides == ("object_maps=gt",)
@@ -174,7 +175,14 @@ def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny
     assert "| joint |" in (out / "table.md").read_text()
 
 
-@pytest.mark.parametrize("name, needs", [("D", "ContactPose 23-d"), ("A", "AlignSDF_C")])
+def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, tiny_dataset, priors):
+    (record,) = run_table(TABLES["D"], tiny_dataset, bench_b[0], "tiny", priors, progress=False, log=lambda _: None,
+                          rows=["contactpose23"])
+    assert record["config"]["gs"]["model"]["pose_feature"] == "contactpose23" and not record["trained"]["gn"]
+    assert math.isfinite(record["metrics"]["overall"]["cd_mm2"]) and record["metrics"]["samples"] == 2
+
+
+@pytest.mark.parametrize("name, needs", [("A", "AlignSDF_C")])
 def test_tables_chord_cannot_run_yet_exit_2_with_one_line(name, needs, tiny_dataset, tmp_path, capsys):
     assert main(["bench", "--table", name, "--data", str(tiny_dataset), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
