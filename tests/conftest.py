@@ -29,8 +29,9 @@ def bpy_python() -> Path:
 
 
 # A tiny generated dataset: two cheap categories, 3 instances each (train, val and test),
-# one grasp each (each with its own hand shape), short grasp optimisations.
-TINY = dict(categories=("box", "bottle"), instances=3, grasps=1, views=2, res=64, sdf_points=1000, seed=5)
+# one grasp each (each with its own hand shape), short grasp optimisations, one grasp try (the fast
+# optimisation's grasps rarely pass the full plausibility test: more tries would only cost time).
+TINY = dict(categories=("box", "bottle"), instances=3, grasps=1, views=2, res=64, sdf_points=1000, seed=5, grasp_tries=1)
 
 
 @pytest.fixture(scope="session")

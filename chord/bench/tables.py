@@ -146,19 +146,29 @@ TABLE_C = Table(
     columns=("prior",),
 )
 
-# The paper's Table 1 (\label{tab:cmp_sota}, "A. CHORD vs SOTAs"): CD (10 mm^2), PD (cm), PV (cm^3).
+# The paper's Table 1 (\label{tab:cmp_sota}, "A. CHORD vs SOTAs"): CD (10 mm^2), PD (cm), PV (cm^3). Its
+# supplementary (Sec. "CHORD -vs- AlignSDF_C and iHOI_C") defines AlignSDF_C as (x, x~, f_img(x)) -> SDF and
+# iHOI_C as (x, x~, f_img(x), f_pose(x)) -> SDF, x~ the query in the prior's canonical frame: here the shared
+# G_S with exactly those streams (chord.models.gs.VARIANTS). The paper retrained AlignSDF's and iHOI's own
+# networks with those inputs, so its AlignSDF_C (3.89 under +GT.pose) is not its Table B image-only row (8.16);
+# ours is the same network as Table B's "I" row (and shares its runs). The harness evaluates +GT.pose only
+# until a preceding model ships (issue 12): the +Est.pose columns and MPJPE stay the paper's.
+_POINTS_IMAGE = ("gs.model.use_appearance=false", "gs.model.use_shape=false")
 TABLE_A = Table(
-    "A", "CHORD against AlignSDF_C and iHOI_C",
-    rows=(Row("alignsdf_c", (), {"cd_est": 8.28, "cd_gt": 3.89, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.71,
-                                 "pv_gt": 3.16}),
-          Row("ihoi_c", (), {"cd_est": 8.14, "cd_gt": 3.80, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.61,
-                             "pv_gt": 3.03}),
-          Row("chord", (), {"cd_est": 7.69, "cd_gt": 3.11, "pd_est": 0.42, "pd_gt": 0.36, "pv_est": 2.79,
-                            "pv_gt": 2.30})),
-    pose="est",
-    missing="AlignSDF_C and iHOI_C as their own G_S query-frame variants (the paper's AlignSDF_C is not Table B's "
-            "image-only row: 3.89 vs 8.16 under +GT.pose) and the +Est.pose columns with MPJPE from a preceding "
-            "model trained with G_S",
+    "A", "CHORD against AlignSDF_C and iHOI_C (category-level: the prior's pose given)",
+    rows=(Row("alignsdf_c", (*_POINTS_IMAGE, "gs.model.use_pose=false"),
+              {"cd_est": 8.28, "cd_gt": 3.89, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.71, "pv_gt": 3.16},
+              ("x, x~, image",)),
+          Row("ihoi_c", (*_POINTS_IMAGE, "gs.model.use_pose=true"),
+              {"cd_est": 8.14, "cd_gt": 3.80, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.61, "pv_gt": 3.03},
+              ("x, x~, image, pose",)),
+          Row("chord", ("gs.model.use_appearance=true", "gs.model.use_shape=true", "gs.model.use_pose=true"),
+              {"cd_est": 7.69, "cd_gt": 3.11, "pd_est": 0.42, "pd_gt": 0.36, "pv_est": 2.79, "pv_gt": 2.30},
+              ("x, x~, image, appearance, shape, pose",))),
+    pose="gt",
+    paper_columns=(("cd_gt", "paper CD (10 mm², +GT.pose)"), ("pd_gt", "paper PD (cm, +GT.pose)"),
+                   ("pv_gt", "paper PV (cm³, +GT.pose)"), ("cd_est", "paper CD (10 mm², +Est.pose)")),
+    columns=("G_S inputs",),
 )
 
 # The paper's "D. Different Pose Feature" (\label{table:pose_ablation}, +Est.pose): numbers in the missing

@@ -13,7 +13,7 @@ from PIL import Image
 
 import chord.bench.harness as harness
 from chord.bench.harness import PRESETS, plan_row, run_table, stage_done
-from chord.bench.tables import TABLES, Row, TableUnavailable, get_table, row_overrides_ok
+from chord.bench.tables import TABLES, Row, Table, TableUnavailable, get_table, row_overrides_ok
 from chord.cli import main
 
 B_ROWS = ["I", "I+A+S+P"]
@@ -71,10 +71,16 @@ def test_registry_rows_and_unavailable_tables():
     assert len({r.overrides for r in b.rows}) == 8 and b.rows[-1].paper == {"cd_est": 7.69, "cd_gt": 3.11}
     assert b.rows[0].paper == {"cd_est": 12.88, "cd_gt": 8.16}
     assert [r.name for r in TABLES["C"].rows] == ["voxel", "deepsdf", "dit"]
-    with pytest.raises(TableUnavailable, match="table A .* cannot run yet: it needs"):
-        TABLES["A"].check_available()
-    for name in "DEF":
+    for name in "ABCDEF":
         TABLES[name].check_available()
+    with pytest.raises(TableUnavailable, match="table X .* cannot run yet: it needs a model"):
+        Table("X", "a table", missing="a model").check_available()
+    a = TABLES["A"]
+    assert [r.name for r in a.rows] == ["alignsdf_c", "ihoi_c", "chord"]
+    # AlignSDF_C is the shared G_S with Table B's image-only streams (the supplementary's inputs); CHORD its full row
+    b_rows = {r.name: set(r.overrides) for r in TABLES["B"].rows}
+    assert set(a.rows[0].overrides) == b_rows["I"] and set(a.rows[2].overrides) == b_rows["I+A+S+P"]
+    assert set(a.rows[1].overrides) == b_rows["I+P"]
     assert [r.overrides for r in TABLES["D"].rows] == [(f"gs.model.pose_feature={k}",) for k in
                                                        ("contactpose23", "hand_sdf1", "ihoi45", "chord48")]
     e = TABLES["E"]
@@ -180,14 +186,6 @@ def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, t
                           rows=["contactpose23"])
     assert record["config"]["gs"]["model"]["pose_feature"] == "contactpose23" and not record["trained"]["gn"]
     assert math.isfinite(record["metrics"]["overall"]["cd_mm2"]) and record["metrics"]["samples"] == 2
-
-
-@pytest.mark.parametrize("name, needs", [("A", "AlignSDF_C")])
-def test_tables_chord_cannot_run_yet_exit_2_with_one_line(name, needs, tiny_dataset, tmp_path, capsys):
-    assert main(["bench", "--table", name, "--data", str(tiny_dataset), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and needs in err and err.startswith(f"chord: error: table {name} ")
-    assert not (tmp_path / "o").exists()
 
 
 def test_presets_share_the_budget_rules():

@@ -68,7 +68,7 @@ def test_resume_after_kill_gives_the_same_arrays(tiny_dataset, tiny_config, tmp_
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "chord.cli", "data", "generate", "--out", str(out), "--categories", "box,bottle",
            "--instances", "3", "--grasps", "1", "--views", "2", "--res", "64", "--sdf-points", "1000",
-           "--preset", "fast", "--seed", "5", "--workers", "2", "--no-progress"]
+           "--preset", "fast", "--seed", "5", "--workers", "2", "--no-progress", "--set", "grasp_tries=1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "samples").glob("*.npz"))) < 3:
