@@ -601,6 +601,9 @@ def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collecti
         from chord.render.blender import blender_python
 
         blender_python()  # fail now, in one line, if no Blender Python is configured
+    for cat in config.categories:  # before anything is written
+        if instance_count(config, cat) == 0:
+            raise ValueError(f"no {cat} instances: instances=0 and {config.objects} holds no usable {cat} mesh")
     root.mkdir(parents=True, exist_ok=True)
     refuse_other_dataset(root, config)
     stale = fmt.remove_stale_temporaries(root, instances)
@@ -611,9 +614,6 @@ def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collecti
         f"{len(files['samples'])} samples at {config.res}px -> {root}"
         + (f" (resuming: {done} samples on disk, {stale} stale temporary files removed)" if done or stale else "")
     )
-    for cat in config.categories:
-        if instance_count(config, cat) == 0:
-            raise ValueError(f"no {cat} instances: instances=0 and {config.objects} holds no usable {cat} mesh")
     for rec in library(config)[1]:
         log(f"chord data generate: skipped {rec['file']} ({rec['category']}): {rec['reason']}")
     if instances is None or not (root / "manifest.json").exists():

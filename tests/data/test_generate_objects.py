@@ -66,3 +66,4 @@ def test_no_instances_at_all_is_refused(tmp_path):
     (tmp_path / "lib" / "box" / "bad.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
     with pytest.raises(ValueError, match="no box instances: instances=0 and .* holds no usable box mesh"):
         generate(tmp_path / "d", config(tmp_path / "lib", instances=0), workers=1, progress=False, log=lambda *_: None)
+    assert not (tmp_path / "d").exists()  # refused before anything was written
