@@ -232,7 +232,8 @@ def _orient_by_skew(vertices, faces, mean, axes: np.ndarray, scale: np.ndarray) 
 def _estimated_rotation(mesh: trimesh.Trimesh, cat: Category) -> np.ndarray:
     """(3,3) R with canonical = R @ source, from principal axes and skewness."""
     if cat.principal_axes is None:
-        flags = "--up AXIS (the handle gives the front)" if cat.name == "mug" else "--up AXIS --front AXIS"
+        flags = {"mug": "--up AXIS (the handle gives the front)",
+                 "camera": "--up AXIS (the lens gives the front)"}.get(cat.name, "--up AXIS --front AXIS")
         raise ValueError(f"a {cat.name}'s axes cannot be estimated from its shape: give {flags}, e.g. --up +z "
                          f"({cat.frame}; import_mesh(up=, front=))")
     mean, cov, total = _surface_moments(mesh.vertices, mesh.faces)
@@ -364,6 +365,25 @@ def _mug_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
     return best
 
 
+def _camera_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
+    """Source axis (signed, normal to ``up``) that becomes canonical +x for a camera: the lens is the
+    narrow part at one end of a horizontal axis (its end quarter has the smallest cross-section box),
+    the lens axis becomes +z and x = y cross z (so the grip is at -x, the user's right)."""
+    v = _surface_samples(mesh)
+    best, smallest = None, np.inf
+    for i in range(3):
+        if up[i] != 0:
+            continue
+        other = [k for k in range(3) if k != i and up[k] == 0][0]
+        for sign in (1.0, -1.0):
+            t = sign * v[:, i]
+            end = v[t > t.max() - 0.25 * np.ptp(t)]
+            area = float(np.ptp(end[:, other]) * np.ptp(end @ up))
+            if area < smallest:
+                best, smallest = np.eye(3)[i] * sign, area
+    return np.cross(up, best)
+
+
 def _rotation(mesh: trimesh.Trimesh, cat: Category, up: str | None, front: str | None) -> np.ndarray:
     if up is None:
         if front is not None:
@@ -376,8 +396,8 @@ def _rotation(mesh: trimesh.Trimesh, cat: Category, up: str | None, front: str |
             if abs(float(u @ f)) > 0:
                 raise ValueError(f"up {up!r} and front {front!r} must be different axes")
             return np.stack([f, u, np.cross(f, u)])
-        if cat.name == "mug":  # the handle gives the front
-            f = _mug_front(mesh, u)
+        if cat.name in ("mug", "camera"):  # the handle, or the lens, gives the front
+            f = (_mug_front if cat.name == "mug" else _camera_front)(mesh, u)
             return np.stack([f, u, np.cross(f, u)])
         if cat.principal_axes is None:
             raise ValueError(f"a {cat.name}'s front cannot be estimated from its shape: give --front AXIS too "
@@ -455,7 +475,8 @@ def import_mesh(
 
     Automatic frames are then fixed by the category's :data:`ORIENTATION_RULES` (a knife's handle
     at -x and edge at -y, a bottle's cap at +y, a sprayer's head at +y and nozzle at +x); a mug
-    given only ``up`` takes its front (+x) from the handle; a camera needs both axes.
+    given only ``up`` takes its front (+x) from the handle, a camera from its lens (the narrow end of a
+    horizontal axis becomes +z).
 
     The result is centred on its axis-aligned bounding box (as the generators' instances are).
     Repairs (see :func:`repair_mesh`) and remaining problems are listed in ``report``; a mesh

@@ -5,10 +5,10 @@ Eight files, modelled here from solid primitives (not by chord's procedural fami
 written the way real downloads come: different formats (OBJ, PLY, STL), units (m, cm, mm) and
 axes (z up, turned), one with a missing face, one that is not a mesh at all::
 
-    DIR/objects.json          axes the meshes need (a mug and a camera cannot be read by shape)
+    DIR/objects.json          the up axes of the mug and the camera (their fronts: handle, lens)
     DIR/knife/chef.stl        mm, turned arbitrarily: the frame is estimated
     DIR/mug/diner.obj         cm, z up (objects.json: up +z; the front comes from the handle)
-    DIR/camera/compact.ply    m, z up, lens along -y (objects.json: up +z, front +x)
+    DIR/camera/compact.ply    m, z up, lens along -y (objects.json: up +z; the lens gives the front)
     DIR/bottle/water.obj      m, lying along x: the frame is estimated
     DIR/bottle/sauce.ply      cm, upside down: the frame is estimated
     DIR/box/tea.obj           m, one face missing (repaired)
@@ -120,7 +120,7 @@ def write_example_meshes(root: str | Path) -> list[Path]:
                        "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n")
     manifest = {"objects": [
         {"file": "mug/diner.obj", "up": "+z"},
-        {"file": "camera/compact.ply", "up": "+z", "front": "+x"},
+        {"file": "camera/compact.ply", "up": "+z"},
     ]}
     with atomic_path(root / "objects.json") as tmp:
         tmp.write_text(json.dumps(manifest, indent=1) + "\n")

@@ -94,10 +94,6 @@ def test_given_up_and_front(tmp_path):
     np.testing.assert_allclose(im.T_canon_source[:3, :3], R, atol=1e-12)
     assert same_points(im.mesh.vertices, canon.vertices, 1e-5)
     check_transform(im, src)
-    # up only, no principal-axis rule and no handle to go by: the front must be given, by CLI flag
-    write_obj(tmp_path / "camera.obj", src, canon.faces)
-    with pytest.raises(ValueError, match="give --front AXIS"):
-        import_mesh(tmp_path / "camera.obj", "camera", up="+z", units="m")
     with pytest.raises(ValueError, match="different axes"):
         import_mesh(tmp_path / "mug.obj", "mug", up="+z", front="-z")
     with pytest.raises(ValueError, match="bad axis"):
@@ -246,6 +242,19 @@ def test_automatic_frames_of_generated_shapes_are_the_right_way_round(tmp_path, 
     assert A[1, 1] > np.cos(np.radians(16))  # up stays up
     if category != "bottle":  # a bottle may turn freely about its axis
         assert A[0, 0] > np.cos(np.radians(16))
+
+
+def test_camera_given_up_takes_its_front_from_the_lens(tmp_path):
+    from chord.objects.example_meshes import compact_camera
+
+    cam = compact_camera()  # canonical: lens +z, grip -x
+    for P in (np.eye(3)[[2, 0, 1]], np.array([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])):  # y -> z, lens -> x; y -> y, lens -> -x
+        write_obj(tmp_path / "c.obj", cam.vertices @ P.T, cam.faces)
+        up = "+" + "xyz"[int(np.argmax(P[:, 1]))]
+        im = import_mesh(tmp_path / "c.obj", "camera", up=up, units="m")
+        np.testing.assert_allclose(im.T_canon_source[:3, :3] @ P, np.eye(3), atol=1e-12)
+    with pytest.raises(ValueError, match="give --up AXIS \\(the lens gives the front\\)"):
+        import_mesh(tmp_path / "c.obj", "camera", units="m")
 
 
 def test_mug_given_up_takes_its_front_from_the_handle(tmp_path):
