@@ -34,7 +34,9 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
   G_N config), G_S cut from 14 to 5 epochs (the shipped cpu G_S takes ~40 min for 14, so
   ~14 min per row, estimated), evaluated on 36 test samples (~6.5 s each: ~4 min). Table B:
   25 + 8 x 18 = ~170 min; Table C needs a G_N per prior method: 3 x (25 + 18) = ~130 min
-  (estimates from those measurements, not a measured table).
+  (estimates from those measurements, not a measured table). Measured on Table B's first row
+  (2026-12-16, comic6, the 2 cores shared with other jobs): G_N 24 min, G_S 33 min, evaluation
+  7 min -- on a machine of its own a table takes longer than the estimate, about 4-5 hours.
 * ``paper`` -- Appendix A on a GPU (``train.chord.paper``: ResNet-34, 256^2 images, batch 32,
   100 epochs, lr 1e-4 decayed to 1e-5 after 70), every test sample.
 """
