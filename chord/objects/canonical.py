@@ -347,22 +347,18 @@ def _surface_samples(mesh: trimesh.Trimesh) -> np.ndarray:
     return sample_surface_points(mesh.vertices, mesh.faces, 20_000, np.random.default_rng(0))
 
 
+def _horizontal_axes(up: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The four signed source axes normal to the axis ``up``, each with the other horizontal axis."""
+    idx = [i for i in range(3) if up[i] == 0]
+    return [(sign * np.eye(3)[i], np.eye(3)[j]) for i, j in (idx, idx[::-1]) for sign in (1.0, -1.0)]
+
+
 def _mug_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
     """Source axis (signed, normal to ``up``) pointing from the body's axis to the handle: of the
     four, the one along which the surface reaches farthest from the surface's median."""
     v = _surface_samples(mesh)
     v = v - np.median(v, axis=0)
-    best, reach = None, -np.inf
-    for i in range(3):
-        if up[i] != 0:
-            continue
-        for sign in (1.0, -1.0):
-            a = np.zeros(3)
-            a[i] = sign
-            r = float((v @ a).max())
-            if r > reach:
-                best, reach = a, r
-    return best
+    return max(_horizontal_axes(up), key=lambda ab: float((v @ ab[0]).max()))[0]
 
 
 def _camera_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
@@ -370,18 +366,13 @@ def _camera_front(mesh: trimesh.Trimesh, up: np.ndarray) -> np.ndarray:
     narrow part at one end of a horizontal axis (its end quarter has the smallest cross-section box),
     the lens axis becomes +z and x = y cross z (so the grip is at -x, the user's right)."""
     v = _surface_samples(mesh)
-    best, smallest = None, np.inf
-    for i in range(3):
-        if up[i] != 0:
-            continue
-        other = [k for k in range(3) if k != i and up[k] == 0][0]
-        for sign in (1.0, -1.0):
-            t = sign * v[:, i]
-            end = v[t > t.max() - 0.25 * np.ptp(t)]
-            area = float(np.ptp(end[:, other]) * np.ptp(end @ up))
-            if area < smallest:
-                best, smallest = np.eye(3)[i] * sign, area
-    return np.cross(up, best)
+
+    def end_section(ab) -> float:
+        t = v @ ab[0]
+        end = v[t > t.max() - 0.25 * np.ptp(t)]
+        return float(np.ptp(end @ ab[1]) * np.ptp(end @ up))
+
+    return np.cross(up, min(_horizontal_axes(up), key=end_section)[0])
 
 
 def _rotation(mesh: trimesh.Trimesh, cat: Category, up: str | None, front: str | None) -> np.ndarray:
