@@ -593,7 +593,6 @@ def cmd_reconstruct(args) -> int:
     import trimesh
 
     from chord.hand import load_hand_model
-    from chord.io.weights import read_manifest
     from chord.objects.categories import category_names
     from chord.recon.photo import image_tensor, reconstruct_crop
     from chord.recon.pipeline import Estimate, Reconstructor, estimate_from_image, hand_estimate
@@ -611,9 +610,8 @@ def cmd_reconstruct(args) -> int:
     reconstructor = Reconstructor(models, hand, config)
     T_given = _read_json_array(args.object_pose, "T_cam_obj", (4, 4)) if args.object_pose is not None else None
     object_from = args.object_from
-    if object_from == "auto":
-        shipped = "preceding" in {e["name"] for e in read_manifest()}
-        object_from = "preceding" if args.preceding is not None or shipped else "grasp"
+    if object_from == "auto":  # the typical grasp places the prior closer than the shipped network (docs/models.md)
+        object_from = "preceding" if args.preceding is not None else "grasp"
     need_preceding = (args.hand is None and args.hand_from == "preceding") or (T_given is None and object_from == "preceding")
     preceding = iknet = None
     if need_preceding:
@@ -751,14 +749,12 @@ def cmd_demo(args) -> int:
     """``chord demo``: generate examples, reconstruct them with the shipped (or given) weights, write a report."""
     from chord.demo import run_demo
     from chord.hand import load_hand_model
-    from chord.io.weights import read_manifest
 
     config = _resolve_config(args)
     models = _chord_models(args)
     hand = load_hand_model()
     preceding = iknet = None
-    have_preceding = args.preceding is not None or "preceding" in {e["name"] for e in read_manifest()}
-    if config.pose == "est" or (config.pose == "auto" and have_preceding):
+    if config.pose == "est" or (config.pose == "auto" and args.preceding is not None):
         preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
     try:
         result = run_demo(args.out, models, hand, config, preceding, iknet, workers=args.workers,
@@ -1091,10 +1087,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--object-pose", type=Path, default=None, help="JSON with T_cam_obj (4x4): the prior's pose to use")
     p.add_argument("--object-from", choices=("auto", "grasp", "preceding"), default="auto",
                    help="where the prior's pose comes from without --object-pose: the preceding network or the "
-                   "category's typical grasp (default auto: preceding when --preceding is given or weights ship)")
+                   "category's typical grasp (default auto: preceding when --preceding is given, else grasp, which "
+                   "places the prior closer than the shipped network: docs/models.md)")
     _add_photo_model_options(p)
     p.add_argument("--preceding", type=Path, default=None,
-                   help="preceding-model checkpoint (default: the shipped one, when chord ships one)")
+                   help="preceding-model checkpoint (default: the shipped one; used by --hand-from preceding and "
+                   "--object-from preceding)")
     p.add_argument("--turntable", action="store_true", help="also write turntable.gif: the meshes turning")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     if full("reconstruct"):

@@ -17,8 +17,10 @@ Steps (each a part used elsewhere, nothing demo-only but the page's text):
 
 Poses: ``pose=est`` runs the preceding models (hand keypoints + IK, object pose) on each image;
 ``pose=gt`` gives G_N and G_S the examples' true poses (the paper's "+GT.pose" rows);
-``pose=auto`` (the default) uses ``est`` when preceding weights are available, else ``gt``,
-and the report says which.
+``pose=auto`` (the default) uses ``est`` when a preceding checkpoint is given (``--preceding``),
+else ``gt``, and the report says which. The shipped preceding network is not the default: its
+median errors on unseen test instances (hand keypoints 55 mm root-relative, object prior 75 mm
+and 96 degrees; docs/models.md) would hide what G_N and G_S do; ``pose=est`` runs it.
 """
 
 from __future__ import annotations
@@ -58,8 +60,8 @@ class DemoConfig(Config):
     seed: int = 2026
     """Seed of the generated examples (no shipped network was trained on this seed's instances)."""
     pose: str = setting("auto", choices=("auto", "gt", "est"))
-    """Poses given to G_N and G_S: the preceding models' (est), the examples' true ones (gt), or est when
-    preceding weights are available, else gt (auto)."""
+    """Poses given to G_N and G_S: the preceding models' (est; the shipped ones unless --preceding is given),
+    the examples' true ones (gt), or est when a preceding checkpoint is given, else gt (auto)."""
     recon: ReconConfig = setting(factory=ReconConfig)
     """Surface extraction and IK."""
 
@@ -142,7 +144,8 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
                          "reference": ref, "mesh": rec.mesh, "hand": s["hand"], "target": s["target"],
                          "note": rec.message})
     source = ("the preceding models' hand and object poses (+Est.pose)" if pose == "est" else
-              "the examples' true hand and object poses (+GT.pose): no preceding weights are shipped yet")
+              "the examples' true hand and object poses (+GT.pose; --set pose=est runs the shipped preceding "
+              "models, whose errors docs/models.md gives)")
     intro = (f"CHORD on {len(rows)} generated images of unseen instances, from {source}. Blue: the reconstruction; "
              "skin: the hand; green, translucent: the ground truth. Drag to rotate, scroll to zoom. "
              "Metrics as in `chord eval chord`: Chamfer distance and F-scores against the ground truth, the hand's "

@@ -3,11 +3,12 @@
 Usage (maintainers; see chord/io/weights.py for the manifest format)::
 
     .venv/bin/python scripts/ship_weights.py --name preceding --kind preceding \
-        --ckpt runs/preceding/checkpoints/best.ckpt --half \
+        --ckpt runs/preceding/checkpoints/best.ckpt --int8 \
         --data-command "chord data generate ..." --train-command "chord train preceding ..." \
         --train-seconds 2700 --hardware "2-core CPU" --metrics eval/metrics.json
 
-Writes ``chord/weights/<name>.pt`` (network weights and config only; float16 with --half)
+Writes ``chord/weights/<name>.pt`` (network weights and config only; float16 with --half,
+per-channel int8 weights with --int8)
 and its entry in ``chord/weights/manifest.json`` (file, sha256, config, data command,
 training command, time and hardware, test metrics), both atomically. Every version stays in
 the repository's history, so ship rarely; all shipped files together must stay under 25 MB.
@@ -31,6 +32,8 @@ def main() -> int:
     ap.add_argument("--kind", required=True, help="checkpoint kind: preceding, iknet, ...")
     ap.add_argument("--ckpt", type=Path, required=True, help="training checkpoint to export")
     ap.add_argument("--half", action="store_true", help="store floating-point weights as float16")
+    ap.add_argument("--int8", action="store_true", help="store weight matrices and kernels as int8 with a "
+                    "float16 scale per output channel (half of float16's size), the rest as float16")
     ap.add_argument("--data-command", default="", help="the command that made the training data")
     ap.add_argument("--train-command", required=True, help="the training command")
     ap.add_argument("--train-seconds", type=float, required=True, help="measured wall time of the training")
@@ -39,11 +42,15 @@ def main() -> int:
     args = ap.parse_args()
 
     out = WEIGHTS_DIR / f"{args.name}.pt"
-    staged = export_weights(args.ckpt, WEIGHTS_DIR / f".{args.name}.staged.pt", args.kind, half=args.half)
+    storage = "int8" if args.int8 else "float16" if args.half else "float32"
+    staged = export_weights(args.ckpt, WEIGHTS_DIR / f".{args.name}.staged.pt", args.kind, storage=storage)
     config, _ = read_checkpoint(staged, args.kind)
-    metrics = {p.stem if len(args.metrics) > 1 else "test": json.loads(p.read_text()) for p in args.metrics}
+    stems = [p.stem for p in args.metrics]
+    names = stems if len(set(stems)) == len(stems) else [p.parent.name for p in args.metrics]  # DIR/metrics.json
+    metrics = {name if len(args.metrics) > 1 else "test": json.loads(p.read_text())
+               for name, p in zip(names, args.metrics, strict=True)}
     entry = {"name": args.name, "kind": args.kind, "file": out.name, "sha256": sha256_file(staged),
-             "bytes": staged.stat().st_size, "dtype": "float16" if args.half else "float32", "config": config,
+             "bytes": staged.stat().st_size, "dtype": storage, "config": config,
              "data_command": args.data_command, "training": {"command": args.train_command,
                                                               "seconds": args.train_seconds,
                                                               "hardware": args.hardware},

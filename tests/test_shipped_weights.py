@@ -53,3 +53,29 @@ def test_the_shipped_chord_networks_reconstruct_a_generated_sample(tiny_dataset)
     # measured when shipped (box-00000-g00-v00): F@10mm 0.67, CD 271 mm^2 against the posed prior's 918
     assert isinstance(rec.mesh, trimesh.Trimesh) and got.fscore_10mm > 0.5
     assert got.chamfer_mm2 < 0.5 * ref.chamfer_mm2
+
+
+def test_the_shipped_preceding_network_loads_from_int8_and_estimates_a_generated_sample(tiny_dataset):
+    from chord.data.augment import hand_crop
+    from chord.data.comic import ComicDataset
+    from chord.io.torch_file import read_torch_file
+    from chord.objects.categories import category_names
+    from chord.recon.models import load_preceding
+
+    path = shipped_weights("preceding")
+    assert read_torch_file(path, "weights")["storage"] == "int8"
+    entry = {e["name"]: e for e in read_manifest()}["preceding"]
+    for metrics in entry["test_metrics"].values():  # the evaluations it was shipped with (IK optim, iknet)
+        m = metrics["model"]["overall"]
+        assert m["mpjpe_rr_mm"]["median"] < 0.7 * metrics["reference"]["overall"]["mpjpe_rr_mm"]["median"]
+    model = load_preceding(path).eval()
+    c = model.config
+    s = hand_crop(ComicDataset(tiny_dataset, "test", sdf_points=0)[0], c.input_size, c.crop_expand)
+    with torch.no_grad():
+        out = model({"image": s["image"][None], "K": s["K"][None],
+                     "category_index": torch.tensor([category_names().index(s["category"])])})
+    R = out.R_cam_obj[0]
+    torch.testing.assert_close(R.T @ R, torch.eye(3), atol=1e-4, rtol=0)
+    rr = (out.joints_cam[0] - out.joints_cam[0, :1]) - (s["joints_cam"] - s["joints_cam"][:1])
+    assert torch.isfinite(out.joints_cam).all() and rr.norm(dim=-1).mean() < 0.2  # root-relative, metres
+    assert 0.1 < out.joints_cam[0, 0, 2].item() < 2.0  # a wrist in front of the camera

@@ -83,25 +83,72 @@ def read_checkpoint(path: str | Path, kind: str, required: tuple[str, ...] = ())
     if missing or ck.get("kind", kind) != kind:
         raise ValueError(f"{path}: not a chord {kind} checkpoint (its config lacks {missing or 'nothing'}, "
                          f"kind {ck.get('kind', 'unknown')!r})")
-    state = {k.removeprefix("network."): v.float() if torch.is_floating_point(v) else v
-             for k, v in ck["state_dict"].items()}
+    state = dequantize(ck["state_dict"]) if ck.get("storage") == "int8" else ck["state_dict"]
+    state = {k.removeprefix("network."): v.float() if torch.is_floating_point(v) else v for k, v in state.items()}
     return config, state
 
 
-def export_weights(checkpoint: str | Path, out: str | Path, kind: str, half: bool = False) -> Path:
-    """Write a checkpoint's network weights and config only (no optimiser state), optionally as float16.
+QUANT_SUFFIX = ".int8_scale"
+"""``state[name + QUANT_SUFFIX]`` holds the per-output-channel scales of an int8-stored ``state[name]``."""
 
-    The file (``{"kind", "chord_config", "state_dict"}``) is written atomically and loads with
-    ``torch.load(..., weights_only=True)``; :func:`read_checkpoint` reads it like the checkpoint.
+
+def quantize(state: dict) -> dict:
+    """Float weights of two or more dimensions (and 256+ values) as int8 with one float16 scale per slice
+    of the first dimension (a convolution's or linear layer's output channel)
+    (symmetric: ``w ~ q * scale``, ``|q| <= 127``); other floats (biases, norms) as float16.
+
+    Halves float16's size for a network of convolutions and linear layers; the error per weight is
+    at most half a step, ``max|w| / 254`` of its output channel.
+    """
+    import torch
+
+    out = {}
+    for k, v in state.items():
+        if not torch.is_floating_point(v):
+            out[k] = v
+        elif v.ndim >= 2 and v.numel() >= 256:
+            flat = v.float().reshape(v.shape[0], -1)
+            scale = (flat.abs().amax(dim=1) / 127.0).clamp_min(1e-7).half().float()  # rounded as stored
+            out[k] = (flat / scale[:, None]).round().clamp(-127, 127).to(torch.int8).reshape(v.shape)
+            out[k + QUANT_SUFFIX] = scale.half()
+        else:
+            out[k] = v.half()
+    return out
+
+
+def dequantize(state: dict) -> dict:
+    """The inverse of :func:`quantize` (float32 weights)."""
+    out = {}
+    for k, v in state.items():
+        if k.endswith(QUANT_SUFFIX):
+            continue
+        scale = state.get(k + QUANT_SUFFIX)
+        out[k] = v.float() * scale.float().reshape(-1, *[1] * (v.ndim - 1)) if scale is not None else v
+    return out
+
+
+def export_weights(checkpoint: str | Path, out: str | Path, kind: str, half: bool = False,
+                   storage: str | None = None) -> Path:
+    """Write a checkpoint's network weights and config only (no optimiser state).
+
+    ``storage``: "float32", "float16" (``half=True``) or "int8" (:func:`quantize`: per-channel int8
+    weights, float16 elsewhere). The file (``{"kind", "chord_config", "state_dict", "storage"}``) is
+    written atomically and loads with ``torch.load(..., weights_only=True)``; :func:`read_checkpoint`
+    reads it like the checkpoint, in float32.
     """
     import torch
 
     from chord.io.atomic import atomic_path
 
+    storage = storage or ("float16" if half else "float32")
+    if storage not in ("float32", "float16", "int8"):
+        raise ValueError(f"storage must be float32, float16 or int8, got {storage!r}")
     config, state = read_checkpoint(checkpoint, kind)
-    if half:
+    if storage == "float16":
         state = {k: v.half() if torch.is_floating_point(v) else v for k, v in state.items()}
+    elif storage == "int8":
+        state = quantize(state)
     out = Path(out)
     with atomic_path(out) as tmp:
-        torch.save({"kind": kind, "chord_config": config, "state_dict": state}, tmp)
+        torch.save({"kind": kind, "chord_config": config, "state_dict": state, "storage": storage}, tmp)
     return out

@@ -38,13 +38,18 @@ def _gaussian(centres: torch.Tensor, n: int, sigma: float) -> torch.Tensor:
     return g / g.sum(-1, keepdim=True).clamp_min(1e-12)
 
 
-def heatmap_divergence(p_xy: torch.Tensor, p_z: torch.Tensor, target: torch.Tensor, sigma: float = 1.0) -> torch.Tensor:
-    """DSNT's regulariser (Nibali et al., 2018): the Jensen-Shannon divergence of each heatmap's
-    marginals to Gaussians (``sigma`` bins) at the target, mean over points; (B,) per sample.
+def heatmap_divergence(p_xy: torch.Tensor, p_z: torch.Tensor, target: torch.Tensor, sigma: float = 1.0,
+                       kind: str = "js") -> torch.Tensor:
+    """A divergence of each heatmap's marginals to Gaussians (``sigma`` bins) at the target,
+    mean over points; (B,) per sample.
 
     Soft-argmax alone leaves a from-scratch network on near-uniform heatmaps, where it barely
     learns; pulling the heatmaps towards a peak at the target gives the features a strong,
-    local signal. Args: p_xy (B,J,H,W), p_z (B,J,D) from :func:`integrate`; target (B,J,3) in (0,1).
+    local signal. ``kind="js"``: DSNT's regulariser (Nibali et al., 2018), the Jensen-Shannon
+    divergence, whose gradient on the logits scales with ``p`` and so vanishes on a near-uniform
+    heatmap of many bins; ``kind="ce"``: the cross-entropy ``-sum q log p`` (KL(q||p) plus q's
+    entropy), whose logit gradient is ``p - q`` whatever ``p`` is. Args: p_xy (B,J,H,W), p_z (B,J,D)
+    from :func:`integrate`; target (B,J,3) in (0,1).
     """
     H, W = p_xy.shape[-2:]
     q_xy = _gaussian(target[..., 1], H, sigma)[..., :, None] * _gaussian(target[..., 0], W, sigma)[..., None, :]
@@ -56,7 +61,13 @@ def heatmap_divergence(p_xy: torch.Tensor, p_z: torch.Tensor, target: torch.Tens
         kl = lambda a: (a * (torch.log(a.clamp_min(1e-12)) - torch.log(m.clamp_min(1e-12)))).sum(-1)  # noqa: E731
         return 0.5 * (kl(p) + kl(q))
 
-    return (js(p_xy, q_xy) + js(p_z, q_z)).mean(-1)
+    def ce(p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        return -(q.flatten(2) * torch.log(p.flatten(2).clamp_min(1e-12))).sum(-1)
+
+    if kind not in ("js", "ce"):
+        raise ValueError(f"heatmap divergence must be 'js' or 'ce', got {kind!r}")
+    div = js if kind == "js" else ce
+    return (div(p_xy, q_xy) + div(p_z, q_z)).mean(-1)
 
 
 class VolumetricHead(nn.Module):

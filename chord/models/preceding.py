@@ -72,6 +72,14 @@ class PrecedingConfig(Config):
     """Weight of DSNT's Jensen-Shannon heatmap regulariser (Gaussians of heatmap_sigma bins at the targets)."""
     heatmap_sigma: float = setting(1.0, gt=0)
     """Width (bins) of the regulariser's target Gaussians."""
+    heatmap_scale: float = setting(1.0, gt=0)
+    """Factor on the heatmap logits before the softmax (an inverse temperature). A soft-argmax over
+    depth_bins x 32^2 bins must move logits by about ln(bins) ~ 10 to localise; Adam changes a weight by
+    about lr per step, so with 1 (IPR's plain softmax) a from-scratch head needs thousands of steps to
+    get there. 8 halved the keypoint error of a 64-image overfit after 100 steps (cpu preset)."""
+    heatmap_loss: str = setting("js", choices=("js", "ce"))
+    """The heatmap regulariser's divergence: 'js' (DSNT's Jensen-Shannon) or 'ce' (cross-entropy, whose
+    gradient does not vanish on the near-uniform heatmaps of a network trained from scratch)."""
     w_rotation: float = setting(1.0, ge=0)
     """Weight of the symmetry-aware L1 on the object's rotation axes."""
 
@@ -153,7 +161,7 @@ class PrecedingModel(nn.Module):
         size = tuple(image.shape[-2:])
         stages = self.backbone.encode_image(image, self.config.input_size)
         c5 = stages[-1]
-        uvz, p_xy, p_z = integrate(self.volumes(stages))
+        uvz, p_xy, p_z = integrate(self.volumes(stages) * self.config.heatmap_scale)
         pooled = c5.mean(dim=(2, 3))
         log_root = torch.log(reference_depth(K, size, self.config.root_extent)) + self.root(pooled).squeeze(-1)
         points = lift(uvz, log_root.exp(), K, size, self.config.depth_range)
@@ -205,7 +213,8 @@ def preceding_loss(out: PrecedingOutput, batch: dict, config: PrecedingConfig) -
     }
     weights = {"uv": config.w_uv, "depth": config.w_depth, "root": config.w_root, "rotation": config.w_rotation}
     if config.w_heatmap > 0 and out.p_xy is not None:
-        terms["heatmap"] = heatmap_divergence(out.p_xy, out.p_z, target, config.heatmap_sigma).mean()
+        terms["heatmap"] = heatmap_divergence(out.p_xy, out.p_z, target, config.heatmap_sigma,
+                                              config.heatmap_loss).mean()
         weights["heatmap"] = config.w_heatmap
     terms["total"] = sum(weights[k] * v for k, v in terms.items())
     return terms

@@ -17,12 +17,13 @@ Presets: ``cpu`` (the default; trains the shipped networks on a 2-core CPU) and 
 from __future__ import annotations
 
 import functools
+import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from torch import nn
 
-from chord.config import Config, setting
+from chord.config import Config, setting, to_dict
 from chord.data.augment import AugmentConfig
 from chord.hand import load_hand_model
 from chord.models.backbone import BackboneConfig
@@ -190,9 +191,31 @@ def _trained_gn(run: Path) -> NormalDepthNet:
     return load_gn(path)[0]
 
 
+_PREPARED: dict = {}
+"""The last stage's prepared samples, keyed by everything they are made from (the dataset, the data settings,
+the stage, the seed and the G_N checkpoint whose maps they hold). Preparing renders and runs G_N over every
+sample (~10 minutes on comic6 with 2 cores); a ``chord bench`` table trains one G_S per row on the same samples."""
+
+
+def _samples_key(data: str | Path, stage: StageExperiment, categories: list[str], gn_path: Path | None) -> str:
+    """What a stage's prepared samples are made from, as a string (see :data:`_PREPARED`)."""
+    from chord.data import comic_format as fmt
+
+    def stamp(path: Path) -> list:
+        return [str(path), path.stat().st_mtime_ns]
+
+    d = stage.data
+    priors = [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior") for c in categories]
+    return json.dumps([str(Path(data).resolve()), fmt.read_manifest(Path(data)).get("sha256sums"), to_dict(d),
+                       stage.stage, stage.train.seed, priors, stamp(gn_path) if gn_path else None], sort_keys=True)
+
+
 def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,
                 progress: bool = True) -> FitResult:
-    """Train one stage on the ``train`` split of ``data`` (validating on ``val``) in the run folder ``out``."""
+    """Train one stage on the ``train`` split of ``data`` (validating on ``val``) in the run folder ``out``.
+
+    The prepared samples are reused by the next call in this process with the same data, data settings, stage,
+    seed and G_N checkpoint (:data:`_PREPARED`)."""
     d, t = stage.data, stage.train
     categories = dataset_categories(data, d.categories)
     meshes = load_priors(d, categories)
@@ -200,13 +223,20 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
     common = dict(stage=stage.stage, size=d.image_size, priors=renderer, hand=hand, perturb=d.perturb,
                   variants=d.variants, sdf_points=d.sdf_points, seed=t.seed, categories=tuple(categories),
                   progress=progress)
+    gn_path = None
     if stage.stage == "gs" and d.object_maps == "gn":
+        gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
-    train = ChordSamples(data, "train", augment=d.augment, **common)
-    try:
-        val = ChordSamples(data, "val", **{**common, "variants": 1})
-    except ValueError:
-        val = None
+    key = _samples_key(data, stage, categories, gn_path)
+    if _PREPARED.get("key") != key:  # one set at a time: a table's rows share it, a new one replaces it
+        _PREPARED.clear()
+        train = ChordSamples(data, "train", augment=d.augment, **common)
+        try:
+            val = ChordSamples(data, "val", **{**common, "variants": 1})
+        except ValueError:
+            val = None
+        _PREPARED.update(key=key, train=train, val=val)
+    train, val = _PREPARED["train"], _PREPARED["val"]
     loss = GNLoss(stage.gn) if stage.stage == "gn" else functools.partial(gs_loss, config=stage.gs)
     return fit(lambda: TaskModule(build_network(stage, meshes), loss, t), DataModule(train, val, t, tag_epoch=True),
                stage, out, resume=resume, progress=progress)

@@ -36,11 +36,12 @@ INPUT_KEYS = ("image", "K", "joints_cam", "T_cam_obj", "category_index")
 class PrecedingExperiment(Config):
     """Everything that determines a preceding-model run."""
 
-    model: PrecedingConfig = setting(factory=PrecedingConfig)
-    """The network and its loss weights."""
+    model: PrecedingConfig = setting(factory=lambda: PrecedingConfig(heatmap_scale=8.0, depth_bins=16))
+    """The network and its loss weights (cpu: sharper heatmap logits and 16 depth bins, which cut a step's
+    time by a third on a 2-core CPU; the depth is still read to a fraction of a 31 mm bin by the soft-argmax)."""
     augment: AugmentConfig = setting(factory=AugmentConfig)
     """Training augmentations (validation samples are not augmented)."""
-    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=26, batch_size=16, lr=1e-3, lr_milestones=(20,)))
+    train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=54, batch_size=16, lr=1e-3, lr_milestones=(44,)))
     """Optimiser, schedule, hardware."""
     categories: tuple[str, ...] = ()
     """Train on these categories only (empty: every category of the dataset)."""

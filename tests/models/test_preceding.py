@@ -75,6 +75,41 @@ def test_heatmap_divergence_is_zero_at_the_target_gaussian_and_grows_away_from_i
     assert 0.3 < d_uniform < d_far <= 2 * np.log(2) + 1e-6  # JS is bounded by log 2 per marginal
 
 
+def test_cross_entropy_heatmap_loss_is_the_targets_entropy_at_the_target_and_keeps_a_gradient_on_flat_maps():
+    D, H, W = 8, 16, 12
+    target = torch.tensor([[[4.5 / W, 10.5 / H, 2.5 / D]]])
+    z, y, x = torch.meshgrid(torch.arange(D), torch.arange(H), torch.arange(W), indexing="ij")
+    _, p_xy, p_z = integrate((-((x - 4.0) ** 2 + (y - 10.0) ** 2 + (z - 2.0) ** 2) / 2.0)[None, None])
+    q_xy, q_z = p_xy.flatten(), p_z.flatten()  # the sigma=1 Gaussians at the target are the targets
+    entropy = -(q_xy * q_xy.log()).sum() - (q_z * q_z.log()).sum()
+    ce = heatmap_divergence(p_xy, p_z, target, kind="ce")
+    torch.testing.assert_close(ce, entropy[None], atol=1e-5, rtol=0)  # both marginals, mean over the one point
+    # on a flat map JS's logit gradient scales with p (vanishing as the bins grow); CE's is p - q
+    logits = torch.zeros(1, 1, D, H, W, requires_grad=True)
+    grads = {}
+    for kind in ("js", "ce"):
+        _, p_xy, p_z = integrate(logits)
+        (g,) = torch.autograd.grad(heatmap_divergence(p_xy, p_z, target, kind=kind).sum(), logits)
+        grads[kind] = g.abs().max().item()
+    assert grads["ce"] > 10 * grads["js"]  # measured: 15x on these 768 bins; the gap grows with the bins
+    with pytest.raises(ValueError, match="'js' or 'ce'"):
+        heatmap_divergence(p_xy, p_z, target, kind="kl")
+
+
+def test_heatmap_scale_multiplies_the_logits_before_the_soft_argmax():
+    torch.manual_seed(0)
+    cfg = PrecedingConfig(backbone=BackboneConfig(depth=18, width=8), input_size=64, head_channels=16, depth_bins=4)
+    plain, sharp = PrecedingModel(cfg).eval(), PrecedingModel(PrecedingConfig(**{**cfg.__dict__, "heatmap_scale": 5.0}))
+    sharp.load_state_dict(plain.state_dict())
+    sharp.eval()
+    batch = {"image": torch.rand(2, 3, 64, 64), "K": torch.tensor([[200.0, 0, 32], [0, 200, 32], [0, 0, 1]]).expand(2, 3, 3),
+             "category_index": torch.tensor([0, 3])}
+    with torch.no_grad():
+        logits = plain.volumes(plain.backbone.encode_image(batch["image"], 64))
+        torch.testing.assert_close(sharp(batch).uvz, integrate(5.0 * logits)[0])
+        torch.testing.assert_close(plain(batch).uvz, integrate(logits)[0])
+
+
 def test_pyramid_head_adds_the_finer_stages():
     head = VolumetricHead(64, points=3, depth_bins=4, channels=8, skip_channels=(32, 16, 8)).eval()  # BN: fixed statistics
     stages = [torch.randn(2, 8, 32, 32), torch.randn(2, 16, 16, 16), torch.randn(2, 32, 8, 8), torch.randn(2, 64, 4, 4)]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+import chord.train.chord as chord_training
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
 from chord.models.gn import GNConfig, NormalDepthNet
@@ -62,7 +63,16 @@ def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, tiny_priors):
     assert not torch.equal(g["prior_depth"], torch.zeros(32, 32))
 
 
-def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path):
+def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path, monkeypatch):
+    prepared = []
+
+    class Counted(chord_training.ChordSamples):
+        def __init__(self, *args, **kwargs):
+            prepared.append(args[1])
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(chord_training, "ChordSamples", Counted)
+    monkeypatch.setattr(chord_training, "_PREPARED", {})
     e = tiny_chord_experiment(tiny_priors)
     tiny_train = e.gs.train
     runs = train_chord(tiny_dataset, tmp_path / "run", e, progress=False)
@@ -70,9 +80,17 @@ def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path):
     for s in ("gn", "gs"):
         assert (tmp_path / "run" / s / "checkpoints" / "last.ckpt").is_file()
         assert np.isfinite(runs[s].metrics["train/total_epoch"])
+    assert prepared == ["train", "val"] * 2  # each stage prepares its samples
     longer = replace(e, gs=replace(e.gs, train=replace(tiny_train, epochs=2)))
     again = train_chord(tiny_dataset, tmp_path / "run", longer, stage="gs", resume=True, progress=False)
     assert again["gs"].resumed_from_epoch == 1
+    assert len(prepared) == 4  # the same data, settings, seed and G_N: G_S's samples were reused
+    gs = stage_experiment(longer, "gs")
+    gn_ckpt = tmp_path / "run" / "gn" / "checkpoints" / "last.ckpt"
+    key = chord_training._samples_key(tiny_dataset, gs, ["box", "bottle"], gn_ckpt)
+    other_seed = replace(gs, train=replace(gs.train, seed=1))
+    assert chord_training._samples_key(tiny_dataset, other_seed, ["box", "bottle"], gn_ckpt) != key
+    assert chord_training._samples_key(tiny_dataset, gs, ["box", "bottle"], None) != key
     assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
 
 
