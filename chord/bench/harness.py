@@ -37,6 +37,9 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
   (estimates from those measurements, not a measured table). Measured on Table B's first row
   (2026-12-16, comic6, the 2 cores shared with other jobs): G_N 24 min, G_S 33 min, evaluation
   7 min -- on a machine of its own a table takes longer than the estimate, about 4-5 hours.
+  About 9 of G_S's 33 minutes were preparing its samples (rendering the perturbed poses and
+  running G_N over every image); rows of one process now share them
+  (:data:`chord.train.chord._PREPARED`), so only a table's first G_S row pays for it.
 * ``paper`` -- Appendix A on a GPU (``train.chord.paper``: ResNet-34, 256^2 images, batch 32,
   100 epochs, lr 1e-4 decayed to 1e-5 after 70), every test sample.
 """
