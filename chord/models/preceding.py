@@ -76,10 +76,11 @@ class PrecedingConfig(Config):
     """Factor on the heatmap logits before the softmax (an inverse temperature). A soft-argmax over
     depth_bins x 32^2 bins must move logits by about ln(bins) ~ 10 to localise; Adam changes a weight by
     about lr per step, so with 1 (IPR's plain softmax) a from-scratch head needs thousands of steps to
-    get there. 8 halved the keypoint error of a 64-image overfit after 100 steps (cpu preset)."""
+    get there. 8 (the cpu preset) cut a 64-image overfit's keypoint error after 100 steps from 26 to 20 px."""
     heatmap_loss: str = setting("js", choices=("js", "ce"))
     """The heatmap regulariser's divergence: 'js' (DSNT's Jensen-Shannon) or 'ce' (cross-entropy, whose
-    gradient does not vanish on the near-uniform heatmaps of a network trained from scratch)."""
+    gradient does not vanish on the near-uniform heatmaps of a network trained from scratch; measured no faster
+    than js on comic6, docs/models.md)."""
     w_rotation: float = setting(1.0, ge=0)
     """Weight of the symmetry-aware L1 on the object's rotation axes."""
 

@@ -37,8 +37,8 @@ class PrecedingExperiment(Config):
     """Everything that determines a preceding-model run."""
 
     model: PrecedingConfig = setting(factory=lambda: PrecedingConfig(heatmap_scale=8.0, depth_bins=16))
-    """The network and its loss weights (cpu: sharper heatmap logits and 16 depth bins, which cut a step's
-    time by a third on a 2-core CPU; the depth is still read to a fraction of a 31 mm bin by the soft-argmax)."""
+    """The network and its loss weights (cpu: sharper heatmap logits and 16 depth bins, which cut an epoch
+    from 83 s to 65 s on a 2-core CPU; the soft-argmax still reads depth to a fraction of a 31 mm bin)."""
     augment: AugmentConfig = setting(factory=AugmentConfig)
     """Training augmentations (validation samples are not augmented)."""
     train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=54, batch_size=16, lr=1e-3, lr_milestones=(44,)))
