@@ -152,7 +152,8 @@ TABLE_C = Table(
 # G_S with exactly those streams (chord.models.gs.VARIANTS). The paper retrained AlignSDF's and iHOI's own
 # networks with those inputs, so its AlignSDF_C (3.89 under +GT.pose) is not its Table B image-only row (8.16);
 # ours is the same network as Table B's "I" row (and shares its runs). The harness evaluates +GT.pose only
-# until a preceding model ships (issue 12): the +Est.pose columns and MPJPE stay the paper's.
+# (the shipped preceding network's errors, docs/models.md, are not yet evaluated per row): the +Est.pose
+# columns and MPJPE stay the paper's.
 _POINTS_IMAGE = ("gs.model.use_appearance=false", "gs.model.use_shape=false")
 TABLE_A = Table(
     "A", "CHORD against AlignSDF_C and iHOI_C (category-level: the prior's pose given)",

@@ -89,7 +89,8 @@ def read_checkpoint(path: str | Path, kind: str, required: tuple[str, ...] = ())
 
 
 QUANT_SUFFIX = ".int8_scale"
-"""``state[name + QUANT_SUFFIX]`` holds the per-output-channel scales of an int8-stored ``state[name]``."""
+"""``state[name + QUANT_SUFFIX]`` holds the scales (one per slice of the first dimension) of an int8-stored
+``state[name]``."""
 
 
 def quantize(state: dict) -> dict:
@@ -127,11 +128,10 @@ def dequantize(state: dict) -> dict:
     return out
 
 
-def export_weights(checkpoint: str | Path, out: str | Path, kind: str, half: bool = False,
-                   storage: str | None = None) -> Path:
+def export_weights(checkpoint: str | Path, out: str | Path, kind: str, storage: str = "float32") -> Path:
     """Write a checkpoint's network weights and config only (no optimiser state).
 
-    ``storage``: "float32", "float16" (``half=True``) or "int8" (:func:`quantize`: per-channel int8
+    ``storage``: "float32", "float16" or "int8" (:func:`quantize`: per-channel int8
     weights, float16 elsewhere). The file (``{"kind", "chord_config", "state_dict", "storage"}``) is
     written atomically and loads with ``torch.load(..., weights_only=True)``; :func:`read_checkpoint`
     reads it like the checkpoint, in float32.
@@ -140,7 +140,6 @@ def export_weights(checkpoint: str | Path, out: str | Path, kind: str, half: boo
 
     from chord.io.atomic import atomic_path
 
-    storage = storage or ("float16" if half else "float32")
     if storage not in ("float32", "float16", "int8"):
         raise ValueError(f"storage must be float32, float16 or int8, got {storage!r}")
     config, state = read_checkpoint(checkpoint, kind)

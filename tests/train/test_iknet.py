@@ -41,7 +41,7 @@ def test_train_iknet_command_writes_a_run_that_loads(tiny_dataset, tmp_path, cap
     hand = load_hand_model()
     net = load_iknet(out / "checkpoints" / "best.ckpt", hand)
     assert net.config.width == 32 and not net.training
-    slim = export_weights(out / "checkpoints" / "best.ckpt", tmp_path / "iknet.pt", "iknet", half=True)
+    slim = export_weights(out / "checkpoints" / "best.ckpt", tmp_path / "iknet.pt", "iknet", storage="float16")
     small = load_iknet(slim, hand)
     x = {"joints_cam": torch.randn(4, 21, 3) * 0.05}
     torch.testing.assert_close(small(x).pose, net(x).pose, atol=5e-2, rtol=0)
