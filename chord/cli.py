@@ -726,22 +726,24 @@ def cmd_eval_chord(args) -> int:
 
 def cmd_bench(args) -> int:
     """``chord bench``: train, evaluate and report the rows of one of the paper's tables; draw its bar chart."""
-    from chord.bench.harness import run_table
+    from chord.bench.harness import run_table, table_tag
     from chord.bench.table_report import chart_series, table_lines
-    from chord.bench.tables import get_table
-    from chord.viz.charts import bar_chart
+    from chord.bench.tables import POSE_LABELS, get_table
+    from chord.viz.charts import Bars, bar_charts
 
     table = get_table(args.table)
     table.check_available()  # before any work: one line, exit 2
     rows = [r.strip() for r in args.rows.split(",") if r.strip()] if args.rows else None
     records = run_table(table, args.data, args.out, args.preset, args.priors, progress=not args.no_progress,
-                        rows=rows)
+                        rows=rows, seed=args.seed)
     lines = table_lines(table, records)
-    groups, series = chart_series(table, lines, records[0]["eval"]["pose"])
-    bar_chart(groups, series, f"Table {table.name}: {table.title} (preset {args.preset})", "Chamfer distance (mm²)",
-              args.out / "chart.png")
-    print((args.out / "table.md").read_text())
-    print(f"wrote {args.out}/results.csv, table.md, chart.png, rows/ (one record per row), runs/")
+    panels = [Bars(*chart_series(table, lines, pose), title=POSE_LABELS[pose], ylabel="Chamfer distance (mm²)")
+              for pose in table.poses]
+    folder = args.out / table_tag(table, args.seed)
+    seed = "" if args.seed is None else f", G_S seed {args.seed}"
+    bar_charts(panels, folder / "chart.png", f"Table {table.name}: {table.title} (preset {args.preset}{seed})")
+    print((folder / "table.md").read_text())
+    print(f"wrote {folder}/results.csv, table.md, chart.png; {args.out}/rows/ (one record per row), runs/")
     return 0
 
 
@@ -1150,12 +1152,14 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "bench", help="one of the paper's tables (A-F) with one command: train, evaluate, table.md, chart",
         description="Reproduce a table of the CHORD paper: train (or reuse) what each row needs with the same "
         "budget for every row (G_N once per G_N config, shared by the rows; each row's G_S on it), reconstruct the "
-        "test split with ground-truth poses (+GT.pose) and score it as `chord eval chord` does, then write "
-        "OUT/results.csv, OUT/table.md (ours in mm² and in the paper's 10 mm² beside the paper's figures; preset, "
-        "data, date and hardware in its header), OUT/chart.png and OUT/rows/<table>-<row>.json (metrics overall "
-        "and per category, seconds, seeds, hardware, config). Runs are keyed by the resolved config, the dataset's "
-        "checksums and the prior files: rerunning reuses finished rows, and a killed run picks up at the row and "
-        "stage it was on. Tables chord cannot run yet exit with status 2 and say what they need.",
+        "test split with ground-truth poses (+GT.pose; Table A also with the shipped preceding network's, "
+        "+Est.pose, and its MPJPE) and score it as `chord eval chord` does, then write OUT/<table>/results.csv, "
+        "OUT/<table>/table.md (ours in mm² and in the paper's 10 mm² beside the paper's figures and the undeformed "
+        "prior's; preset, data, date and hardware in its header), OUT/<table>/chart.png and "
+        "OUT/rows/<table>-<row>.json (metrics overall and per category, seconds, seeds, hardware, config). Runs are "
+        "keyed by the resolved config, the dataset's checksums and the prior files: tables sharing OUT share runs, "
+        "rerunning reuses finished rows, and a killed run picks up at the row and stage it was on. Tables chord "
+        "cannot run yet exit with status 2 and say what they need.",
     )
     p.add_argument("--table", required=True, type=str.upper, choices=tuple("ABCDEF"),
                    help="the paper's table: A (vs AlignSDF_C/iHOI_C), B (the three awarenesses), C (priors), "
@@ -1171,6 +1175,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    "needs the voxel, deepsdf and dit files")
     p.add_argument("--rows", default=None, metavar="NAME,NAME",
                    help="run only these rows of the table (comma-separated names as in table.md, e.g. I,I+A+S+P)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="train each row's G_S with this seed instead of the preset's (G_N is kept and shared), to "
+                   "measure the spread of rows; writes OUT/<table>-seed<S>/ and OUT/rows/<table>-seed<S>-<row>.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (log lines only)")
     p.set_defaults(func=cmd_bench)
 

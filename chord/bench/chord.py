@@ -4,7 +4,8 @@ Per sample, in the camera frame: the reconstruction's Chamfer distance (mm^2; th
 tables use 10 mm^2), F-scores at 5 and 10 mm (30,000 surface samples each), the penetration
 depth (cm) of the hand the pipeline used (ground truth with ``pose=gt``, the IK hand of the
 estimated keypoints with ``pose=est``) into the reconstruction and their intersection
-volume (cm^3, 0.5 cm voxels). The reference is the prior placed at the same pose, with no
+volume (cm^3, 0.5 cm voxels), and the MPJPE (mm) of the keypoints the pipeline used (zero, up to
+the hand model's rounding, with ``pose=gt``). The reference is the prior placed at the same pose, with no
 deformation. With ``pose=est`` the preceding model takes the crop around the true keypoints
 (evaluation protocols give the hand's box, as ``chord eval preceding`` does).
 
@@ -32,6 +33,9 @@ from chord.models.preceding import PrecedingModel
 from chord.recon.pipeline import ReconConfig, Reconstruction, Reconstructor, estimate_from_image, estimate_from_sample
 
 METRICS = ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3")
+"""The reconstruction's metrics (the prior-at-pose reference has them too)."""
+HAND_METRICS = ("mpjpe_mm",)
+"""The hand estimate's metrics (the model's rows only)."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +102,8 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             hand_mesh = trimesh.Trimesh(est.hand_vertices, faces, process=False)
             prior = reconstructor.models.priors[s["category"]].copy().apply_transform(est.T_cam_prior)
             common = {"sample_id": s["sample_id"], "split": sp, "category": s["category"]}
-            row = {**common, "surface": rec.mesh is not None, "queries": rec.queries,
+            mpjpe = 1000 * np.linalg.norm(np.asarray(est.joints_cam) - s["joints_cam"].double().numpy(), axis=-1).mean()
+            row = {**common, "surface": rec.mesh is not None, "queries": rec.queries, "mpjpe_mm": float(mpjpe),
                    **{f"{k}_s": v for k, v in rec.seconds.items()}}
             if rec.mesh is not None:
                 row.update(score(rec.mesh, target, hand_mesh))
@@ -117,12 +122,12 @@ def write_chord_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: 
     """``metrics.json`` (means and medians per category and overall, model and reference) and ``samples.csv``."""
     out.mkdir(parents=True, exist_ok=True)
     scored = [r for r in rows if r["surface"]]
-    metrics = {**meta, "no_surface": len(rows) - len(scored), "model": summarise(scored, METRICS),
+    metrics = {**meta, "no_surface": len(rows) - len(scored), "model": summarise(scored, METRICS + HAND_METRICS),
                "reference": summarise(ref_rows, METRICS)}
     write_json(out / "metrics.json", metrics)
     joined = [{**r, **{f"ref_{m}": ref[m] for m in METRICS}} for r, ref in zip(rows, ref_rows, strict=True)]
     timing = sorted({k for r in rows for k in r if k.endswith("_s")})
-    write_csv(out / "samples.csv", joined, ["sample_id", "split", "category", "surface", *METRICS,
+    write_csv(out / "samples.csv", joined, ["sample_id", "split", "category", "surface", *METRICS, *HAND_METRICS,
                                             *[f"ref_{m}" for m in METRICS], "queries", *timing])
     return metrics
 

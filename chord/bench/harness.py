@@ -2,14 +2,19 @@
 
 :func:`run_table` turns each row into a :class:`chord.train.chord.ChordExperiment` (the
 preset's, with the row's overrides), trains what the row needs, evaluates it on the test
-split with ground-truth poses (``+GT.pose``; no preceding model is shipped) and writes::
+split under each of the table's pose settings (``Table.poses``: ground-truth poses, ``+GT.pose``,
+for every table; Table A adds the shipped preceding network's, ``+Est.pose``) and writes::
 
     OUT/runs/gn-<key>/gn/      a G_N run, shared by every row whose G_N config, data and priors agree
     OUT/runs/row-<key>/gn      -> ../gn-<key>/gn (a relative symlink; a copy where links are refused)
     OUT/runs/row-<key>/gs/     the row's G_S run (trained on that G_N's predicted maps)
-    OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of its evaluation
+    OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of one evaluation (one per pose)
     OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done)
-    OUT/results.csv, OUT/table.md         the table (:mod:`chord.bench.table_report`)
+    OUT/<table>/results.csv, table.md     the table (:mod:`chord.bench.table_report`); chart.png (the CLI)
+
+Tables share OUT: each writes its own folder ``OUT/<table>/`` and reuses the others' runs. With a
+second G_S seed (``seed=``, ``chord bench --seed S``) the folder is ``OUT/<table>-seed<S>/`` and
+the records ``OUT/rows/<table>-seed<S>-<row>.json``.
 
 Keys. A row's key is a short SHA-256 of its resolved experiment (:func:`chord.config.to_dict`),
 the dataset's manifest ``sha256sums`` and the SHA-256 of each prior file it reads; G_N's key
@@ -46,6 +51,7 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -57,7 +63,7 @@ from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from chord.bench.chord import METRICS, ChordEvalConfig, evaluate_chord, write_chord_report
+from chord.bench.chord import HAND_METRICS, METRICS, ChordEvalConfig, evaluate_chord, write_chord_report
 from chord.bench.report import write_json
 from chord.bench.table_report import write_table
 from chord.bench.tables import Row, Table, row_overrides_ok
@@ -261,9 +267,21 @@ def hardware(accelerator: str) -> dict:
             "platform": platform.platform()}
 
 
+@functools.cache
+def shipped_preceding():
+    """The shipped preceding network (``chord/weights/preceding.pt``, SHA-256 checked) and its file's SHA-256:
+    what ``+Est.pose`` evaluations estimate the hand and the prior's pose with."""
+    from chord.io.weights import shipped_weights
+    from chord.recon.models import load_preceding
+
+    path = shipped_weights("preceding")
+    return load_preceding(path), hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
                  log: Callable[[str], None]) -> tuple[dict, float, bool]:
-    """Reconstruct and score the test split with ``run``'s G_N and G_S (or read back a finished evaluation).
+    """Reconstruct and score the test split with ``run``'s G_N and G_S (or read back a finished evaluation);
+    ``config.pose == "est"`` takes the poses from :func:`shipped_preceding` (optimisation IK by default).
 
     Returns:
         (the metrics of :func:`chord.bench.chord.write_chord_report`, seconds, whether it was read back).
@@ -275,70 +293,98 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     folder = run / "eval" / short_hash(key_dict(config))
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
-        log(f"  evaluation: reusing {folder}")
+        log(f"  evaluation ({config.pose} pose): reusing {folder}")
         return metrics, float(metrics.get("seconds", float("nan"))), True
-    log(f"  evaluation: {config.limit or 'every'} test samples into {folder}")
+    log(f"  evaluation ({config.pose} pose): {config.limit or 'every'} test samples into {folder}")
     t = time.perf_counter()
     hand = load_hand_model()
+    preceding, meta = None, {}
+    if config.pose == "est":
+        preceding, sha = shipped_preceding()
+        meta = {"preceding_sha256": sha}
     models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
     rows, refs, _ = evaluate_chord(Reconstructor(models, hand, config.recon), hand, data, "test", config,
-                                   progress=progress)
+                                   preceding=preceding, progress=progress)
     seconds = time.perf_counter() - t
     metrics = write_chord_report(rows, refs, folder, {"ckpt": str(run), "data": str(data), "split": "test",
-                                                      "config": to_dict(config), "seconds": seconds})
+                                                      "config": to_dict(config), "seconds": seconds, **meta})
     return metrics, seconds, False
 
 
 def _means(summary: dict) -> dict:
-    return {m: summary[m]["mean"] for m in METRICS if m in summary}
+    return {m: summary[m]["mean"] for m in (*METRICS, *HAND_METRICS) if m in summary}
 
 
-def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, out: Path, preset: str, config: BenchPreset,
-            data_sha: str, progress: bool, log: Callable[[str], None]) -> dict:
-    """Train (or reuse) and evaluate one row; writes and returns its record ``OUT/rows/<table>-<row>.json``."""
+def _record_metrics(metrics: dict) -> dict:
+    """A row record's metrics: the means overall and per category, the reference's, the sample counts."""
+    model = metrics["model"]
+    return {"overall": _means(model["overall"]), "per_category": {c: _means(s) for c, s in model["per_category"].items()},
+            "reference": _means(metrics["reference"]["overall"]), "samples": model["samples"],
+            "no_surface": metrics["no_surface"]}
+
+
+def record_poses(record: dict) -> dict[str, dict]:
+    """``{pose: metrics}`` of a row record (records written before ``by_pose`` hold their one pose's)."""
+    return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
+
+
+def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path: Path, preset: str,
+            config: BenchPreset, data_sha: str, progress: bool, log: Callable[[str], None]) -> dict:
+    """Train (or reuse) and evaluate one row under each of ``table.poses``; writes its record to
+    ``record_path`` (:func:`row_record_path`) and returns it."""
     e = plan.experiment
     gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
     _link_gn(plan)
     gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
-    metrics, eval_s, eval_reused = evaluate_run(plan.run, data, config.eval, progress, log)
-    model = metrics["model"]
+    by_pose, eval_s, eval_reused = {}, {}, {}
+    for pose in table.poses:
+        metrics, eval_s[pose], eval_reused[pose] = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
+                                                                progress, log)
+        by_pose[pose] = _record_metrics(metrics)
+    main = table.poses[0]
     record = {
         "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
-        "eval": key_dict(config.eval), "data": str(data), "data_sha256sums": data_sha,
+        "eval": key_dict(replace(config.eval, pose=main)), "data": str(data), "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "metrics": {"overall": _means(model["overall"]),
-                    "per_category": {c: _means(s) for c, s in model["per_category"].items()},
-                    "reference": _means(metrics["reference"]["overall"]),
-                    "samples": model["samples"], "no_surface": metrics["no_surface"]},
-        "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s},
-        "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused},
+        "metrics": by_pose[main], "by_pose": by_pose,
+        "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s[main],
+                    **{f"eval_{p}": eval_s[p] for p in table.poses[1:]}},
+        "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused[main]},
         "seeds": {"gn": e.gn.train.seed, "gs": e.gs.train.seed},
         "hardware": hardware(e.gs.train.accelerator),
         "run": str(plan.run), "overrides": list(row.overrides), "config": to_dict(e),
     }
-    write_json(row_record_path(out, table, row), record)
+    write_json(record_path, record)
     return record
 
 
-def row_record_path(out: Path, table: Table, row: Row) -> Path:
-    """``OUT/rows/<table>-<row>.json``."""
-    return Path(out) / "rows" / f"{table.name}-{row.name}.json"
+def table_tag(table: Table, seed: int | None = None) -> str:
+    """The name of a table's outputs: its letter, ``-seed<S>`` added for a G_S seed other than the preset's."""
+    return table.name if seed is None else f"{table.name}-seed{seed}"
 
 
-def finished_record(path: Path, key: str, config: BenchPreset) -> dict | None:
-    """The row record at ``path`` when it is of ``key`` and the same evaluation settings, else None."""
+def row_record_path(out: Path, table: Table, row: Row, seed: int | None = None) -> Path:
+    """``OUT/rows/<table>[-seed<S>]-<row>.json``."""
+    return Path(out) / "rows" / f"{table_tag(table, seed)}-{row.name}.json"
+
+
+def finished_record(path: Path, key: str, config: BenchPreset, poses: Sequence[str] = ("gt",)) -> dict | None:
+    """The row record at ``path`` when it is of ``key``, the same evaluation settings and has every pose of
+    ``poses`` evaluated, else None."""
     if not path.is_file():
         return None
     try:
         record = json.loads(path.read_text())
     except json.JSONDecodeError:
         return None
-    return record if record.get("key") == key and record.get("eval") == key_dict(config.eval) else None
+    if record.get("key") != key or record.get("eval") != key_dict(replace(config.eval, pose=poses[0])):
+        return None
+    return record if set(poses) <= set(record_poses(record)) else None
 
 
 def run_table(table: Table, data: str | Path, out: str | Path, preset: str | BenchPreset = "cpu",
               priors: str | Path | None = None, progress: bool = True, log: Callable[[str], None] = print,
-              rows: Sequence[str] | None = None) -> list[dict]:
+              rows: Sequence[str] | None = None, seed: int | None = None) -> list[dict]:
     """Train, evaluate and report the rows of ``table`` (all, or those named in ``rows``) on dataset ``data``.
 
     Args:
@@ -347,6 +393,9 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
             :class:`BenchPreset`. priors: the folder of ``<category>_<method>.prior`` files (default: the
             preset experiment's ``data.priors``). progress: progress bars. log: one call per line of news.
         rows: row names to run (default: every row).
+        seed: G_S's training seed (initialisation, pose perturbations, SDF samples, batch order) instead of
+            the preset's, to measure the spread of a row; G_N keeps the preset's and is shared. The table's
+            outputs go to ``OUT/<table>-seed<S>/`` and its records to ``OUT/rows/<table>-seed<S>-<row>.json``.
     Returns:
         The rows' records (those of ``OUT/rows/*.json``), in the table's order.
     Raises:
@@ -362,19 +411,23 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         name, config = "custom", preset
     if table.eval_overrides:
         config = replace(config, eval=resolve(config.eval, overrides=table.eval_overrides))
-    out, selected = Path(out), table.select(rows)
+    if seed is not None:
+        e = config.experiment
+        config = replace(config, experiment=replace(e, gs=replace(e.gs, train=replace(e.gs.train, seed=seed))))
+    out, selected, tag = Path(out), table.select(rows), table_tag(table, seed)
     data_sha = data_fingerprint(data)
     plans = [plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected]
     records = []
     for i, (row, plan) in enumerate(zip(selected, plans, strict=True), 1):
-        record = finished_record(row_record_path(out, table, row), plan.key, config)
+        path = row_record_path(out, table, row, seed)
+        record = finished_record(path, plan.key, config, table.poses)
         if record is not None:
-            log(f"[table {table.name}] row {i}/{len(selected)} {row.name}: done before, reusing its record")
+            log(f"[table {tag}] row {i}/{len(selected)} {row.name}: done before, reusing its record")
         else:
-            log(f"[table {table.name}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
-            record = run_row(table, row, plan, data, out, name, config, data_sha, progress, log)
+            log(f"[table {tag}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
+            record = run_row(table, row, plan, data, path, name, config, data_sha, progress, log)
         records.append(record)
-    write_table(out, table, records, {"preset": name, "data": str(data), "data_sha256sums": data_sha,
-                                      "pose": config.eval.pose, "limit": config.eval.limit})
-    log(f"[table {table.name}] wrote {out}/results.csv, {out}/table.md")
+    write_table(out / tag, table, records, {"preset": name, "data": str(data), "data_sha256sums": data_sha,
+                                            "limit": config.eval.limit, "seed_gs": config.experiment.gs.train.seed})
+    log(f"[table {tag}] wrote {out / tag}/results.csv, table.md")
     return records

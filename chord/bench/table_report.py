@@ -25,16 +25,41 @@ HEADERS = {"cd_mm2": "CD (mm²)", "cd_10mm2": "CD (10 mm²)", "f5": "F@5mm", "f1
 NAN = float("nan")
 
 
+EXTRA = ("cd_mm2", "cd_10mm2", "pd_cm", "pv_cm3", "mpjpe_mm")
+"""Our figures under each pose setting after a table's first (Table A's +Est.pose), suffixed ``_<pose>``."""
+EXTRA_HEADERS = {"cd_mm2": "CD (mm²", "cd_10mm2": "CD (10 mm²", "pd_cm": "PD (cm", "pv_cm3": "PV (cm³",
+                 "mpjpe_mm": "MPJPE (mm"}
+
+
 def _ours(means: dict) -> dict:
     cd = means.get("cd_mm2", NAN)
-    return {"cd_mm2": cd, "cd_10mm2": cd / PAPER_UNIT_MM2, **{m: means.get(m, NAN) for m in OURS[2:]}}
+    return {"cd_mm2": cd, "cd_10mm2": cd / PAPER_UNIT_MM2, **{m: means.get(m, NAN) for m in (*OURS[2:], "mpjpe_mm")}}
+
+
+def _poses(record: dict) -> dict[str, dict]:
+    return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
 
 
 def table_lines(table: Table, records: list[dict]) -> list[dict]:
-    """The table's lines (see the module docstring) from the rows' records; missing figures are NaN."""
+    """The table's lines (see the module docstring) from the rows' records; missing figures are NaN.
+
+    Each line has our figures under the table's first pose setting (:data:`OURS`), ``prior_cd_mm2`` (the prior
+    placed at the same poses, no deformation), and :data:`EXTRA` ``_<pose>`` for its other pose settings."""
     lines = []
     for record in records:
         row = next(r for r in table.rows if r.name == record["row"])
+        by_pose = _poses(record)
+
+        def extra(category: str | None) -> dict:
+            out = {}
+            for pose in table.poses[1:]:
+                m = by_pose.get(pose, {})
+                means = m.get("overall", {}) if category is None else m.get("per_category", {}).get(category, {})
+                out.update({f"{k}_{pose}": v for k, v in _ours(means).items() if k in EXTRA})
+                if category is None:
+                    out[f"prior_cd_mm2_{pose}"] = m.get("reference", {}).get("cd_mm2", NAN)
+            return out
+
         common = {"table": table.name, "samples": record["metrics"]["samples"],
                   "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
                   "train_gs_s": record["seconds"]["train_gs"], "eval_s": record["seconds"]["eval"],
@@ -44,12 +69,25 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
             per = record["metrics"]["per_category"]
             for name, means in [*per.items(), ("overall", record["metrics"]["overall"])]:
                 paper = table.category_paper.get(name, {})
-                lines.append({"row": name, "cells": (), **_ours(means),
+                prior = record["metrics"]["reference"].get("cd_mm2", NAN) if name == "overall" else NAN
+                lines.append({"row": name, "cells": (), **_ours(means), "prior_cd_mm2": prior,
+                              **extra(None if name == "overall" else name),
                               **{f"paper_{k}": paper.get(k, NAN) for k, _ in table.paper_columns}, **common})
         else:
             lines.append({"row": row.name, "cells": row.cells, **_ours(record["metrics"]["overall"]),
+                          "prior_cd_mm2": record["metrics"]["reference"].get("cd_mm2", NAN), **extra(None),
                           **{f"paper_{k}": row.paper.get(k, NAN) for k, _ in table.paper_columns}, **common})
     return lines
+
+
+def extra_columns(table: Table) -> list[tuple[str, str]]:
+    """``(line key, header)`` of our figures under the table's pose settings after its first."""
+    cols = []
+    for pose in table.poses[1:]:
+        label = POSE_LABELS[pose]
+        cols += [(f"{k}_{pose}", f"{EXTRA_HEADERS[k]}, {label})") for k in EXTRA]
+        cols.append((f"prior_cd_mm2_{pose}", f"prior CD (mm², {label})"))
+    return cols
 
 
 def _fmt(value, digits: int) -> str:
@@ -61,23 +99,29 @@ def _fmt(value, digits: int) -> str:
 def markdown(table: Table, lines: list[dict], meta: dict) -> str:
     """``table.md``: a header (preset, data, date, hardware, what is compared) and the table."""
     hw = meta.get("hardware") or {}
-    pose = POSE_LABELS.get(meta.get("pose", "gt"), meta.get("pose", ""))
+    pose = POSE_LABELS[table.poses[0]]
+    others = ", ".join(POSE_LABELS[p] for p in table.poses[1:])
     has_paper = any(not math.isnan(line[f"paper_{k}"]) for line in lines for k, _ in table.paper_columns)
     head = [f"# Table {table.name}: {table.title}", "",
             f"- preset: {meta.get('preset')}; data: {meta.get('data')} (sha256sums {str(meta.get('data_sha256sums'))[:16]}…)",
             f"- date: {meta.get('date')}; hardware: {hw.get('device', '?')} ({hw.get('accelerator', '?')}, "
             f"{hw.get('cpus', '?')} CPUs, torch {hw.get('torch', '?')})",
-            f"- ours: {pose}, test split, {meta.get('limit') or 'every'} samples per row, the same training budget "
-            "for every row; CD in mm² and in the paper's unit (10 mm²)",
+            f"- ours: {pose}" + (f" (and {others} in the columns so marked)" if others else "") + ", test split, "
+            f"{meta.get('limit') or 'every'} samples per row, the same training budget for every row, G_S seed "
+            f"{meta.get('seed_gs', '?')}; CD in mm² and in the paper's unit (10 mm²); 'prior CD': the prior "
+            "placed at the same poses, undeformed",
             f"- paper: chord-iccv2023.tex, the paper's main column is {POSE_LABELS[table.pose]}"
             + ("" if has_paper else "; the paper source we have holds no numbers for this table"), ""]
-    cols = ["row", *table.columns, *[HEADERS[m] for m in OURS[:2]], *[h for _, h in table.paper_columns],
-            *[HEADERS[m] for m in OURS[2:]], "samples", "train G_N (s)", "train G_S (s)", "eval (s)"]
+    extra = extra_columns(table)
+    cols = ["row", *table.columns, *[HEADERS[m] for m in OURS[:2]], "prior CD (mm²)",
+            *[h for _, h in table.paper_columns], *[HEADERS[m] for m in OURS[2:]], *[h for _, h in extra],
+            "samples", "train G_N (s)", "train G_S (s)", "eval (s)"]
     body = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for line in lines:
         cells = [line["row"], *line["cells"], _fmt(line["cd_mm2"], 1), _fmt(line["cd_10mm2"], 2),
-                 *[_fmt(line[f"paper_{k}"], 2) for k, _ in table.paper_columns],
+                 _fmt(line["prior_cd_mm2"], 1), *[_fmt(line[f"paper_{k}"], 2) for k, _ in table.paper_columns],
                  _fmt(line["f5"], 3), _fmt(line["f10"], 3), _fmt(line["pd_cm"], 2), _fmt(line["pv_cm3"], 2),
+                 *[_fmt(line.get(k, NAN), 2 if "10mm2" in k or "_cm" in k else 1) for k, _ in extra],
                  str(line["samples"]), _fmt(line["train_gn_s"], 0), _fmt(line["train_gs_s"], 0),
                  _fmt(line["eval_s"], 0)]
         body.append("| " + " | ".join(cells) + " |")
@@ -89,7 +133,8 @@ def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> lis
     lines = table_lines(table, records)
     meta = {"date": datetime.now(UTC).isoformat(timespec="seconds"),
             "hardware": records[0]["hardware"] if records else {}, **meta}
-    fields = ["table", "row", *table.columns, *OURS, *[f"paper_{k}" for k, _ in table.paper_columns], "samples",
+    fields = ["table", "row", *table.columns, *OURS, "prior_cd_mm2", *[k for k, _ in extra_columns(table)],
+              *[f"paper_{k}" for k, _ in table.paper_columns], "samples",
               "no_surface", "train_gn_s", "train_gs_s", "eval_s", "seed_gn", "seed_gs", "key", "device"]
     csv_rows = [{**line, **dict(zip(table.columns, line["cells"], strict=False))} for line in lines]
     write_csv(Path(out) / "results.csv", csv_rows, fields)
@@ -98,11 +143,17 @@ def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> lis
     return lines
 
 
-def chart_series(table: Table, lines: list[dict], pose: str = "gt") -> tuple[list[str], dict[str, list[float]]]:
-    """The bar chart's groups (rows) and series, CD in mm^2: ours, and the paper's x 10 where it has numbers
-    (its column of our ``pose`` if it has one, else its main column)."""
+def chart_series(table: Table, lines: list[dict], pose: str | None = None) -> tuple[list[str], dict[str, list[float]]]:
+    """The bar chart's groups (rows) and series under ``pose`` (one of ``table.poses``; None: the first), CD in
+    mm^2: ours, the undeformed prior's at the same poses, and the paper's x 10 where it has numbers (its column
+    of ``pose`` if it has one, else its main column)."""
+    pose = pose or table.poses[0]
+    suffix = "" if pose == table.poses[0] else f"_{pose}"
     groups = [line["row"] for line in lines]
-    series = {f"ours ({POSE_LABELS[pose]})": [line["cd_mm2"] for line in lines]}
+    series = {f"ours ({POSE_LABELS[pose]})": [line.get(f"cd_mm2{suffix}", NAN) for line in lines]}
+    prior = [line.get(f"prior_cd_mm2{suffix}", NAN) for line in lines]
+    if any(not math.isnan(v) for v in prior):
+        series["prior at the same pose, undeformed"] = prior
     keys = [k for k, _ in table.paper_columns]
     key = f"cd_{pose}" if f"cd_{pose}" in keys else f"cd_{table.pose}"
     if key in keys:

@@ -56,8 +56,11 @@ class Table:
     Attributes:
         name: the letter (``A`` .. ``F``). title: what it measures.
         rows: its rows, in the paper's order.
-        pose: the pose setting of the paper's main column (``gt`` | ``est``); the harness evaluates with
-            ground-truth poses (no preceding model is shipped), and the report labels both.
+        pose: the pose setting of the paper's main column (``gt`` | ``est``).
+        poses: the pose settings every row is evaluated under, the first the table's main one (``("gt",)``:
+            ground-truth poses; ``"est"`` adds the shipped preceding network's, with MPJPE). The shipped network
+            is far from the paper's accuracy (docs/models.md): under its poses every row sits near the prior at
+            a wrong pose, so the comparisons run on ground-truth poses and Table A adds ``est``.
         paper_columns: the paper figures shown beside ours, ``(key, header)``, keys of :attr:`Row.paper`.
         columns: headers of the rows' descriptive :attr:`Row.cells`.
         per_category: report the (single) row per category (Table F) instead of one line per row.
@@ -71,6 +74,7 @@ class Table:
     title: str
     rows: tuple[Row, ...] = ()
     pose: str = "gt"
+    poses: tuple[str, ...] = ("gt",)
     paper_columns: tuple[tuple[str, str], ...] = ()
     columns: tuple[str, ...] = ()
     per_category: bool = False
@@ -151,24 +155,31 @@ TABLE_C = Table(
 # iHOI_C as (x, x~, f_img(x), f_pose(x)) -> SDF, x~ the query in the prior's canonical frame: here the shared
 # G_S with exactly those streams (chord.models.gs.VARIANTS). The paper retrained AlignSDF's and iHOI's own
 # networks with those inputs, so its AlignSDF_C (3.89 under +GT.pose) is not its Table B image-only row (8.16);
-# ours is the same network as Table B's "I" row (and shares its runs). The harness evaluates +GT.pose only
-# (the shipped preceding network's errors, docs/models.md, are not yet evaluated per row): the +Est.pose
-# columns and MPJPE stay the paper's.
+# ours is the same network as Table B's "I" row (and shares its runs). Every row is evaluated under both
+# settings: +GT.pose and +Est.pose (the shipped preceding network, with its MPJPE). The paper's MPJPE differs
+# between rows because its hand-pose module shares G_S's backbone in training; ours is a separate network, so
+# the three rows share one hand estimate and one MPJPE.
 _POINTS_IMAGE = ("gs.model.use_appearance=false", "gs.model.use_shape=false")
 TABLE_A = Table(
     "A", "CHORD against AlignSDF_C and iHOI_C (category-level: the prior's pose given)",
     rows=(Row("alignsdf_c", (*_POINTS_IMAGE, "gs.model.use_pose=false"),
-              {"cd_est": 8.28, "cd_gt": 3.89, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.71, "pv_gt": 3.16},
+              {"cd_est": 8.28, "cd_gt": 3.89, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.71, "pv_gt": 3.16,
+               "mpjpe_est": 6.18},
               ("x, x~, image",)),
           Row("ihoi_c", (*_POINTS_IMAGE, "gs.model.use_pose=true"),
-              {"cd_est": 8.14, "cd_gt": 3.80, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.61, "pv_gt": 3.03},
+              {"cd_est": 8.14, "cd_gt": 3.80, "pd_est": 0.54, "pd_gt": 0.48, "pv_est": 3.61, "pv_gt": 3.03,
+               "mpjpe_est": 6.20},
               ("x, x~, image, pose",)),
           Row("chord", ("gs.model.use_appearance=true", "gs.model.use_shape=true", "gs.model.use_pose=true"),
-              {"cd_est": 7.69, "cd_gt": 3.11, "pd_est": 0.42, "pd_gt": 0.36, "pv_est": 2.79, "pv_gt": 2.30},
+              {"cd_est": 7.69, "cd_gt": 3.11, "pd_est": 0.42, "pd_gt": 0.36, "pv_est": 2.79, "pv_gt": 2.30,
+               "mpjpe_est": 6.08},
               ("x, x~, image, appearance, shape, pose",))),
     pose="gt",
+    poses=("gt", "est"),
     paper_columns=(("cd_gt", "paper CD (10 mm², +GT.pose)"), ("pd_gt", "paper PD (cm, +GT.pose)"),
-                   ("pv_gt", "paper PV (cm³, +GT.pose)"), ("cd_est", "paper CD (10 mm², +Est.pose)")),
+                   ("pv_gt", "paper PV (cm³, +GT.pose)"), ("cd_est", "paper CD (10 mm², +Est.pose)"),
+                   ("pd_est", "paper PD (cm, +Est.pose)"), ("pv_est", "paper PV (cm³, +Est.pose)"),
+                   ("mpjpe_est", "paper MPJPE (mm, +Est.pose)")),
     columns=("G_S inputs",),
 )
 

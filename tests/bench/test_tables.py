@@ -95,7 +95,7 @@ def test_registry_rows_and_unavailable_tables():
 
 def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
     out, records, _, _ = bench_b
-    with open(out / "results.csv") as f:
+    with open(out / "B" / "results.csv") as f:
         lines = list(csv.DictReader(f))
     assert [line["row"] for line in lines] == B_ROWS
     for line in lines:
@@ -103,10 +103,14 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
         assert math.isfinite(cd) and cd > 0 and float(line["cd_10mm2"]) == pytest.approx(cd / 10)
         assert 0 <= f5 <= f10 <= 1 and math.isfinite(float(line["pd_cm"])) and math.isfinite(float(line["pv_cm3"]))
         assert int(line["samples"]) == 2
+    assert float(lines[0]["prior_cd_mm2"]) == pytest.approx(records[0]["metrics"]["reference"]["cd_mm2"])
+    assert float(lines[0]["prior_cd_mm2"]) == pytest.approx(float(lines[1]["prior_cd_mm2"]))  # same poses, same prior
     assert [float(lines[0]["paper_cd_est"]), float(lines[0]["paper_cd_gt"])] == [12.88, 8.16]
     assert (lines[0]["appearance"], lines[1]["appearance"]) == ("✗", "✓")
-    md = (out / "table.md").read_text()
-    assert all(s in md for s in ("12.88", "8.16", "7.69", "3.11", "preset: tiny", "+GT.pose", "hardware:"))
+    md = (out / "B" / "table.md").read_text()
+    assert all(s in md for s in ("12.88", "8.16", "7.69", "3.11", "preset: tiny", "+GT.pose", "hardware:",
+                                 "prior CD (mm²)", "G_S seed 0"))
+    assert "CD (mm², +Est.pose)" not in md and "cd_mm2_est" not in lines[0]  # Table B: true poses only
     first, full = records
     assert first["config"]["gs"]["model"]["use_appearance"] is False and full["config"]["gs"]["model"]["use_pose"]
     assert first["gn_key"] == full["gn_key"] and first["key"] != full["key"]  # one G_N for both rows
@@ -151,8 +155,8 @@ def test_table_f_reports_chord_per_category_from_table_b_s_run(bench_b, tiny_dat
     log: list[str] = []
     (record,) = run_table(TABLES["F"], tiny_dataset, out, "tiny", priors, progress=False, log=log.append)
     assert record["key"] == b_records[1]["key"] and _trained(log) == []  # the I+A+S+P row's run
-    assert any("evaluation: reusing" in line for line in log)
-    with open(out / "results.csv") as f:
+    assert any("evaluation (gt pose): reusing" in line for line in log)
+    with open(out / "F" / "results.csv") as f:
         lines = {line["row"]: line for line in csv.DictReader(f)}
     assert set(lines) == {"box", "bottle", "overall"}
     assert float(lines["bottle"]["paper_cd_est"]) == 19.86 and float(lines["box"]["paper_cd_est"]) == 15.5
@@ -166,7 +170,7 @@ def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, pr
                  "--priors", str(priors), "--rows", ",".join(B_ROWS), "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert text.count("done before") == 2 and ": training in " not in text and "| I+A+S+P |" in text
-    assert Image.open(out / "chart.png").size[0] > 100
+    assert Image.open(out / "B" / "chart.png").size[0] > 100
 
 
 def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny_dataset, priors):
@@ -178,7 +182,7 @@ def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny
     assert record["config"]["data"]["object_maps"] == "gt" and record["eval"]["object_maps"] == "gt"
     assert record["gn_key"] == bench_b[1][0]["gn_key"] and not record["trained"]["gn"]  # Table B's G_N, reused
     assert math.isfinite(record["metrics"]["overall"]["cd_mm2"]) and record["metrics"]["samples"] == 2
-    assert "| joint |" in (out / "table.md").read_text()
+    assert "| joint |" in (out / "E" / "table.md").read_text()
 
 
 def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, tiny_dataset, priors):
@@ -192,3 +196,45 @@ def test_presets_share_the_budget_rules():
     assert set(PRESETS) == {"tiny", "cpu", "paper"}
     assert PRESETS["cpu"].experiment.gs.train.epochs == 5 and PRESETS["cpu"].eval.limit == 36
     assert PRESETS["paper"].experiment.gs.train.epochs == 100 and PRESETS["paper"].experiment.gs.train.batch_size == 32
+
+
+def test_table_a_adds_est_pose_with_the_shipped_preceding_network(bench_b, tiny_dataset, priors):
+    """Table A's AlignSDF_C is Table B's I row: its runs and +GT.pose evaluation are reused, and only the +Est.pose
+    evaluation (the shipped preceding network) runs; it reports MPJPE, zero under the true poses."""
+    out, b_records, _, _ = bench_b
+    logs: list[str] = []
+    (record,) = run_table(TABLES["A"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
+                          rows=["alignsdf_c"])
+    assert record["key"] == b_records[0]["key"] and _trained(logs) == []
+    assert any("evaluation (gt pose): reusing" in line for line in logs)
+    assert any("evaluation (est pose): 2 test samples" in line for line in logs)
+    gt, est = record["by_pose"]["gt"], record["by_pose"]["est"]
+    assert gt == record["metrics"] and gt["overall"]["cd_mm2"] == pytest.approx(b_records[0]["metrics"]["overall"]["cd_mm2"])
+    assert gt["overall"]["mpjpe_mm"] < 0.5 and est["overall"]["mpjpe_mm"] > 5  # the network's keypoints are off
+    assert est["overall"]["cd_mm2"] != gt["overall"]["cd_mm2"] and est["samples"] == 2
+    (eval_folder,) = [p for p in (out / "runs" / f"row-{record['key']}" / "eval").iterdir()
+                      if json.loads((p / "metrics.json").read_text())["config"]["pose"] == "est"]
+    assert len(json.loads((eval_folder / "metrics.json").read_text())["preceding_sha256"]) == 64
+    with open(out / "A" / "results.csv") as f:
+        (line,) = list(csv.DictReader(f))
+    assert float(line["cd_mm2_est"]) == pytest.approx(est["overall"]["cd_mm2"])
+    assert float(line["mpjpe_mm_est"]) == pytest.approx(est["overall"]["mpjpe_mm"])
+    assert float(line["prior_cd_mm2_est"]) == pytest.approx(est["reference"]["cd_mm2"])
+    assert float(line["paper_mpjpe_est"]) == 6.18
+    md = (out / "A" / "table.md").read_text()
+    assert "MPJPE (mm, +Est.pose)" in md and "CD (mm², +Est.pose)" in md and "paper MPJPE" in md
+    logs.clear()  # rerun: nothing to do
+    run_table(TABLES["A"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append, rows=["alignsdf_c"])
+    assert any("done before" in line for line in logs)
+
+
+def test_a_second_seed_trains_its_own_g_s_on_the_shared_g_n(bench_b, tiny_dataset, priors):
+    out, b_records, _, _ = bench_b
+    logs: list[str] = []
+    (record,) = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
+                          rows=["I"], seed=1)
+    assert record["seeds"] == {"gn": 0, "gs": 1} and record["gn_key"] == b_records[0]["gn_key"]
+    assert record["key"] != b_records[0]["key"] and not record["trained"]["gn"] and record["trained"]["gs"]
+    assert (out / "rows" / "B-seed1-I.json").is_file() and (out / "B-seed1" / "table.md").is_file()
+    assert "G_S seed 1" in (out / "B-seed1" / "table.md").read_text()
+    assert json.loads((out / "rows" / "B-I.json").read_text())["key"] == b_records[0]["key"]  # seed 0 untouched
