@@ -11,6 +11,7 @@ preset, the data, the date and the hardware. The chart itself is drawn by the co
 
 from __future__ import annotations
 
+import functools
 import math
 from datetime import UTC, datetime
 from pathlib import Path
@@ -40,6 +41,18 @@ def _poses(record: dict) -> dict[str, dict]:
     return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
 
 
+def _extra(table: Table, by_pose: dict[str, dict], category: str | None) -> dict:
+    """The :data:`EXTRA` figures of one record under the table's poses after its first (overall: category None)."""
+    out = {}
+    for pose in table.poses[1:]:
+        m = by_pose.get(pose, {})
+        means = m.get("overall", {}) if category is None else m.get("per_category", {}).get(category, {})
+        out.update({f"{k}_{pose}": v for k, v in _ours(means).items() if k in EXTRA})
+        if category is None:
+            out[f"prior_cd_mm2_{pose}"] = m.get("reference", {}).get("cd_mm2", NAN)
+    return out
+
+
 def table_lines(table: Table, records: list[dict]) -> list[dict]:
     """The table's lines (see the module docstring) from the rows' records; missing figures are NaN.
 
@@ -48,18 +61,7 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
     lines = []
     for record in records:
         row = next(r for r in table.rows if r.name == record["row"])
-        by_pose = _poses(record)
-
-        def extra(category: str | None) -> dict:
-            out = {}
-            for pose in table.poses[1:]:
-                m = by_pose.get(pose, {})
-                means = m.get("overall", {}) if category is None else m.get("per_category", {}).get(category, {})
-                out.update({f"{k}_{pose}": v for k, v in _ours(means).items() if k in EXTRA})
-                if category is None:
-                    out[f"prior_cd_mm2_{pose}"] = m.get("reference", {}).get("cd_mm2", NAN)
-            return out
-
+        extra = functools.partial(_extra, table, _poses(record))
         common = {"table": table.name, "samples": record["metrics"]["samples"],
                   "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
                   "train_gs_s": record["seconds"]["train_gs"], "eval_s": record["seconds"]["eval"],
