@@ -65,7 +65,7 @@ from pathlib import Path
 
 from chord.bench.chord import HAND_METRICS, METRICS, ChordEvalConfig, evaluate_chord, write_chord_report
 from chord.bench.report import write_json
-from chord.bench.table_report import write_table
+from chord.bench.table_report import record_poses, write_table
 from chord.bench.tables import Row, Table, row_overrides_ok
 from chord.config import Config, resolve, setting, to_dict
 from chord.models.backbone import BackboneConfig
@@ -321,11 +321,6 @@ def _record_metrics(metrics: dict) -> dict:
     return {"overall": _means(model["overall"]), "per_category": {c: _means(s) for c, s in model["per_category"].items()},
             "reference": _means(metrics["reference"]["overall"]), "samples": model["samples"],
             "no_surface": metrics["no_surface"]}
-
-
-def record_poses(record: dict) -> dict[str, dict]:
-    """``{pose: metrics}`` of a row record (records written before ``by_pose`` hold their one pose's)."""
-    return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
 
 
 def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path: Path, preset: str,

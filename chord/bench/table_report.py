@@ -37,7 +37,8 @@ def _ours(means: dict) -> dict:
     return {"cd_mm2": cd, "cd_10mm2": cd / PAPER_UNIT_MM2, **{m: means.get(m, NAN) for m in (*OURS[2:], "mpjpe_mm")}}
 
 
-def _poses(record: dict) -> dict[str, dict]:
+def record_poses(record: dict) -> dict[str, dict]:
+    """``{pose: metrics}`` of a row record (records written before ``by_pose`` hold their one pose's)."""
     return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
 
 
@@ -61,7 +62,7 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
     lines = []
     for record in records:
         row = next(r for r in table.rows if r.name == record["row"])
-        extra = functools.partial(_extra, table, _poses(record))
+        extra = functools.partial(_extra, table, record_poses(record))
         common = {"table": table.name, "samples": record["metrics"]["samples"],
                   "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
                   "train_gs_s": record["seconds"]["train_gs"], "eval_s": record["seconds"]["eval"],
