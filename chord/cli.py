@@ -725,25 +725,35 @@ def cmd_eval_chord(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``chord bench``: train, evaluate and report the rows of one of the paper's tables; draw its bar chart."""
+    """``chord bench``: train, evaluate and report the rows of the paper's tables named; draw their bar charts."""
     from chord.bench.harness import run_table, table_tag
     from chord.bench.table_report import chart_series, table_lines
     from chord.bench.tables import POSE_LABELS, get_table
     from chord.viz.charts import Bars, bar_charts
 
-    table = get_table(args.table)
-    table.check_available()  # before any work: one line, exit 2
+    names = [t.strip() for t in args.table.split(",") if t.strip()]
+    if not names:
+        raise CLIError("--table: name at least one table (A-F)")
+    try:
+        tables = [get_table(n) for n in names]
+    except ValueError as e:
+        raise CLIError(f"--table: {e}") from None
+    for table in tables:
+        table.check_available()  # before any work: one line, exit 2
     rows = [r.strip() for r in args.rows.split(",") if r.strip()] if args.rows else None
-    records = run_table(table, args.data, args.out, args.preset, args.priors, progress=not args.no_progress,
-                        rows=rows, seed=args.seed)
-    lines = table_lines(table, records)
-    panels = [Bars(*chart_series(table, lines, pose), title=POSE_LABELS[pose], ylabel="Chamfer distance (mm²)")
-              for pose in table.poses]
-    folder = args.out / table_tag(table, args.seed)
-    seed = "" if args.seed is None else f", G_S seed {args.seed}"
-    bar_charts(panels, folder / "chart.png", f"Table {table.name}: {table.title} (preset {args.preset}{seed})")
-    print((folder / "table.md").read_text())
-    print(f"wrote {folder}/results.csv, table.md, chart.png; {args.out}/rows/ (one record per row), runs/")
+    if rows and len(tables) > 1:
+        raise CLIError("--rows selects rows of one table; name one table with --table")
+    for table in tables:  # one process: the tables' G_S rows share their prepared samples
+        records = run_table(table, args.data, args.out, args.preset, args.priors, progress=not args.no_progress,
+                            rows=rows, seed=args.seed)
+        lines = table_lines(table, records)
+        panels = [Bars(*chart_series(table, lines, pose), title=POSE_LABELS[pose], ylabel="Chamfer distance (mm²)")
+                  for pose in table.poses]
+        folder = args.out / table_tag(table, args.seed)
+        seed = "" if args.seed is None else f", G_S seed {args.seed}"
+        bar_charts(panels, folder / "chart.png", f"Table {table.name}: {table.title} (preset {args.preset}{seed})")
+        print((folder / "table.md").read_text())
+        print(f"wrote {folder}/results.csv, table.md, chart.png; {args.out}/rows/ (one record per row), runs/")
     return 0
 
 
@@ -1161,9 +1171,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         "rerunning reuses finished rows, and a killed run picks up at the row and stage it was on. Tables chord "
         "cannot run yet exit with status 2 and say what they need.",
     )
-    p.add_argument("--table", required=True, type=str.upper, choices=tuple("ABCDEF"),
-                   help="the paper's table: A (vs AlignSDF_C/iHOI_C), B (the three awarenesses), C (priors), "
-                   "D (pose features), E (appearance features), F (per category)")
+    p.add_argument("--table", required=True, type=str.upper, metavar="T[,T...]",
+                   help="the paper's table, or several comma-separated, run in order in one process (their rows "
+                   "share prepared training samples): A (vs AlignSDF_C/iHOI_C), B (the three awarenesses), "
+                   "C (priors), D (pose features), E (appearance features), F (per category)")
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (train, val and test splits)")
     p.add_argument("--out", type=Path, required=True,
                    help="output folder (created; reuse it to resume or to share runs between tables)")

@@ -238,3 +238,18 @@ def test_a_second_seed_trains_its_own_g_s_on_the_shared_g_n(bench_b, tiny_datase
     assert (out / "rows" / "B-seed1-I.json").is_file() and (out / "B-seed1" / "table.md").is_file()
     assert "G_S seed 1" in (out / "B-seed1" / "table.md").read_text()
     assert json.loads((out / "rows" / "B-I.json").read_text())["key"] == b_records[0]["key"]  # seed 0 untouched
+
+
+def test_bench_command_runs_several_tables_in_one_process(bench_b, tiny_dataset, priors, capsys):
+    out = bench_b[0]
+    common = ["--data", str(tiny_dataset), "--out", str(out), "--preset", "tiny", "--priors", str(priors),
+              "--no-progress"]
+    assert main(["bench", "--table", "b,f", "--rows", "I", *common]) == 2
+    assert "--rows selects rows of one table" in capsys.readouterr().err
+    assert main(["bench", "--table", "B,X", *common]) == 2
+    assert "no table 'X'" in capsys.readouterr().err
+    assert main(["bench", "--table", "F,A", *common]) == 0  # of A, only ihoi_c (B's I+P) is new
+    text = capsys.readouterr().out
+    assert "[table F] wrote" in text and "[table A] wrote" in text
+    assert (out / "F" / "chart.png").is_file() and Image.open(out / "A" / "chart.png").size[0] > 100
+
