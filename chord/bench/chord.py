@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from chord.bench.public import PublicTestSet
 from chord.bench.report import summarise, write_csv, write_json
 from chord.config import Config, setting
 from chord.data.augment import hand_box
@@ -30,7 +31,14 @@ from chord.metrics.chamfer import surface_distances
 from chord.metrics.contact import intersection_volume_cm3, penetration_depth_cm
 from chord.models.iknet import IKNet
 from chord.models.preceding import PrecedingModel
-from chord.recon.pipeline import ReconConfig, Reconstruction, Reconstructor, estimate_from_image, estimate_from_sample
+from chord.recon.pipeline import (
+    ReconConfig,
+    Reconstruction,
+    Reconstructor,
+    estimate_from_image,
+    estimate_from_keypoints,
+    estimate_from_sample,
+)
 
 METRICS = ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3")
 """The reconstruction's metrics (the prior-at-pose reference has them too)."""
@@ -66,9 +74,12 @@ def score(mesh: trimesh.Trimesh, target: trimesh.Trimesh, hand: trimesh.Trimesh)
 
 def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Path, split: str = "test",
                    config: ChordEvalConfig = ChordEvalConfig(), preceding: PrecedingModel | None = None,
-                   iknet: IKNet | None = None, meshes_dir: Path | None = None,
-                   progress: bool = True) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
+                   iknet: IKNet | None = None, meshes_dir: Path | None = None, progress: bool = True,
+                   dataset: PublicTestSet | None = None) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
     """Per-sample rows of the reconstructions and of the prior-at-pose reference.
+
+    ``dataset``: a public dataset's test split (:class:`chord.bench.public.PublicTestSet`) instead of chord's
+    ``root``/``split``; there +GT.pose is the prior's fitted pose and the hand fitted to the true keypoints.
 
     Returns:
         (rows, reference rows, results): rows carry ``sample_id``, ``split``, ``category``,
@@ -82,14 +93,19 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
     if config.pose == "est" and preceding is None:
         raise ValueError("pose=est needs the preceding model (--preceding, or the shipped one)")
     splits = ("train", "val", "test") if split == "all" else (split,)
+    if dataset is not None:
+        splits = ("test",)
     faces = hand.faces.numpy()
     rows, refs, results = [], [], []
     for sp in splits:
-        ds = ComicDataset(root, sp, sdf_points=0, categories=reconstructor.models.categories)
+        ds = dataset or ComicDataset(root, sp, sdf_points=0, categories=reconstructor.models.categories)
         ids = range(len(ds)) if not config.limit else np.unique(np.linspace(0, len(ds) - 1, config.limit).round().astype(int))
         for i in tqdm(ids, desc=f"reconstruct {sp}", disable=not progress, unit="sample"):
             s = ds[int(i)]
-            if config.pose == "gt":
+            if config.pose == "gt" and dataset is not None:
+                est = estimate_from_keypoints(s["joints_cam"], s["category"], s["T_cam_prior"].numpy(), hand,
+                                              config.recon)
+            elif config.pose == "gt":
                 est = estimate_from_sample(s, hand)
             else:
                 box = hand_box(s["joints_cam"], s["K"], preceding.config.crop_expand or 1.5)

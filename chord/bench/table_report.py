@@ -109,7 +109,9 @@ def markdown(table: Table, lines: list[dict], meta: dict) -> str:
             f"- preset: {meta.get('preset')}; data: {meta.get('data')} (sha256sums {str(meta.get('data_sha256sums'))[:16]}…)",
             f"- date: {meta.get('date')}; hardware: {hw.get('device', '?')} ({hw.get('accelerator', '?')}, "
             f"{hw.get('cpus', '?')} CPUs, torch {hw.get('torch', '?')})",
-            f"- ours: {pose}" + (f" (and {others} in the columns so marked)" if others else "") + ", test split, "
+            f"- ours: {pose}" + (f" (and {others} in the columns so marked)" if others else "")
+            + (f", the test split of {meta['test_set']} (trained on the data above)" if meta.get("test_set")
+               else ", test split") + ", "
             f"{meta.get('limit') or 'every'} samples per row, the same training budget for every row, G_S seed "
             f"{meta.get('seed_gs', '?')}; CD in mm² and in the paper's unit (10 mm²); 'prior CD': the prior "
             "placed at the same poses, undeformed",

@@ -219,16 +219,22 @@ TABLE_E = Table(
     eval_overrides=("object_maps=gt",),
 )
 
-# The paper's Table 6 (\label{tab:all_cat}, "F. Generalization Ability"), the COMIC column: CD (10 mm^2) per
-# category under +Est.pose (the paper lists no mug; its model trains on COMIC, OakInk and DexYCB together).
+# The paper's Table 6 (\label{tab:all_cat}, "F. Generalization Ability"): CD (10 mm^2) per category under
+# +Est.pose on COMIC (unseen objects), OakInk and DexYCB (unseen views); the paper lists no mug (its mug is Table
+# A) and N/A where a dataset lacks the category. Its model trains on COMIC, OakInk and DexYCB together; ours on
+# chord's data (``chord bench --table F --dataset oakink|dexycb --root PATH`` evaluates it on a local copy).
 TABLE_F = Table(
     "F", "CHORD per category (the default CHORD config)",
     rows=(Row("chord", ()),),
     pose="est",
-    paper_columns=(("cd_est", "paper CD (10 mm², +Est.pose, COMIC)"),),
+    paper_columns=(("cd_est", "paper CD (10 mm², +Est.pose, COMIC)"), ("cd_est_oakink", "paper CD (OakInk)"),
+                   ("cd_est_dexycb", "paper CD (DexYCB)")),
     per_category=True,
-    category_paper={"bottle": {"cd_est": 19.86}, "knife": {"cd_est": 69.11}, "camera": {"cd_est": 37.85},
-                    "trigger_sprayer": {"cd_est": 43.07}, "box": {"cd_est": 15.50}},
+    category_paper={"bottle": {"cd_est": 19.86, "cd_est_oakink": 34.37, "cd_est_dexycb": 10.24},
+                    "knife": {"cd_est": 69.11, "cd_est_oakink": 32.63},
+                    "camera": {"cd_est": 37.85, "cd_est_oakink": 74.97},
+                    "trigger_sprayer": {"cd_est": 43.07, "cd_est_oakink": 38.81},
+                    "box": {"cd_est": 15.50, "cd_est_dexycb": 19.16}},
 )
 
 TABLES: dict[str, Table] = {t.name: t for t in (TABLE_A, TABLE_B, TABLE_C, TABLE_D, TABLE_E, TABLE_F)}

@@ -127,11 +127,19 @@ def estimate_from_image(preceding: PrecedingModel, image: torch.Tensor, K: torch
             out = preceding({"image": crop[None], "K": K_crop[None], "category_index": cat})
         if p + 1 < passes:
             boxes.append(hand_box(out.joints_cam[0], K.float(), c.crop_expand or 1.5))
-    fit = keypoints_to_hand(out.joints_cam.double(), hand, config.hand_pose, iknet)
     T = np.eye(4)
     T[:3, :3] = out.R_cam_obj[0].double().numpy()
     T[:3, 3] = out.obj_centre_cam[0].double().numpy()
-    return Estimate(category=category, T_cam_prior=T,
+    return estimate_from_keypoints(out.joints_cam[0], category, T, hand, config, iknet)
+
+
+def estimate_from_keypoints(joints_cam, category: str, T_cam_prior: np.ndarray, hand: HandModel,
+                            config: ReconConfig = ReconConfig(), iknet: IKNet | None = None) -> Estimate:
+    """The hand fitted to 21 keypoints ``joints_cam`` (21,3) (camera frame, m; ``config.hand_pose``'s IK) and the
+    prior at ``T_cam_prior`` (4,4): the estimate of the preceding models' outputs, or of a public dataset's true
+    keypoints (whose hand parameters are MANO's, not the hand model's)."""
+    fit = keypoints_to_hand(torch.as_tensor(joints_cam).double().reshape(1, 21, 3), hand, config.hand_pose, iknet)
+    return Estimate(category=category, T_cam_prior=np.asarray(T_cam_prior, np.float64),
                     **hand_estimate(hand, fit.pose[0].detach(), fit.shape[0].detach(), fit.transl[0].detach()))
 
 

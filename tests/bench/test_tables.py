@@ -8,6 +8,7 @@ import math
 import os
 import shutil
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -253,3 +254,41 @@ def test_bench_command_runs_several_tables_in_one_process(bench_b, tiny_dataset,
     assert "[table F] wrote" in text and "[table A] wrote" in text
     assert (out / "F" / "chart.png").is_file() and Image.open(out / "A" / "chart.png").size[0] > 100
 
+
+
+def test_table_f_on_an_oakink_copy_fits_the_prior_and_the_hand(bench_b, tiny_dataset, priors, tmp_path, capsys):
+    """Table F evaluated on a fixture tree in OakInk-Image's layout (tests/data/test_oakink.py): its one test
+    sample (a bottle) is reconstructed with the model trained on the tiny dataset; the prior is fitted to the
+    object model and the hand to the true keypoints."""
+    from chord.bench.public import PublicTestSet, open_loader
+    from chord.hand import load_hand_model
+    from chord.prior.base import prior_meshes
+    from tests.data.test_oakink import make_oakink
+
+    root = tmp_path / "OakInk"
+    make_oakink(root, load_hand_model())
+    out = bench_b[0]
+    common = ["--data", str(tiny_dataset), "--out", str(out), "--preset", "tiny", "--priors", str(priors),
+              "--no-progress"]
+    assert main(["bench", "--table", "F", "--dataset", "oakink", *common]) == 2
+    assert "needs --root" in capsys.readouterr().err
+    assert main(["bench", "--table", "B", "--dataset", "oakink", "--root", str(root), *common]) == 2
+    assert "only Table F" in capsys.readouterr().err
+    assert main(["bench", "--table", "F", "--dataset", "oakink", "--root", str(root), *common]) == 0
+    text = capsys.readouterr().out
+    assert "evaluation (gt pose of oakink):" in text and ": training in " not in text
+    with open(out / "F-oakink" / "results.csv") as f:
+        lines = {line["row"]: line for line in csv.DictReader(f)}
+    assert set(lines) == {"bottle", "overall"} and float(lines["bottle"]["paper_cd_est_oakink"]) == 34.37
+    assert math.isfinite(float(lines["bottle"]["cd_mm2"])) and int(lines["bottle"]["samples"]) == 1
+    record = json.loads((out / "rows" / "F-oakink-chord.json").read_text())
+    assert record["eval"]["dataset"] == "oakink" and record["metrics"]["overall"]["mpjpe_mm"] < 2  # IK on true joints
+    assert "the test split of oakink at" in (out / "F-oakink" / "table.md").read_text()
+    # the prior's fitted pose: the cylinder's axis on the model's (both z), its centre on the model's box centre
+    # (the loader centres OakInk's models on their boxes)
+    ds = PublicTestSet(open_loader("oakink", root, ["bottle"], size=32),
+                       prior_meshes(priors, "dit", ["bottle"]))
+    T = ds.T_obj_prior("A16002", "bottle")
+    assert abs(T[2, 2]) == 1 and np.allclose(T[:3, 3], ds.instance_mesh("A16002").bounds.mean(0), atol=1e-9)
+    s = ds[0]
+    assert np.allclose(s["T_cam_prior"].numpy(), s["T_cam_obj"].double().numpy() @ T)
