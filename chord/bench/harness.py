@@ -35,16 +35,15 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
 * ``tiny`` -- tests: 32^2 images, a tiny G_N and G_S (a width-8 ResNet-18), one epoch, batch 2,
   2 test samples, a 16^3 coarse grid; ~20 s a row on the tests' tiny dataset (2 CPU cores).
 * ``cpu`` -- a whole table in at most about 3 hours on a 2-core CPU: the shipped cpu networks
-  (G_N 9 epochs, measured ~25 min on comic6's 1344 training images, trained once per
-  G_N config), G_S cut from 14 to 5 epochs (the shipped cpu G_S takes ~40 min for 14, so
-  ~14 min per row, estimated), evaluated on 36 test samples (~6.5 s each: ~4 min). Table B:
-  25 + 8 x 18 = ~170 min; Table C needs a G_N per prior method: 3 x (25 + 18) = ~130 min
-  (estimates from those measurements, not a measured table). Measured on Table B's first row
-  (2026-12-16, comic6, the 2 cores shared with other jobs): G_N 24 min, G_S 33 min, evaluation
-  7 min -- on a machine of its own a table takes longer than the estimate, about 4-5 hours.
-  About 9 of G_S's 33 minutes were preparing its samples (rendering the perturbed poses and
-  running G_N over every image); rows of one process now share them
-  (:data:`chord.train.chord._PREPARED`), so only a table's first G_S row pays for it.
+  (G_N 9 epochs, ~24 min on comic6's 1344 training images, trained once per G_N config), G_S
+  cut from 14 to 5 epochs (lr drop after 4), evaluated on 96 test samples spread evenly over
+  the test split (16 per category on comic6). Measured on comic6 with the machine to itself
+  (2026-12-17): preparing G_S's samples (rendering the perturbed poses, G_N over every image)
+  ~5 min once per process (:data:`chord.train.chord._PREPARED`; name several tables in one
+  ``chord bench --table B,A,F`` to share it), a G_S row 0.75 s a step, 420 steps: ~5.5 min,
+  and ~2.1 s a test sample. Table B: 24 + 5 + 8 x (5.5 + 3.4) = ~100 min; Table C (two more
+  G_N, one per prior method) about as long. Anything else on the 2 cores slows a row by 2-4x
+  (the first rows, trained beside other jobs, took 20-33 min each).
 * ``paper`` -- Appendix A on a GPU (``train.chord.paper``: ResNet-34, 256^2 images, batch 32,
   100 epochs, lr 1e-4 decayed to 1e-5 after 70), every test sample.
 """
@@ -98,7 +97,7 @@ _CPU = CHORD_PRESETS["cpu"]
 PRESETS: dict[str, BenchPreset] = {
     "tiny": BenchPreset(_tiny_experiment(), ChordEvalConfig(limit=2, recon=ReconConfig(coarse=16))),
     "cpu": BenchPreset(replace(_CPU, gs=replace(_CPU.gs, train=replace(_CPU.gs.train, epochs=5, lr_milestones=(4,)))),
-                       ChordEvalConfig(limit=36)),
+                       ChordEvalConfig(limit=96)),
     "paper": BenchPreset(CHORD_PRESETS["paper"], ChordEvalConfig()),
 }
 """The harness's presets (see the module docstring for their times)."""
