@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 import trimesh
 
 from chord.bench.public import PublicTestSet
@@ -29,6 +30,7 @@ from chord.hand import HandModel
 from chord.io.mesh import write_obj
 from chord.metrics.chamfer import surface_distances
 from chord.metrics.contact import intersection_volume_cm3, penetration_depth_cm
+from chord.metrics.pose import mpjpe_mm
 from chord.models.iknet import IKNet
 from chord.models.preceding import PrecedingModel
 from chord.recon.pipeline import (
@@ -118,8 +120,8 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             hand_mesh = trimesh.Trimesh(est.hand_vertices, faces, process=False)
             prior = reconstructor.models.priors[s["category"]].copy().apply_transform(est.T_cam_prior)
             common = {"sample_id": s["sample_id"], "split": sp, "category": s["category"]}
-            mpjpe = 1000 * np.linalg.norm(np.asarray(est.joints_cam) - s["joints_cam"].double().numpy(), axis=-1).mean()
-            row = {**common, "surface": rec.mesh is not None, "queries": rec.queries, "mpjpe_mm": float(mpjpe),
+            mpjpe = mpjpe_mm(torch.as_tensor(est.joints_cam, dtype=torch.float64)[None], s["joints_cam"].double()[None])
+            row = {**common, "surface": rec.mesh is not None, "queries": rec.queries, "mpjpe_mm": float(mpjpe[0]),
                    **{f"{k}_s": v for k, v in rec.seconds.items()}}
             if rec.mesh is not None:
                 row.update(score(rec.mesh, target, hand_mesh))
