@@ -331,6 +331,18 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     return metrics, seconds, False
 
 
+def final_val_loss(stage_dir: Path) -> float:
+    """The last logged ``val/total`` of a stage's run folder (NaN when it has none): G_S's clamped SDF loss on the
+    validation split, what the row learned independently of the mesh extraction."""
+    from chord.train.curves import read_metrics
+
+    try:
+        metrics = read_metrics(stage_dir)[0]
+    except ValueError:
+        return float("nan")
+    return float(metrics["val/total"][1][-1]) if "val/total" in metrics else float("nan")
+
+
 def _means(summary: dict) -> dict:
     return {m: summary[m]["mean"] for m in (*METRICS, *HAND_METRICS) if m in summary}
 
@@ -363,7 +375,7 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
         "eval": {**key_dict(replace(config.eval, pose=main)), **testset.key()}, "data": str(data),
         "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "metrics": by_pose[main], "by_pose": by_pose,
+        "metrics": by_pose[main], "by_pose": by_pose, "val_loss": {"gs": final_val_loss(plan.run / "gs")},
         "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s[main],
                     **{f"eval_{p}": eval_s[p] for p in table.poses[1:]}},
         "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused[main]},

@@ -64,6 +64,7 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
         row = next(r for r in table.rows if r.name == record["row"])
         extra = functools.partial(_extra, table, record_poses(record))
         common = {"table": table.name, "samples": record["metrics"]["samples"],
+                  "val_loss_gs": record.get("val_loss", {}).get("gs", NAN),
                   "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
                   "train_gs_s": record["seconds"]["train_gs"], "eval_s": record["seconds"]["eval"],
                   "seed_gn": record["seeds"]["gn"], "seed_gs": record["seeds"]["gs"], "key": record["key"],
@@ -114,20 +115,22 @@ def markdown(table: Table, lines: list[dict], meta: dict) -> str:
                else ", test split") + ", "
             f"{meta.get('limit') or 'every'} samples per row, the same training budget for every row, G_S seed "
             f"{meta.get('seed_gs', '?')}; CD in mm² and in the paper's unit (10 mm²); 'prior CD': the prior "
-            "placed at the same poses, undeformed",
+            "placed at the same poses, undeformed; 'G_S val loss': its last clamped-L1 SDF loss on the validation "
+            "split (in units of the 2 cm clamp)",
             f"- paper: chord-iccv2023.tex, the paper's main column is {POSE_LABELS[table.pose]}"
             + ("" if has_paper else "; the paper source we have holds no numbers for this table"), ""]
     extra = extra_columns(table)
     cols = ["row", *table.columns, *[HEADERS[m] for m in OURS[:2]], "prior CD (mm²)",
             *[h for _, h in table.paper_columns], *[HEADERS[m] for m in OURS[2:]], *[h for _, h in extra],
-            "samples", "train G_N (s)", "train G_S (s)", "eval (s)"]
+            "G_S val loss", "samples", "train G_N (s)", "train G_S (s)", "eval (s)"]
     body = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for line in lines:
         cells = [line["row"], *line["cells"], _fmt(line["cd_mm2"], 1), _fmt(line["cd_10mm2"], 2),
                  _fmt(line["prior_cd_mm2"], 1), *[_fmt(line[f"paper_{k}"], 2) for k, _ in table.paper_columns],
                  _fmt(line["f5"], 3), _fmt(line["f10"], 3), _fmt(line["pd_cm"], 2), _fmt(line["pv_cm3"], 2),
                  *[_fmt(line.get(k, NAN), 2 if "10mm2" in k or "_cm" in k else 1) for k, _ in extra],
-                 str(line["samples"]), _fmt(line["train_gn_s"], 0), _fmt(line["train_gs_s"], 0),
+                 _fmt(line["val_loss_gs"], 4), str(line["samples"]), _fmt(line["train_gn_s"], 0),
+                 _fmt(line["train_gs_s"], 0),
                  _fmt(line["eval_s"], 0)]
         body.append("| " + " | ".join(cells) + " |")
     return "\n".join(head + body) + "\n"
@@ -139,7 +142,7 @@ def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> lis
     meta = {"date": datetime.now(UTC).isoformat(timespec="seconds"),
             "hardware": records[0]["hardware"] if records else {}, **meta}
     fields = ["table", "row", *table.columns, *OURS, "prior_cd_mm2", *[k for k, _ in extra_columns(table)],
-              *[f"paper_{k}" for k, _ in table.paper_columns], "samples",
+              *[f"paper_{k}" for k, _ in table.paper_columns], "val_loss_gs", "samples",
               "no_surface", "train_gn_s", "train_gs_s", "eval_s", "seed_gn", "seed_gs", "key", "device"]
     csv_rows = [{**line, **dict(zip(table.columns, line["cells"], strict=False))} for line in lines]
     write_csv(Path(out) / "results.csv", csv_rows, fields)

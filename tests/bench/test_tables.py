@@ -118,6 +118,7 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
     assert set(first["metrics"]["per_category"]) == {"box", "bottle"}
     assert first["seeds"] == {"gn": 0, "gs": 0} and first["hardware"]["cpus"] == os.cpu_count()
     assert first["seconds"]["train_gs"] > 0 and first["seconds"]["eval"] > 0
+    assert 0 < first["val_loss"]["gs"] < 2 and float(lines[0]["val_loss_gs"]) == pytest.approx(first["val_loss"]["gs"])
     stored = json.loads((out / "rows" / "B-I+A+S+P.json").read_text())
     assert stored["key"] == full["key"] and stored["metrics"] == full["metrics"]
     assert os.path.islink(out / "runs" / f"row-{full['key']}" / "gn")
