@@ -36,14 +36,16 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
   2 test samples, a 16^3 coarse grid; ~20 s a row on the tests' tiny dataset (2 CPU cores).
 * ``cpu`` -- a whole table in at most about 3 hours on a 2-core CPU: the shipped cpu networks
   (G_N 9 epochs, ~24 min on comic6's 1344 training images, trained once per G_N config), G_S
-  cut from 14 to 5 epochs (lr drop after 4), evaluated on 96 test samples spread evenly over
-  the test split (16 per category on comic6). Measured on comic6 with the machine to itself
+  cut from 14 to 10 epochs (lr drop after 8; the shipped G_S's validation loss is within 3 % of
+  its final value by then), evaluated on 64 test samples spread evenly over the test split
+  (about 11 per category on comic6). Measured on comic6 with the machine to itself
   (2026-12-17): preparing G_S's samples (rendering the perturbed poses, G_N over every image)
   ~5 min once per process (:data:`chord.train.chord._PREPARED`; name several tables in one
-  ``chord bench --table B,A,F`` to share it), a G_S row 0.75 s a step, 420 steps: ~5.5 min,
-  and ~2.1 s a test sample. Table B: 24 + 5 + 8 x (5.5 + 3.4) = ~100 min; Table C (two more
-  G_N, one per prior method) about as long. Anything else on the 2 cores slows a row by 2-4x
-  (the first rows, trained beside other jobs, took 20-33 min each).
+  ``chord bench --table B,A,F`` to share it), a G_S epoch 1.1-1.5 min (0.75-1.05 s a step,
+  84 steps), ~3 s a test sample. Table B: 24 + 5 + 8 x (15 + 3.3) = ~175 min; Table C (two
+  more G_N, one per prior method) ~100 min. Anything else on the 2 cores slows a row by 2-4x.
+  With 5 G_S epochs (measured first) every row's mesh was worse than the undeformed prior
+  (benchmarks/results/README.md).
 * ``paper`` -- Appendix A on a GPU (``train.chord.paper``: ResNet-34, 256^2 images, batch 32,
   100 epochs, lr 1e-4 decayed to 1e-5 after 70), every test sample.
 """
@@ -96,8 +98,8 @@ def _tiny_experiment() -> ChordExperiment:
 _CPU = CHORD_PRESETS["cpu"]
 PRESETS: dict[str, BenchPreset] = {
     "tiny": BenchPreset(_tiny_experiment(), ChordEvalConfig(limit=2, recon=ReconConfig(coarse=16))),
-    "cpu": BenchPreset(replace(_CPU, gs=replace(_CPU.gs, train=replace(_CPU.gs.train, epochs=5, lr_milestones=(4,)))),
-                       ChordEvalConfig(limit=96)),
+    "cpu": BenchPreset(replace(_CPU, gs=replace(_CPU.gs, train=replace(_CPU.gs.train, epochs=10, lr_milestones=(8,)))),
+                       ChordEvalConfig(limit=64)),
     "paper": BenchPreset(CHORD_PRESETS["paper"], ChordEvalConfig()),
 }
 """The harness's presets (see the module docstring for their times)."""

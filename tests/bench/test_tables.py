@@ -196,7 +196,7 @@ def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, t
 
 def test_presets_share_the_budget_rules():
     assert set(PRESETS) == {"tiny", "cpu", "paper"}
-    assert PRESETS["cpu"].experiment.gs.train.epochs == 5 and PRESETS["cpu"].eval.limit == 96
+    assert PRESETS["cpu"].experiment.gs.train.epochs == 10 and PRESETS["cpu"].eval.limit == 64
     assert PRESETS["paper"].experiment.gs.train.epochs == 100 and PRESETS["paper"].experiment.gs.train.batch_size == 32
 
 
