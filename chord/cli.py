@@ -726,7 +726,7 @@ def cmd_eval_chord(args) -> int:
 
 def cmd_bench(args) -> int:
     """``chord bench``: train, evaluate and report the rows of the paper's tables named; draw their bar charts."""
-    from chord.bench.harness import TestSet, run_table, table_tag
+    from chord.bench.harness import EvalData, run_table, table_tag
     from chord.bench.table_report import chart_series, table_lines
     from chord.bench.tables import POSE_LABELS, get_table
     from chord.viz.charts import Bars, bar_charts
@@ -743,20 +743,20 @@ def cmd_bench(args) -> int:
     rows = [r.strip() for r in args.rows.split(",") if r.strip()] if args.rows else None
     if rows and len(tables) > 1:
         raise CLIError("--rows selects rows of one table; name one table with --table")
-    testset = TestSet()
+    eval_data = EvalData()
     if args.dataset != "comic":
         if args.root is None:
             raise CLIError(f"--dataset {args.dataset} needs --root PATH (the local copy of the dataset)")
         if any(t.name != "F" for t in tables):
             raise CLIError(f"--dataset {args.dataset}: only Table F (per category) evaluates on a public dataset")
-        testset = TestSet(args.dataset, str(args.root))
+        eval_data = EvalData(args.dataset, str(args.root))
     for table in tables:  # one process: the tables' G_S rows share their prepared samples
         records = run_table(table, args.data, args.out, args.preset, args.priors, progress=not args.no_progress,
-                            rows=rows, seed=args.seed, testset=testset)
+                            rows=rows, seed=args.seed, eval_data=eval_data)
         lines = table_lines(table, records)
         panels = [Bars(*chart_series(table, lines, pose), title=POSE_LABELS[pose], ylabel="Chamfer distance (mm²)")
                   for pose in table.poses]
-        folder = args.out / table_tag(table, args.seed, testset)
+        folder = args.out / table_tag(table, args.seed, eval_data)
         seed = "" if args.seed is None else f", G_S seed {args.seed}"
         bar_charts(panels, folder / "chart.png", f"Table {table.name}: {table.title} (preset {args.preset}{seed})")
         print((folder / "table.md").read_text())

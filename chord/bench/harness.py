@@ -175,7 +175,7 @@ class RowPlan:
 
 
 @dataclass(frozen=True)
-class TestSet:
+class EvalData:
     """Where a table's rows are evaluated: the test split of chord's dataset (``comic``, the training data's) or
     of a public dataset at ``root`` (``oakink`` | ``dexycb``, Table F; :mod:`chord.bench.public`)."""
 
@@ -293,8 +293,8 @@ def shipped_preceding():
 
 
 def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
-                 log: Callable[[str], None], testset: TestSet = TestSet()) -> tuple[dict, float, bool]:
-    """Reconstruct and score the test split (of ``data``, or of ``testset``'s public dataset) with ``run``'s G_N
+                 log: Callable[[str], None], eval_data: EvalData = EvalData()) -> tuple[dict, float, bool]:
+    """Reconstruct and score the test split (of ``data``, or of ``eval_data``'s public dataset) with ``run``'s G_N
     and G_S (or read back a finished evaluation); ``config.pose == "est"`` takes the poses from
     :func:`shipped_preceding` (optimisation IK by default).
 
@@ -305,8 +305,8 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     from chord.recon.models import load_chord, stage_checkpoint
     from chord.recon.pipeline import Reconstructor
 
-    folder = run / "eval" / short_hash({**key_dict(config), **testset.key()})
-    where = "" if testset.name == "comic" else f" of {testset.name}"
+    folder = run / "eval" / short_hash({**key_dict(config), **eval_data.key()})
+    where = "" if eval_data.name == "comic" else f" of {eval_data.name}"
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
         log(f"  evaluation ({config.pose} pose{where}): reusing {folder}")
@@ -320,14 +320,14 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
         meta = {"preceding_sha256": sha}
     models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
     dataset = None
-    if testset.name != "comic":
+    if eval_data.name != "comic":
         from chord.bench.public import PublicTestSet, open_loader
 
-        dataset = PublicTestSet(open_loader(testset.name, testset.root, list(models.categories)), models.priors)
+        dataset = PublicTestSet(open_loader(eval_data.name, eval_data.root, list(models.categories)), models.priors)
     rows, refs, _ = evaluate_chord(Reconstructor(models, hand, config.recon), hand, data, "test", config,
                                    preceding=preceding, progress=progress, dataset=dataset)
     seconds = time.perf_counter() - t
-    source = {"data": str(data)} if dataset is None else testset.key()
+    source = {"data": str(data)} if dataset is None else eval_data.key()
     metrics = write_chord_report(rows, refs, folder, {"ckpt": str(run), **source, "split": "test",
                                                       "config": to_dict(config), "seconds": seconds, **meta})
     return metrics, seconds, False
@@ -359,7 +359,7 @@ def _record_metrics(metrics: dict) -> dict:
 
 def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path: Path, preset: str,
             config: BenchPreset, data_sha: str, progress: bool, log: Callable[[str], None],
-            testset: TestSet = TestSet()) -> dict:
+            eval_data: EvalData = EvalData()) -> dict:
     """Train (or reuse) and evaluate one row under each of ``table.poses``; writes its record to
     ``record_path`` (:func:`row_record_path`) and returns it."""
     e = plan.experiment
@@ -369,12 +369,12 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
     by_pose, eval_s, eval_reused = {}, {}, {}
     for pose in table.poses:
         metrics, eval_s[pose], eval_reused[pose] = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
-                                                                progress, log, testset)
+                                                                progress, log, eval_data)
         by_pose[pose] = _record_metrics(metrics)
     main = table.poses[0]
     record = {
         "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
-        "eval": {**key_dict(replace(config.eval, pose=main)), **testset.key()}, "data": str(data),
+        "eval": {**key_dict(replace(config.eval, pose=main)), **eval_data.key()}, "data": str(data),
         "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "metrics": by_pose[main], "by_pose": by_pose, "val_loss": {"gs": final_val_loss(plan.run / "gs")},
@@ -389,20 +389,20 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
     return record
 
 
-def table_tag(table: Table, seed: int | None = None, testset: TestSet = TestSet()) -> str:
+def table_tag(table: Table, seed: int | None = None, eval_data: EvalData = EvalData()) -> str:
     """The name of a table's outputs: its letter, ``-<dataset>`` for a public test set, ``-seed<S>`` for a G_S
     seed other than the preset's."""
-    return (table.name + ("" if testset.name == "comic" else f"-{testset.name}")
+    return (table.name + ("" if eval_data.name == "comic" else f"-{eval_data.name}")
             + ("" if seed is None else f"-seed{seed}"))
 
 
-def row_record_path(out: Path, table: Table, row: Row, seed: int | None = None, testset: TestSet = TestSet()) -> Path:
+def row_record_path(out: Path, table: Table, row: Row, seed: int | None = None, eval_data: EvalData = EvalData()) -> Path:
     """``OUT/rows/<table tag>-<row>.json`` (:func:`table_tag`)."""
-    return Path(out) / "rows" / f"{table_tag(table, seed, testset)}-{row.name}.json"
+    return Path(out) / "rows" / f"{table_tag(table, seed, eval_data)}-{row.name}.json"
 
 
 def finished_record(path: Path, key: str, config: BenchPreset, poses: Sequence[str] = ("gt",),
-                    testset: TestSet = TestSet()) -> dict | None:
+                    eval_data: EvalData = EvalData()) -> dict | None:
     """The row record at ``path`` when it is of ``key``, the same evaluation settings and test set, and has every
     pose of ``poses`` evaluated, else None."""
     if not path.is_file():
@@ -412,14 +412,14 @@ def finished_record(path: Path, key: str, config: BenchPreset, poses: Sequence[s
     except json.JSONDecodeError:
         return None
     if record.get("key") != key or record.get("eval") != {**key_dict(replace(config.eval, pose=poses[0])),
-                                                          **testset.key()}:
+                                                          **eval_data.key()}:
         return None
     return record if set(poses) <= set(record_poses(record)) else None
 
 
 def run_table(table: Table, data: str | Path, out: str | Path, preset: str | BenchPreset = "cpu",
               priors: str | Path | None = None, progress: bool = True, log: Callable[[str], None] = print,
-              rows: Sequence[str] | None = None, seed: int | None = None, testset: TestSet = TestSet()) -> list[dict]:
+              rows: Sequence[str] | None = None, seed: int | None = None, eval_data: EvalData = EvalData()) -> list[dict]:
     """Train, evaluate and report the rows of ``table`` (all, or those named in ``rows``) on dataset ``data``.
 
     Args:
@@ -431,7 +431,7 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         seed: G_S's training seed (initialisation, pose perturbations, SDF samples, batch order) instead of
             the preset's, to measure the spread of a row; G_N keeps the preset's and is shared. The table's
             outputs go to ``OUT/<table>-seed<S>/`` and its records to ``OUT/rows/<table>-seed<S>-<row>.json``.
-        testset: evaluate on a public dataset's test split instead of ``data``'s (Table F only; the rows still
+        eval_data: evaluate on a public dataset's test split instead of ``data``'s (Table F only; the rows still
             train on ``data``); outputs ``OUT/F-<dataset>/``.
     Returns:
         The rows' records (those of ``OUT/rows/*.json``), in the table's order.
@@ -441,8 +441,8 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
             FileNotFoundError: a missing dataset or prior file.
     """
     table.check_available()
-    if testset.name != "comic" and not table.per_category:
-        raise ValueError(f"table {table.name} evaluates on chord's data only; a public dataset ({testset.name}) "
+    if eval_data.name != "comic" and not table.per_category:
+        raise ValueError(f"table {table.name} evaluates on chord's data only; a public dataset ({eval_data.name}) "
                          "is for Table F (per category)")
     if isinstance(preset, str):
         if preset not in PRESETS:
@@ -455,22 +455,22 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
     if seed is not None:
         e = config.experiment
         config = replace(config, experiment=replace(e, gs=replace(e.gs, train=replace(e.gs.train, seed=seed))))
-    out, selected, tag = Path(out), table.select(rows), table_tag(table, seed, testset)
+    out, selected, tag = Path(out), table.select(rows), table_tag(table, seed, eval_data)
     data_sha = data_fingerprint(data)
     plans = [plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected]
     records = []
     for i, (row, plan) in enumerate(zip(selected, plans, strict=True), 1):
-        path = row_record_path(out, table, row, seed, testset)
-        record = finished_record(path, plan.key, config, table.poses, testset)
+        path = row_record_path(out, table, row, seed, eval_data)
+        record = finished_record(path, plan.key, config, table.poses, eval_data)
         if record is not None:
             log(f"[table {tag}] row {i}/{len(selected)} {row.name}: done before, reusing its record")
         else:
             log(f"[table {tag}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
-            record = run_row(table, row, plan, data, path, name, config, data_sha, progress, log, testset)
+            record = run_row(table, row, plan, data, path, name, config, data_sha, progress, log, eval_data)
         records.append(record)
     write_table(out / tag, table, records, {"preset": name, "data": str(data), "data_sha256sums": data_sha,
                                             "limit": config.eval.limit, "seed_gs": config.experiment.gs.train.seed,
-                                            **({"test_set": f"{testset.name} at {testset.root}"}
-                                               if testset.name != "comic" else {})})
+                                            **({"test_set": f"{eval_data.name} at {eval_data.root}"}
+                                               if eval_data.name != "comic" else {})})
     log(f"[table {tag}] wrote {out / tag}/results.csv, table.md")
     return records
