@@ -25,14 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from chord.bench.harness import short_hash
+from chord.bench.harness import eval_folder
 from chord.bench.tables import get_table
 
 
 def _samples(record: dict, pose: str) -> tuple[dict[str, float], dict[str, float]]:
     """``({sample_id: cd_mm2}, {sample_id: the prior's cd_mm2})`` of a record's evaluation under ``pose`` (its
-    eval folder's samples.csv; the folder is named by the hash of the record's evaluation settings)."""
-    path = Path(record["run"]) / "eval" / short_hash({**record["eval"], "pose": pose}) / "samples.csv"
+    eval folder's samples.csv, :func:`chord.bench.harness.eval_folder`)."""
+    path = eval_folder(Path(record["run"]), {**record["eval"], "pose": pose}) / "samples.csv"
     if not path.is_file():
         raise SystemExit(f"{path}: missing (row {record['row']}, pose {pose}); rerun chord bench")
     with open(path) as f:

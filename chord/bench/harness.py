@@ -281,6 +281,12 @@ def hardware(accelerator: str) -> dict:
             "platform": platform.platform()}
 
 
+def eval_folder(run: Path, eval_key: dict) -> Path:
+    """``RUN/eval/<hash>/``: where the evaluation with settings ``eval_key`` (a row record's ``eval``, with its
+    ``pose``) of the run ``run`` writes ``metrics.json`` and ``samples.csv``."""
+    return Path(run) / "eval" / short_hash(eval_key)
+
+
 @functools.cache
 def shipped_preceding():
     """The shipped preceding network (``chord/weights/preceding.pt``, SHA-256 checked) and its file's SHA-256:
@@ -305,7 +311,7 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     from chord.recon.models import load_chord, stage_checkpoint
     from chord.recon.pipeline import Reconstructor
 
-    folder = run / "eval" / short_hash({**key_dict(config), **eval_data.key()})
+    folder = eval_folder(run, {**key_dict(config), **eval_data.key()})
     where = "" if eval_data.name == "comic" else f" of {eval_data.name}"
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
