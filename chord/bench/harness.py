@@ -160,7 +160,8 @@ def row_experiment(base: ChordExperiment, row: Row, priors: str | Path | None) -
 def gn_experiment(experiment: ChordExperiment) -> ChordExperiment:
     """The experiment G_N is trained with: ``experiment`` with the data settings only G_S reads at their defaults."""
     d = ChordDataConfig()
-    return replace(experiment, data=replace(experiment.data, object_maps=d.object_maps, sdf_points=d.sdf_points))
+    return replace(experiment, data=replace(experiment.data, object_maps=d.object_maps, sdf_points=d.sdf_points,
+                                            far_fraction=d.far_fraction, far_half=d.far_half))
 
 
 @dataclass(frozen=True)
@@ -197,12 +198,20 @@ KEY_NEUTRAL_DEFAULTS: dict[tuple[str, ...], object] = {
 """Settings added after rows were first run: at these values they are left out of the keys, so the rows and
 evaluations made before keep their keys (and are reused)."""
 
+GN_KEY_NEUTRAL_DEFAULTS: dict[tuple[str, ...], object] = {
+    **KEY_NEUTRAL_DEFAULTS,
+    ("data", "far_fraction"): ChordDataConfig().far_fraction,  # G_S-only data settings: G_N's runs keep their keys
+    ("data", "far_half"): ChordDataConfig().far_half,
+}
+"""What G_N's key leaves out besides: data settings only G_S reads, added after G_N runs were made (rows that
+use them do change key: they train differently)."""
 
-def key_dict(config) -> dict:
-    """:func:`chord.config.to_dict` of ``config`` without the :data:`KEY_NEUTRAL_DEFAULTS` at their defaults:
-    what keys and records are computed from."""
+
+def key_dict(config, neutral: dict[tuple[str, ...], object] = KEY_NEUTRAL_DEFAULTS) -> dict:
+    """:func:`chord.config.to_dict` of ``config`` without the ``neutral`` settings at their defaults (by default
+    :data:`KEY_NEUTRAL_DEFAULTS`): what keys and records are computed from."""
     d = to_dict(config)
-    for path, default in KEY_NEUTRAL_DEFAULTS.items():
+    for path, default in neutral.items():
         node = d
         for part in path[:-1]:
             node = node.get(part) if isinstance(node, dict) else None
@@ -218,7 +227,8 @@ def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, prior
     sha = data_sha or data_fingerprint(data)
     prior_sha = priors_fingerprint(e.data, dataset_categories(data, e.data.categories))
     key = short_hash({"experiment": key_dict(e), "data": sha, "priors": prior_sha})
-    gn_key = short_hash({"gn": key_dict(stage_experiment(gn_experiment(e), "gn")), "data": sha, "priors": prior_sha})
+    gn_key = short_hash({"gn": key_dict(stage_experiment(gn_experiment(e), "gn"), GN_KEY_NEUTRAL_DEFAULTS),
+                         "data": sha, "priors": prior_sha})
     return RowPlan(e, key, gn_key, out / "runs" / f"row-{key}", out / "runs" / f"gn-{gn_key}")
 
 

@@ -1,4 +1,4 @@
-"""Small triangle-mesh utilities (numpy): boundary loops, hole closing, volume."""
+"""Small triangle-mesh utilities (numpy): boundary loops, hole closing, volume, bounding sphere."""
 
 from __future__ import annotations
 
@@ -64,6 +64,15 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """
     tri = vertices[faces].astype(np.float64)
     return float(np.einsum("fi,fi->f", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+
+
+def bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """The sphere about the bounding box's centre that holds every vertex: ``(centre (3,), radius)``, the
+    vertices' frame and unit. The cube meshes are extracted in (``chord.recon.pipeline.ReconConfig.cube_scale``)
+    and G_S's far-field training samples (``chord.train.chord.ChordDataConfig.far_half``) are measured in it."""
+    v = np.asarray(vertices, np.float64)
+    centre = (v.min(0) + v.max(0)) / 2
+    return centre, float(np.linalg.norm(v - centre, axis=1).max())
 
 
 def is_watertight(faces: np.ndarray) -> bool:

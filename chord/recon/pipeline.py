@@ -28,6 +28,7 @@ import trimesh
 from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
 from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
+from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
 from chord.models.gs import stack_contexts
@@ -185,9 +186,7 @@ class Reconstructor:
 
     def cube(self, estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
         """The grid's cube (lo, hi) around the posed prior, camera frame."""
-        prior = self.models.priors[estimate.category]
-        centre_can = prior.bounds.mean(0)
-        radius = np.linalg.norm(prior.vertices - centre_can, axis=1).max()
+        centre_can, radius = bounding_sphere(self.models.priors[estimate.category].vertices)
         T = estimate.T_cam_prior
         centre = T[:3, :3] @ centre_can + T[:3, 3]
         half = radius * self.config.cube_scale

@@ -10,7 +10,9 @@ Per sample and per perturbation ``variant`` (drawn from ``(seed, variant, sample
 
 Epoch ``e`` uses variant ``e % variants``, so no epoch waits on the renderer. G_N learns
 ``(image, hand maps, prior maps) -> object maps``; G_S learns the SDF at the instance's stored
-SDF samples (``sdf_points`` per sample, drawn afresh from ``(seed, epoch, sample)``) from the
+SDF samples (``sdf_points`` per sample, drawn afresh from ``(seed, epoch, sample)``; a share
+``far_fraction`` of them from a far-field bank of uniform points in the cube of half side ``far_half``
+prior bounding-sphere radii about the prior, which holds the cube meshes are extracted in) from the
 image, the perturbed poses, the rendered hand maps and object maps: the ground truth's (the
 paper's "ground truths with perturbation"), or, given a trained G_N (``gn``), G_N's
 prediction from that draw's image and perturbed prior maps, computed once per draw like the
@@ -25,16 +27,19 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import trimesh
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
 from chord.data.augment import AugmentConfig, colour_jitter
 from chord.data.comic import ComicDataset
 from chord.data.sample import subsample_sdf
+from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
 from chord.models.gn import NormalDepthNet
 from chord.objects.categories import category_names
+from chord.objects.sdf import MeshSDF
 from chord.recon.inputs import PriorRenderer, downsample_maps, render_pose_maps
 from chord.recon.pipeline import resize_image
 from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
@@ -59,12 +64,17 @@ class ChordSamples(Dataset):
             epoch-tagged (:func:`chord.train.sampling.untag`).
         categories: a subset of the dataset's categories (empty: all).
         gn: a trained G_N (stage "gs" only): G_S's object maps are its predictions, not the ground truth.
+        far_fraction, far_half: the far-field share of each item's SDF samples and its cube's half side (prior
+            radii); see :class:`chord.train.chord.ChordDataConfig`.
     """
+
+    FAR_BANK = 8192
+    """Far-field points per instance (drawn once from ``(seed, instance)``, exact SDF of the instance mesh)."""
 
     def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
                  perturb: PerturbConfig | None = None, variants: int = 1, sdf_points: int = 1024, seed: int = 0,
                  augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True,
-                 gn: NormalDepthNet | None = None):
+                 gn: NormalDepthNet | None = None, far_fraction: float = 0.0, far_half: float = 1.5):
         if stage not in ("gn", "gs"):
             raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
         if gn is not None and stage != "gs":
@@ -74,16 +84,21 @@ class ChordSamples(Dataset):
             raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
         self.stage, self.size, self.variants, self.sdf_points = stage, size, variants, sdf_points
         self.seed, self.augment = seed, augment
+        self.n_far = int(round(far_fraction * sdf_points)) if stage == "gs" else 0
         self.names = category_names()
         perturb = perturb if perturb is not None else PerturbConfig()
         self.gn = gn.eval() if gn is not None else None
         self.items = [self._prepare(i, priors, hand, perturb) for i in
                       tqdm(range(len(self.data)), desc=f"preparing {split} ({stage})", disable=not progress, unit="sample")]
         self.sdf_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.far_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         if stage == "gs":
-            for iid in self.data.instance_ids:
+            for k, iid in enumerate(self.data.instance_ids):
                 inst = self.data._instance(iid)
                 self.sdf_banks[iid] = (inst["sdf_points"].astype(np.float32), inst["sdf"].astype(np.float32))
+                if self.n_far:
+                    self.far_banks[iid] = far_field_samples(inst, priors.meshes[str(inst["category"])], far_half,
+                                                            self.FAR_BANK, np.random.default_rng((seed, k, 3)))
 
     def _prepare(self, i: int, priors: PriorRenderer, hand: HandModel, perturb: PerturbConfig) -> dict:
         s = self.data[i]
@@ -144,8 +159,11 @@ class ChordSamples(Dataset):
             out.update(z_ref=var["T_cam_prior"][2, 3], prior_depth=var["prior_depth"].float(),
                        prior_normal=var["prior_normal"].float())
             return out
-        pts, sdf = subsample_sdf(*self.sdf_banks[item["instance_id"]], self.sdf_points,
-                                 np.random.default_rng((self.seed, epoch, i, 2)))
+        rng = np.random.default_rng((self.seed, epoch, i, 2))
+        pts, sdf = subsample_sdf(*self.sdf_banks[item["instance_id"]], self.sdf_points - self.n_far, rng)
+        if self.n_far:
+            far_pts, far_sdf = subsample_sdf(*self.far_banks[item["instance_id"]], self.n_far, rng)
+            pts, sdf = np.concatenate([pts, far_pts]), np.concatenate([sdf, far_sdf])
         T = item["T_cam_obj"]
         out.update(K=item["K"], T_cam_prior=var["T_cam_prior"], hand_transforms=var["hand_transforms"],
                    hand_keypoints=var["hand_keypoints"], hand_surface=var["hand_surface"],
@@ -153,3 +171,18 @@ class ChordSamples(Dataset):
                    category_index=item["category_index"],
                    points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
         return out
+
+
+def far_field_samples(instance: dict, prior: trimesh.Trimesh, half: float, n: int,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points uniform in the cube of half side ``half`` x the prior's bounding-sphere radius about its
+    centre (:func:`chord.geometry.mesh.bounding_sphere`; object frame = the prior's canonical frame, m) and the
+    instance mesh's exact signed distances there: ``points (n,3)``, ``sdf (n,)``, float32.
+
+    Args:
+        instance: a dataset instance (``vertices``, ``faces``; object frame, m). prior: its category's prior.
+    """
+    centre, radius = bounding_sphere(prior.vertices)
+    points = centre + rng.uniform(-half * radius, half * radius, (n, 3))
+    sdf = MeshSDF(trimesh.Trimesh(instance["vertices"], instance["faces"], process=False)).signed_distance(points)
+    return points.astype(np.float32), sdf.astype(np.float32)

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -136,6 +137,17 @@ def test_a_killed_run_resumes_at_its_row_and_a_rerun_trains_nothing(bench_b):
     assert [r["metrics"] for r in again] == [r["metrics"] for r in records]
     gs = out / "runs" / f"row-{records[0]['key']}" / "gs"
     assert stage_done(gs, 1) and not stage_done(gs, 2) and not stage_done(out / "nothing", 1)
+
+
+def test_g_s_only_data_settings_change_the_row_key_and_keep_g_n_s(tiny_dataset, priors, tmp_path):
+    base = PRESETS["tiny"].experiment
+    row = TABLES["B"].rows[0]
+    plan = plan_row(base, row, tiny_dataset, tmp_path, priors)
+    for change in ({"far_fraction": 0.0}, {"far_half": 2.0}, {"sdf_points": 32}):
+        other = plan_row(replace(base, data=replace(base.data, **change)), row, tiny_dataset, tmp_path, priors)
+        assert other.key != plan.key and other.gn_key == plan.gn_key, change
+    other = plan_row(replace(base, data=replace(base.data, image_size=64)), row, tiny_dataset, tmp_path, priors)
+    assert other.gn_key != plan.gn_key  # G_N reads that one
 
 
 def test_table_c_plans_one_g_n_per_prior_and_shares_table_b_s(bench_b, tiny_dataset, priors):

@@ -63,6 +63,50 @@ def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, tiny_priors):
     assert not torch.equal(g["prior_depth"], torch.zeros(32, 32))
 
 
+def brute_force_sdf(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Signed distance (negative inside) by brute force: the nearest of all triangles, and the sign from the
+    winding number (the triangles' solid angles, van Oosterom and Strackee)."""
+    import trimesh
+
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces)]
+    out = np.empty(len(points))
+    for k, p in enumerate(points):
+        closest = trimesh.triangles.closest_point(tri, np.repeat(p[None], len(tri), 0))
+        a, b, c = (tri[:, i] - p for i in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        num = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb + np.einsum(
+            "ij,ij->i", b, c) * la
+        winding = np.arctan2(num, den).sum() / (2 * np.pi)
+        out[k] = np.linalg.norm(closest - p, axis=1).min() * (-1 if abs(winding) > 0.5 else 1)
+    return out
+
+
+def test_gs_items_mix_in_far_field_samples_over_the_extraction_cube(tiny_dataset, tiny_priors):
+    meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
+    none = PerturbConfig(rotation_deg=0, translation_mm=0, hand_pose_rad=0, hand_translation_mm=0)
+    common = dict(stage="gs", size=32, priors=PriorRenderer(meshes), hand=load_hand_model("open"), perturb=none,
+                  sdf_points=64, progress=False)
+    ds = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_half=1.5, **common)
+    item, raw = ds[0], ComicDataset(tiny_dataset, "train", sdf_points=0)[0]
+    T = raw["T_cam_obj"].double().numpy()
+    pts_obj = (item["points_cam"].double().numpy() - T[:3, 3]) @ T[:3, :3]
+    near, far = pts_obj[:48], pts_obj[48:]  # 64 - round(0.25 * 64) from the instance's own samples, then 16 far
+    assert item["points_cam"].shape == (64, 3)
+    prior = meshes[raw["category"]]
+    centre = (prior.vertices.min(0) + prior.vertices.max(0)) / 2
+    radius = np.linalg.norm(prior.vertices - centre, axis=1).max()
+    assert np.abs(far - centre).max() <= 1.5 * radius + 1e-6
+    assert np.abs(far - centre).max() > 1.1 * radius  # beyond where the instance's own samples reach
+    inst = ds.data._instance(raw["instance_id"])
+    assert np.allclose(item["sdf"].numpy()[48:], brute_force_sdf(inst["vertices"], inst["faces"], far), atol=1e-5)
+    d = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(inst["sdf_points"]).query(near)[0]
+    assert d.max() < 1e-5
+    again = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_half=1.5, **common)[0]
+    assert torch.equal(again["points_cam"], item["points_cam"])  # same seed, same draw
+    assert len(ChordSamples(tiny_dataset, "train", far_fraction=0.0, **common)[0]["points_cam"]) == 64
+
+
 def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path, monkeypatch):
     prepared = []
 
