@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from chord.geometry.mesh import boundary_loops, close_holes, is_watertight, signed_volume
+from chord.geometry.mesh import boundary_loops, bounding_sphere, close_holes, is_watertight, signed_volume
 
 CUBE_V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
 # outward-facing triangles of the unit cube
@@ -32,3 +32,11 @@ def test_inconsistent_orientation_is_not_watertight():
     bad = CUBE_F.copy()
     bad[0] = bad[0][::-1]
     assert not is_watertight(bad)
+
+
+def test_bounding_sphere_is_centred_on_the_box_and_reaches_the_farthest_vertex():
+    box = np.array([[x, y, z] for x in (0.0, 0.2) for y in (0.1, 0.2) for z in (-0.05, 0.05)])
+    points = np.concatenate([box, [[0.1, 0.15, 0.0]] * 5])  # extra points at the centre do not move it
+    centre, radius = bounding_sphere(points)
+    assert np.allclose(centre, [0.1, 0.15, 0.0])
+    assert radius == pytest.approx(np.sqrt(0.1**2 + 0.05**2 + 0.05**2))
