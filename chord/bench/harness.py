@@ -161,7 +161,7 @@ def gn_experiment(experiment: ChordExperiment) -> ChordExperiment:
     """The experiment G_N is trained with: ``experiment`` with the data settings only G_S reads at their defaults."""
     d = ChordDataConfig()
     return replace(experiment, data=replace(experiment.data, object_maps=d.object_maps, sdf_points=d.sdf_points,
-                                            far_fraction=d.far_fraction, far_half=d.far_half))
+                                            far_fraction=d.far_fraction, far_radius=d.far_radius))
 
 
 @dataclass(frozen=True)
@@ -201,7 +201,7 @@ evaluations made before keep their keys (and are reused)."""
 GN_KEY_NEUTRAL_DEFAULTS: dict[tuple[str, ...], object] = {
     **KEY_NEUTRAL_DEFAULTS,
     ("data", "far_fraction"): ChordDataConfig().far_fraction,  # G_S-only data settings: G_N's runs keep their keys
-    ("data", "far_half"): ChordDataConfig().far_half,
+    ("data", "far_radius"): ChordDataConfig().far_radius,
 }
 """What G_N's key leaves out besides: data settings only G_S reads, added after G_N runs were made (rows that
 use them do change key: they train differently)."""

@@ -69,7 +69,7 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
 def bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
     """The sphere about the bounding box's centre that holds every vertex: ``(centre (3,), radius)``, the
     vertices' frame and unit. The cube meshes are extracted in (``chord.recon.pipeline.ReconConfig.cube_scale``)
-    and G_S's far-field training samples (``chord.train.chord.ChordDataConfig.far_half``) are measured in it."""
+    and G_S's far-field training samples (``chord.train.chord.ChordDataConfig.far_radius``) are measured in it."""
     v = np.asarray(vertices, np.float64)
     centre = (v.min(0) + v.max(0)) / 2
     return centre, float(np.linalg.norm(v - centre, axis=1).max())

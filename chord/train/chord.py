@@ -59,14 +59,15 @@ class ChordDataConfig(Config):
     sdf_points: int = setting(1024, ge=1)
     """SDF samples per G_S training item (drawn afresh every epoch)."""
     far_fraction: float = setting(0.125, ge=0, le=1)
-    """Share of each G_S item's SDF samples drawn from the far field: uniform points in the cube of half side
-    ``far_half`` prior bounding-sphere radii about the prior (with the instance's exact SDF). The instance's own
-    samples reach 1.1 of *its* radius, while meshes are extracted in 1.3 of the *prior's*
-    (``ReconConfig.cube_scale``): without these the cube's corners are never seen in training, and G_S grew
-    sheets there (benchmarks/results/README.md). 0: none."""
-    far_half: float = setting(1.5, gt=0)
-    """Half side of the far-field cube, in prior bounding-sphere radii (:func:`chord.geometry.mesh.bounding_sphere`):
-    the extraction cube's 1.3 and room for the prior's pose error."""
+    """Share of each G_S item's SDF samples drawn from the far field: uniform points in the ball of radius
+    ``far_radius`` prior bounding-sphere radii about the prior (with the instance's exact SDF). The instance's
+    own samples reach 1.1 of *its* radius, while meshes are extracted in a cube of half side 1.3 of the
+    *prior's* (``ReconConfig.cube_scale``): without these most of that cube is never seen in training, and G_S
+    grew sheets there (docs/chord.md). 0: none."""
+    far_radius: float = setting(2.4, gt=0)
+    """Radius of the far-field ball, in prior bounding-sphere radii (:func:`chord.geometry.mesh.bounding_sphere`).
+    The extraction cube is axis-aligned in the camera frame, so in the prior's frame it is turned any way: its
+    corners reach 1.3 x sqrt(3) = 2.25 radii. 2.4 leaves room for the prior's pose error."""
     variants: int = setting(1, ge=1)
     """Perturbation draws per sample, rendered once (epoch e uses draw e % variants)."""
     perturb: PerturbConfig = setting(factory=PerturbConfig)
@@ -230,7 +231,7 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
     meshes = load_priors(d, categories)
     renderer, hand = PriorRenderer(meshes), load_hand_model("open")
     common = dict(stage=stage.stage, size=d.image_size, priors=renderer, hand=hand, perturb=d.perturb,
-                  variants=d.variants, sdf_points=d.sdf_points, far_fraction=d.far_fraction, far_half=d.far_half,
+                  variants=d.variants, sdf_points=d.sdf_points, far_fraction=d.far_fraction, far_radius=d.far_radius,
                   seed=t.seed, categories=tuple(categories),
                   progress=progress)
     gn_path = None

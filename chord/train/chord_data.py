@@ -11,7 +11,7 @@ Per sample and per perturbation ``variant`` (drawn from ``(seed, variant, sample
 Epoch ``e`` uses variant ``e % variants``, so no epoch waits on the renderer. G_N learns
 ``(image, hand maps, prior maps) -> object maps``; G_S learns the SDF at the instance's stored
 SDF samples (``sdf_points`` per sample, drawn afresh from ``(seed, epoch, sample)``; a share
-``far_fraction`` of them from a far-field bank of uniform points in the cube of half side ``far_half``
+``far_fraction`` of them from a far-field bank of uniform points in the ball of radius ``far_radius``
 prior bounding-sphere radii about the prior, which holds the cube meshes are extracted in) from the
 image, the perturbed poses, the rendered hand maps and object maps: the ground truth's (the
 paper's "ground truths with perturbation"), or, given a trained G_N (``gn``), G_N's
@@ -64,7 +64,7 @@ class ChordSamples(Dataset):
             epoch-tagged (:func:`chord.train.sampling.untag`).
         categories: a subset of the dataset's categories (empty: all).
         gn: a trained G_N (stage "gs" only): G_S's object maps are its predictions, not the ground truth.
-        far_fraction, far_half: the far-field share of each item's SDF samples and its cube's half side (prior
+        far_fraction, far_radius: the far-field share of each item's SDF samples and its ball's radius (prior
             radii); see :class:`chord.train.chord.ChordDataConfig`.
     """
 
@@ -74,7 +74,7 @@ class ChordSamples(Dataset):
     def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
                  perturb: PerturbConfig | None = None, variants: int = 1, sdf_points: int = 1024, seed: int = 0,
                  augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True,
-                 gn: NormalDepthNet | None = None, far_fraction: float = 0.0, far_half: float = 1.5):
+                 gn: NormalDepthNet | None = None, far_fraction: float = 0.0, far_radius: float = 2.4):
         if stage not in ("gn", "gs"):
             raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
         if gn is not None and stage != "gs":
@@ -97,7 +97,7 @@ class ChordSamples(Dataset):
                 inst = self.data._instance(iid)
                 self.sdf_banks[iid] = (inst["sdf_points"].astype(np.float32), inst["sdf"].astype(np.float32))
                 if self.n_far:
-                    self.far_banks[iid] = far_field_samples(inst, priors.meshes[str(inst["category"])], far_half,
+                    self.far_banks[iid] = far_field_samples(inst, priors.meshes[str(inst["category"])], far_radius,
                                                             self.FAR_BANK, np.random.default_rng((seed, k, 3)))
 
     def _prepare(self, i: int, priors: PriorRenderer, hand: HandModel, perturb: PerturbConfig) -> dict:
@@ -173,16 +173,18 @@ class ChordSamples(Dataset):
         return out
 
 
-def far_field_samples(instance: dict, prior: trimesh.Trimesh, half: float, n: int,
+def far_field_samples(instance: dict, prior: trimesh.Trimesh, radius: float, n: int,
                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` points uniform in the cube of half side ``half`` x the prior's bounding-sphere radius about its
-    centre (:func:`chord.geometry.mesh.bounding_sphere`; object frame = the prior's canonical frame, m) and the
-    instance mesh's exact signed distances there: ``points (n,3)``, ``sdf (n,)``, float32.
+    """``n`` points uniform in the ball of ``radius`` x the prior's bounding-sphere radius about its centre
+    (:func:`chord.geometry.mesh.bounding_sphere`; object frame = the prior's canonical frame, m) and the instance
+    mesh's exact signed distances there: ``points (n,3)``, ``sdf (n,)``, float32.
 
     Args:
         instance: a dataset instance (``vertices``, ``faces``; object frame, m). prior: its category's prior.
     """
-    centre, radius = bounding_sphere(prior.vertices)
-    points = centre + rng.uniform(-half * radius, half * radius, (n, 3))
+    centre, r = bounding_sphere(prior.vertices)
+    direction = rng.standard_normal((n, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    points = centre + direction * (radius * r * rng.uniform(0, 1, (n, 1)) ** (1 / 3))  # uniform in the ball
     sdf = MeshSDF(trimesh.Trimesh(instance["vertices"], instance["faces"], process=False)).signed_distance(points)
     return points.astype(np.float32), sdf.astype(np.float32)

@@ -143,7 +143,7 @@ def test_g_s_only_data_settings_change_the_row_key_and_keep_g_n_s(tiny_dataset, 
     base = PRESETS["tiny"].experiment
     row = TABLES["B"].rows[0]
     plan = plan_row(base, row, tiny_dataset, tmp_path, priors)
-    for change in ({"far_fraction": 0.0}, {"far_half": 2.0}, {"sdf_points": 32}):
+    for change in ({"far_fraction": 0.0}, {"far_radius": 2.0}, {"sdf_points": 32}):
         other = plan_row(replace(base, data=replace(base.data, **change)), row, tiny_dataset, tmp_path, priors)
         assert other.key != plan.key and other.gn_key == plan.gn_key, change
     other = plan_row(replace(base, data=replace(base.data, image_size=64)), row, tiny_dataset, tmp_path, priors)

@@ -82,12 +82,12 @@ def brute_force_sdf(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray)
     return out
 
 
-def test_gs_items_mix_in_far_field_samples_over_the_extraction_cube(tiny_dataset, tiny_priors):
+def test_gs_items_mix_in_far_field_samples_from_a_ball_around_the_extraction_cube(tiny_dataset, tiny_priors):
     meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
     none = PerturbConfig(rotation_deg=0, translation_mm=0, hand_pose_rad=0, hand_translation_mm=0)
     common = dict(stage="gs", size=32, priors=PriorRenderer(meshes), hand=load_hand_model("open"), perturb=none,
                   sdf_points=64, progress=False)
-    ds = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_half=1.5, **common)
+    ds = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_radius=2.4, **common)
     item, raw = ds[0], ComicDataset(tiny_dataset, "train", sdf_points=0)[0]
     T = raw["T_cam_obj"].double().numpy()
     pts_obj = (item["points_cam"].double().numpy() - T[:3, 3]) @ T[:3, :3]
@@ -96,13 +96,16 @@ def test_gs_items_mix_in_far_field_samples_over_the_extraction_cube(tiny_dataset
     prior = meshes[raw["category"]]
     centre = (prior.vertices.min(0) + prior.vertices.max(0)) / 2
     radius = np.linalg.norm(prior.vertices - centre, axis=1).max()
-    assert np.abs(far - centre).max() <= 1.5 * radius + 1e-6
-    assert np.abs(far - centre).max() > 1.1 * radius  # beyond where the instance's own samples reach
+    bank = ds.far_banks[raw["instance_id"]][0]  # 8192 points, uniform in the ball of 2.4 prior radii
+    reach = np.linalg.norm(bank - centre, axis=1) / radius
+    assert reach.max() <= 2.4 + 1e-6 and reach.max() > 2.35  # past the cube's corners (1.3 sqrt(3) = 2.25)
+    assert np.median(reach) == pytest.approx(2.4 * 0.5 ** (1 / 3), abs=0.03)  # uniform: half the volume inside
+    assert __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(bank).query(far)[0].max() < 1e-6
     inst = ds.data._instance(raw["instance_id"])
     assert np.allclose(item["sdf"].numpy()[48:], brute_force_sdf(inst["vertices"], inst["faces"], far), atol=1e-5)
     d = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(inst["sdf_points"]).query(near)[0]
     assert d.max() < 1e-5
-    again = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_half=1.5, **common)[0]
+    again = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_radius=2.4, **common)[0]
     assert torch.equal(again["points_cam"], item["points_cam"])  # same seed, same draw
     assert len(ChordSamples(tiny_dataset, "train", far_fraction=0.0, **common)[0]["points_cam"]) == 64
 
