@@ -4,8 +4,9 @@ Usage: .venv/bin/python benchmarks/bench_spread.py --out runs/bench --table B [-
        [--boot 2000] [--json FILE]
 
 Reads what ``chord bench --out OUT`` wrote: the row records ``OUT/rows/<table>-<row>.json``
-(and ``OUT/rows/<table>-seed<S>-<row>.json`` of ``chord bench --seed S``) and each row's
-per-sample ``samples.csv``. Every row of a table is evaluated on the same test samples, so
+(and ``OUT/rows/<table>-seed<S>-<row>.json`` of ``chord bench --seed S``) whose run key is in
+the table's current ``OUT/<table>[-seed<S>]/results.csv``, and each row's per-sample
+``samples.csv``. Every row of a table is evaluated on the same test samples, so
 differences are paired. For each row it prints:
 
 * the mean CD (mm^2) and the undeformed prior's on the same samples;
@@ -41,6 +42,16 @@ def _samples(record: dict, pose: str) -> tuple[dict[str, float], dict[str, float
     return {r["sample_id"]: float(r["cd_mm2"]) for r in ok}, {r["sample_id"]: float(r["ref_cd_mm2"]) for r in rows}
 
 
+def current_keys(folder: Path) -> set[str]:
+    """The run keys of the rows in ``folder/results.csv`` (what ``chord bench`` last wrote for a table tag):
+    records of other keys are from an earlier preset or code and are left out."""
+    path = folder / "results.csv"
+    if not path.is_file():
+        return set()
+    with open(path) as f:
+        return {r["key"] for r in csv.DictReader(f)}
+
+
 def bootstrap_mean(values: np.ndarray, boot: int, seed: int = 0) -> tuple[float, float]:
     """95 % percentile interval of the mean of ``values`` over ``boot`` resamplings."""
     rng = np.random.default_rng(seed)
@@ -59,14 +70,23 @@ def main() -> None:
     args = ap.parse_args()
 
     table = get_table(args.table)
-    records, seeds = {}, {}
+    records, seeds, stale = {}, {}, []
     for row in table.rows:
         path = args.out / "rows" / f"{table.name}-{row.name}.json"
         if path.is_file():
-            records[row.name] = json.loads(path.read_text())
+            r = json.loads(path.read_text())
+            if r["key"] in current_keys(args.out / table.name):
+                records[row.name] = r
+            else:
+                stale.append(path.name)
         for p in sorted((args.out / "rows").glob(f"{table.name}-seed*-{row.name}.json")):
             r = json.loads(p.read_text())
-            seeds.setdefault(row.name, {})[r["seeds"]["gs"]] = r["metrics"]["overall"]["cd_mm2"]
+            if r["key"] in current_keys(args.out / p.name[: -len(f"-{row.name}.json")]):
+                seeds.setdefault(row.name, {})[r["seeds"]["gs"]] = r["metrics"]["overall"]["cd_mm2"]
+            else:
+                stale.append(p.name)
+    if stale:
+        print(f"left out, not in the table's current results.csv (an earlier preset or fix): {', '.join(stale)}")
     if not records:
         raise SystemExit(f"{args.out}/rows: no records of table {table.name}; run chord bench --table {table.name}")
     base_name = args.baseline or next(iter(records))

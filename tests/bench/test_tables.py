@@ -305,3 +305,26 @@ def test_table_f_on_an_oakink_copy_fits_the_prior_and_the_hand(bench_b, tiny_dat
     assert abs(T[2, 2]) == 1 and np.allclose(T[:3, 3], ds.instance_mesh("A16002").bounds.mean(0), atol=1e-9)
     s = ds[0]
     assert np.allclose(s["T_cam_prior"].numpy(), s["T_cam_obj"].double().numpy() @ T)
+
+
+def test_bench_spread_pairs_the_current_rows_and_leaves_stale_records_out(bench_b, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out, records, _, _ = bench_b
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy, symlinks=True)
+    stale = {**records[0], "key": "000000000000", "row": "I+S"}  # a record of an earlier preset
+    (copy / "rows" / "B-I+S.json").write_text(json.dumps(stale))
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_spread.py"
+    res = subprocess.run([sys.executable, str(script), "--out", str(copy), "--table", "B", "--boot", "200",
+                          "--json", str(tmp_path / "spread.json")], capture_output=True, text=True, check=True)
+    assert "left out, not in the table's current results.csv (an earlier preset or fix): B-I+S.json" in res.stdout
+    spread = json.loads((tmp_path / "spread.json").read_text())
+    assert list(spread["rows"]) == B_ROWS and spread["baseline"] == "I"
+    full = spread["rows"]["I+A+S+P"]
+    first = {r["row"]: r for r in records}
+    assert full["cd_mm2"] == pytest.approx(first["I+A+S+P"]["metrics"]["overall"]["cd_mm2"])
+    assert full["diff_vs_baseline"] == pytest.approx(full["cd_mm2"] - spread["rows"]["I"]["cd_mm2"])
+    assert full["diff_ci95"][0] <= full["diff_vs_baseline"] <= full["diff_ci95"][1]
