@@ -71,11 +71,12 @@ def main() -> None:
 
     table = get_table(args.table)
     records, seeds, stale = {}, {}, []
+    current = current_keys(args.out / table.name)
     for row in table.rows:
         path = args.out / "rows" / f"{table.name}-{row.name}.json"
         if path.is_file():
             r = json.loads(path.read_text())
-            if r["key"] in current_keys(args.out / table.name):
+            if r["key"] in current:
                 records[row.name] = r
             else:
                 stale.append(path.name)
