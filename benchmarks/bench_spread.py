@@ -5,9 +5,9 @@ Usage: .venv/bin/python benchmarks/bench_spread.py --out runs/bench --table B [-
 
 Reads what ``chord bench --out OUT`` wrote: the row records ``OUT/rows/<table>-<row>.json``
 (and ``OUT/rows/<table>-seed<S>-<row>.json`` of ``chord bench --seed S``) whose run key is in
-the table's current ``OUT/<table>[-seed<S>]/results.csv``, and each row's per-sample
-``samples.csv``. Every row of a table is evaluated on the same test samples, so
-differences are paired. For each row it prints:
+the table's current ``OUT/<table>[-seed<S>]/results.csv``, with each row's per-sample scores
+(kept in the record, so the run folders are not needed). Every row of a table is evaluated on
+the same test samples, so differences are paired. For each row it prints:
 
 * the mean CD (mm^2) and the undeformed prior's on the same samples;
 * the mean per-sample difference to the baseline row (``--baseline``, default the table's
@@ -26,20 +26,22 @@ from pathlib import Path
 
 import numpy as np
 
-from chord.bench.harness import eval_folder
+from chord.bench.harness import eval_folder, sample_scores
 from chord.bench.tables import get_table
 
 
 def _samples(record: dict, pose: str) -> tuple[dict[str, float], dict[str, float]]:
-    """``({sample_id: cd_mm2}, {sample_id: the prior's cd_mm2})`` of a record's evaluation under ``pose`` (its
-    eval folder's samples.csv, :func:`chord.bench.harness.eval_folder`)."""
-    path = eval_folder(Path(record["run"]), {**record["eval"], "pose": pose}) / "samples.csv"
-    if not path.is_file():
-        raise SystemExit(f"{path}: missing (row {record['row']}, pose {pose}); rerun chord bench")
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    ok = [r for r in rows if r["cd_mm2"] not in ("", "nan")]
-    return {r["sample_id"]: float(r["cd_mm2"]) for r in ok}, {r["sample_id"]: float(r["ref_cd_mm2"]) for r in rows}
+    """``({sample_id: cd_mm2}, {sample_id: the prior's cd_mm2})`` of a record's evaluation under ``pose``: the
+    record's own per-sample scores, or (records written before it kept them) its eval folder's samples.csv
+    (:func:`chord.bench.harness.eval_folder`)."""
+    rows = record.get("samples", {}).get(pose)
+    if rows is None:
+        path = eval_folder(Path(record["run"]), {**record["eval"], "pose": pose})
+        if not (path / "samples.csv").is_file():
+            raise SystemExit(f"{path}/samples.csv: missing (row {record['row']}, pose {pose}); rerun chord bench")
+        rows = sample_scores(path)
+    return ({r["sample_id"]: r["cd_mm2"] for r in rows if r["cd_mm2"] is not None},
+            {r["sample_id"]: r["ref_cd_mm2"] for r in rows})
 
 
 def current_keys(folder: Path) -> set[str]:

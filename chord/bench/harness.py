@@ -9,7 +9,8 @@ for every table; Table A adds the shipped preceding network's, ``+Est.pose``) an
     OUT/runs/row-<key>/gn      -> ../gn-<key>/gn (a relative symlink; a copy where links are refused)
     OUT/runs/row-<key>/gs/     the row's G_S run (trained on that G_N's predicted maps)
     OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of one evaluation (one per pose)
-    OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done)
+    OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done): its
+                                          metrics, every test sample's CD (:func:`sample_scores`), config
     OUT/<table>/results.csv, table.md     the table (:mod:`chord.bench.table_report`); chart.png (the CLI)
 
 Tables share OUT: each writes its own folder ``OUT/<table>/`` and reuses the others' runs. With a
@@ -52,6 +53,7 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
 
 from __future__ import annotations
 
+import csv
 import functools
 import hashlib
 import json
@@ -349,6 +351,17 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     return metrics, seconds, False
 
 
+def sample_scores(folder: Path) -> list[dict]:
+    """Each test sample's Chamfer distance in an evaluation folder's ``samples.csv``: ``[{"sample_id", "category",
+    "cd_mm2", "ref_cd_mm2"}]`` in mm², ``cd_mm2`` None where the reconstruction had no surface. A row record keeps
+    them, so the paired comparisons of ``benchmarks/bench_spread.py`` need only the records, not the run folders."""
+    with open(Path(folder) / "samples.csv") as f:
+        rows = list(csv.DictReader(f))
+    number = lambda v: None if v in ("", "nan") else float(v)  # noqa: E731
+    return [{"sample_id": r["sample_id"], "category": r["category"], "cd_mm2": number(r["cd_mm2"]),
+             "ref_cd_mm2": number(r["ref_cd_mm2"])} for r in rows]
+
+
 def final_val_loss(stage_dir: Path) -> float:
     """The last logged ``val/total`` of a stage's run folder (NaN when it has none): G_S's clamped SDF loss on the
     validation split, what the row learned independently of the mesh extraction."""
@@ -382,18 +395,20 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
     gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
     _link_gn(plan)
     gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
-    by_pose, eval_s, eval_reused = {}, {}, {}
+    by_pose, samples, eval_s, eval_reused = {}, {}, {}, {}
     for pose in table.poses:
-        metrics, eval_s[pose], eval_reused[pose] = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
-                                                                progress, log, eval_data)
+        eval_config = replace(config.eval, pose=pose)
+        metrics, eval_s[pose], eval_reused[pose] = evaluate_run(plan.run, data, eval_config, progress, log, eval_data)
         by_pose[pose] = _record_metrics(metrics)
+        samples[pose] = sample_scores(eval_folder(plan.run, {**key_dict(eval_config), **eval_data.key()}))
     main = table.poses[0]
     record = {
         "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
         "eval": {**key_dict(replace(config.eval, pose=main)), **eval_data.key()}, "data": str(data),
         "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "metrics": by_pose[main], "by_pose": by_pose, "val_loss": {"gs": final_val_loss(plan.run / "gs")},
+        "metrics": by_pose[main], "by_pose": by_pose, "samples": samples,
+        "val_loss": {"gs": final_val_loss(plan.run / "gs")},
         "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s[main],
                     **{f"eval_{p}": eval_s[p] for p in table.poses[1:]}},
         "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused[main]},

@@ -122,6 +122,15 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
     assert 0 < first["val_loss"]["gs"] < 2 and float(lines[0]["val_loss_gs"]) == pytest.approx(first["val_loss"]["gs"])
     stored = json.loads((out / "rows" / "B-I+A+S+P.json").read_text())
     assert stored["key"] == full["key"] and stored["metrics"] == full["metrics"]
+    # the record keeps every test sample's CD (and the prior's), those of the evaluation's samples.csv
+    folder = harness.eval_folder(out / "runs" / f"row-{full['key']}", {**full["eval"], "pose": "gt"})
+    with open(folder / "samples.csv") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert [s["sample_id"] for s in stored["samples"]["gt"]] == [r["sample_id"] for r in csv_rows]
+    assert [s["cd_mm2"] for s in stored["samples"]["gt"]] == pytest.approx([float(r["cd_mm2"]) for r in csv_rows])
+    assert np.mean([s["cd_mm2"] for s in stored["samples"]["gt"]]) == pytest.approx(full["metrics"]["overall"]["cd_mm2"])
+    assert np.mean([s["ref_cd_mm2"] for s in stored["samples"]["gt"]]) == pytest.approx(
+        full["metrics"]["reference"]["cd_mm2"])
     assert os.path.islink(out / "runs" / f"row-{full['key']}" / "gn")
 
 
@@ -315,6 +324,7 @@ def test_bench_spread_pairs_the_current_rows_and_leaves_stale_records_out(bench_
     out, records, _, _ = bench_b
     copy = tmp_path / "out"
     shutil.copytree(out, copy, symlinks=True)
+    shutil.rmtree(copy / "runs")  # the records alone suffice (as when they are all a fresh machine has)
     stale = {**records[0], "key": "000000000000", "row": "I+S"}  # a record of an earlier preset
     (copy / "rows" / "B-I+S.json").write_text(json.dumps(stale))
     script = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_spread.py"

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Reproduce benchmarks/results from nothing: the dataset, the priors, every table at the cpu preset.
+#
+#   nohup benchmarks/reproduce_tables.sh > runs/reproduce.log 2>&1 &
+#
+# Every step resumes where it stopped: `chord data generate` picks up an existing folder, a
+# prior that exists is kept (and a learned one resumes from its checkpoints), and `chord bench`
+# reuses every row it has finished (keyed by the resolved config and data) and resumes a killed
+# row from its last checkpoint. So after an interruption, run the same command again.
+# The row records (OUT/rows/*.json: a row's metrics and every test sample's score, keyed) are
+# also copied into RESULTS/rows/ and read back from there into a fresh OUT: on a new machine the
+# rows finished and committed before are reused where the regenerated data and priors give the
+# same keys (the same seeds give the same arrays); a row whose key differs is trained again.
+# On a 2-core CPU: data ~40 min, DIT priors ~45 min, Tables B,A,F,D ~6 h, DeepSDF priors ~2 h,
+# Tables E,C ~4 h. Nothing else should share the cores (a row slows 2-4x).
+#
+# Settings by environment: DATA (data/comic6), PRIORS (runs/priors), OUT (runs/bench),
+# RESULTS (benchmarks/results), CHORD (.venv/bin/chord), PRESET (cpu),
+# STEPS (all: "data dit voxel main seed deepsdf rest spread").
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DATA=${DATA:-data/comic6}
+PRIORS=${PRIORS:-runs/priors}
+OUT=${OUT:-runs/bench}
+RESULTS=${RESULTS:-benchmarks/results}
+CHORD=${CHORD:-.venv/bin/chord}
+PRESET=${PRESET:-cpu}
+STEPS=${STEPS:-data dit voxel main seed deepsdf rest spread}
+CATEGORIES=(mug bottle box knife camera trigger_sprayer)
+
+log() { echo "[$(date '+%F %T')] $*"; }
+want() { [[ " $STEPS " == *" $1 "* ]]; }
+
+priors() {  # priors METHOD: build each category's prior of METHOD unless it exists
+    local method=$1 c
+    mkdir -p "$PRIORS"
+    for c in "${CATEGORIES[@]}"; do
+        if [[ -f "$PRIORS/${c}_$method.prior" ]]; then continue; fi
+        log "prior $c $method"
+        "$CHORD" prior build --category "$c" --method "$method" --data "$DATA" --no-progress \
+            --out "$PRIORS/${c}_$method.prior" --checkpoint-dir "$PRIORS/ckpt-$method-$c"
+    done
+}
+
+archive() {  # archive TAG...: the row records, and each table's table.md, results.csv, chart.png, into RESULTS
+    local t f
+    mkdir -p "$RESULTS/rows"
+    for f in "$OUT"/rows/*.json; do
+        if [[ -e "$f" ]]; then cp "$f" "$RESULTS/rows/"; fi
+    done
+    for t in "$@"; do
+        if [[ -f "$OUT/$t/results.csv" ]]; then
+            mkdir -p "$RESULTS/$t" && cp "$OUT/$t"/{table.md,results.csv,chart.png} "$RESULTS/$t/"
+        fi
+    done
+}
+
+bench() {  # bench TABLES SUFFIX [ARGS...]: one `chord bench` on the shared data, priors and OUT, then archive
+    local tables=$1 suffix=$2 t tags=()
+    shift 2
+    log "bench --table $tables $*"
+    "$CHORD" bench --table "$tables" "$@" --data "$DATA" --priors "$PRIORS" --out "$OUT" --preset "$PRESET"
+    for t in ${tables//,/ }; do tags+=("$t$suffix"); done
+    archive "${tags[@]}"
+}
+
+mkdir -p "$OUT/rows"
+for f in "$RESULTS"/rows/*.json; do  # the committed records, into a fresh OUT
+    if [[ -e "$f" && ! -e "$OUT/rows/${f##*/}" ]]; then cp "$f" "$OUT/rows/"; fi
+done
+
+if want data; then
+    log "data $DATA"
+    "$CHORD" data generate --out "$DATA" --categories "$(IFS=,; echo "${CATEGORIES[*]}")" \
+        --instances 40 --grasps 1 --views 8 --set split_fractions=0.7,0.1,0.2 --workers 2 --no-progress
+fi
+want dit && priors dit
+want voxel && priors voxel
+want main && bench B,A,F,D ""
+want seed && bench B -seed1 --seed 1 --rows I,I+A+S+P
+want deepsdf && priors deepsdf
+want rest && bench E,C ""
+if want spread; then
+    for t in B A C D E; do
+        if [[ -f "$OUT/$t/results.csv" ]]; then
+            .venv/bin/python benchmarks/bench_spread.py --out "$OUT" --table "$t" --json "$OUT/$t/spread.json"
+        fi
+    done
+fi
+log "done"
