@@ -76,7 +76,10 @@ if want data; then
 fi
 want dit && priors dit
 want voxel && priors voxel
-want main && bench B,A,F,D ""
+if want main; then
+    bench B "" --rows I,I+A+S+P  # the key comparison first (image only against all three awarenesses)
+    bench B,A,F,D ""
+fi
 want seed && bench B -seed1 --seed 1 --rows I,I+A+S+P
 want deepsdf && priors deepsdf
 want rest && bench E,C ""
