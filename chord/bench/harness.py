@@ -311,13 +311,14 @@ def shipped_preceding():
 
 
 def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
-                 log: Callable[[str], None], eval_data: EvalData = EvalData()) -> tuple[dict, float, bool]:
+                 log: Callable[[str], None], eval_data: EvalData = EvalData()) -> tuple[dict, float, bool, Path]:
     """Reconstruct and score the test split (of ``data``, or of ``eval_data``'s public dataset) with ``run``'s G_N
     and G_S (or read back a finished evaluation); ``config.pose == "est"`` takes the poses from
     :func:`shipped_preceding` (optimisation IK by default).
 
     Returns:
-        (the metrics of :func:`chord.bench.chord.write_chord_report`, seconds, whether it was read back).
+        (the metrics of :func:`chord.bench.chord.write_chord_report`, seconds, whether it was read back, the
+        evaluation's folder, :func:`eval_folder`).
     """
     from chord.hand import load_hand_model
     from chord.recon.models import load_chord, stage_checkpoint
@@ -328,7 +329,7 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     if (folder / "metrics.json").is_file():
         metrics = json.loads((folder / "metrics.json").read_text())
         log(f"  evaluation ({config.pose} pose{where}): reusing {folder}")
-        return metrics, float(metrics.get("seconds", float("nan"))), True
+        return metrics, float(metrics.get("seconds", float("nan"))), True, folder
     log(f"  evaluation ({config.pose} pose{where}): {config.limit or 'every'} test samples into {folder}")
     t = time.perf_counter()
     hand = load_hand_model()
@@ -348,7 +349,7 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     source = {"data": str(data)} if dataset is None else eval_data.key()
     metrics = write_chord_report(rows, refs, folder, {"ckpt": str(run), **source, "split": "test",
                                                       "config": to_dict(config), "seconds": seconds, **meta})
-    return metrics, seconds, False
+    return metrics, seconds, False, folder
 
 
 def sample_scores(folder: Path) -> list[dict]:
@@ -397,10 +398,10 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
     gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
     by_pose, samples, eval_s, eval_reused = {}, {}, {}, {}
     for pose in table.poses:
-        eval_config = replace(config.eval, pose=pose)
-        metrics, eval_s[pose], eval_reused[pose] = evaluate_run(plan.run, data, eval_config, progress, log, eval_data)
+        metrics, eval_s[pose], eval_reused[pose], folder = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
+                                                                        progress, log, eval_data)
         by_pose[pose] = _record_metrics(metrics)
-        samples[pose] = sample_scores(eval_folder(plan.run, {**key_dict(eval_config), **eval_data.key()}))
+        samples[pose] = sample_scores(folder)
     main = table.poses[0]
     record = {
         "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
