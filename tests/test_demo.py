@@ -111,7 +111,12 @@ def test_the_default_settings_copy_the_shipped_examples(tmp_path):
 
 
 def test_the_shipped_examples_are_what_the_generator_makes(tmp_path):
-    """Regenerating one category gives the shipped sample exactly (generation is per instance and seeded)."""
+    """Regenerating one category gives the shipped sample (generation is per instance and seeded).
+
+    Bit for bit only within one set of library versions: another numpy/scipy/torch build moves the grasp
+    optimisation's floats by ~1e-5, which flips a handful of pixels by one grey level. A changed generator
+    (another instance, grasp or view) moves them by orders of magnitude more than the tolerances here.
+    """
     import numpy as np
 
     from chord.data.generate import generate
@@ -120,5 +125,8 @@ def test_the_shipped_examples_are_what_the_generator_makes(tmp_path):
     generate(tmp_path / "knife", example_config(DemoConfig(), ["knife"]), workers=1, progress=False, log=lambda _: None)
     name = "knife-00000-g00-v00.npz"
     made, shipped = np.load(tmp_path / "knife" / "samples" / name), np.load(SHIPPED_EXAMPLES / "samples" / name)
-    for key in ("rgb", "obj_depth", "hand_pose", "hand_shape", "hand_transl", "T_cam_obj", "K"):
-        assert np.array_equal(made[key], shipped[key]), key
+    rgb_diff = np.abs(made["rgb"].astype(int) - shipped["rgb"].astype(int))
+    assert rgb_diff.max() <= 1 and (rgb_diff > 0).mean() < 1e-3
+    assert np.array_equal(made["hand_shape"], shipped["hand_shape"])
+    for key, atol in (("obj_depth", 1e-4), ("hand_pose", 1e-4), ("hand_transl", 1e-5), ("T_cam_obj", 1e-5), ("K", 1e-2)):
+        np.testing.assert_allclose(made[key], shipped[key], rtol=0, atol=atol, err_msg=key)
