@@ -17,8 +17,10 @@ Tables share OUT: each writes its own folder ``OUT/<table>/`` and reuses the oth
 second G_S seed (``seed=``, ``chord bench --seed S``) the folder is ``OUT/<table>-seed<S>/`` and
 the records ``OUT/rows/<table>-seed<S>-<row>.json``.
 
-Keys. A row's key is a short SHA-256 of its resolved experiment (:func:`chord.config.to_dict`),
-the dataset's manifest ``sha256sums`` and the SHA-256 of each prior file it reads; G_N's key
+Keys. A row's key is a short SHA-256 of its resolved experiment (:func:`chord.config.to_dict`,
+less the priors folder's path), the dataset's manifest ``sha256sums`` and each prior's content
+fingerprint (:func:`chord.prior.base.prior_fingerprint`: a rebuilt prior differs from the first
+build only in its build time, which the fingerprint leaves out); G_N's key
 is the same over the G_N stage's config only, with the data settings that only G_S reads
 (``object_maps``, ``sdf_points``) at their defaults. Rows of different tables with the same
 configuration (Table C's ``dit`` is Table B's ``I+S``; Table F is B's ``I+A+S+P``) share
@@ -72,6 +74,7 @@ from chord.bench.table_report import record_poses, write_table
 from chord.bench.tables import Row, Table, row_overrides_ok
 from chord.config import Config, resolve, setting, to_dict
 from chord.models.backbone import BackboneConfig
+from chord.prior.base import prior_fingerprint
 from chord.recon.pipeline import ReconConfig
 from chord.train.chord import PRESETS as CHORD_PRESETS
 from chord.train.chord import ChordDataConfig, ChordExperiment, dataset_categories, stage_experiment, train_chord
@@ -130,7 +133,9 @@ def data_fingerprint(data: str | Path) -> str:
 
 
 def priors_fingerprint(config: ChordDataConfig, categories: Sequence[str]) -> dict[str, str]:
-    """``{file name: SHA-256}`` of the prior files a run reads (``<category>_<method>.prior``).
+    """``{file name: fingerprint}`` of the prior files a run reads (``<category>_<method>.prior``): the SHA-256
+    of their content without the build time (:func:`chord.prior.base.prior_fingerprint`), so priors rebuilt on a
+    new machine from the same data give the same keys as the committed records.
 
     Raises:
         ValueError: no priors folder. FileNotFoundError: a category's prior file is missing.
@@ -143,7 +148,7 @@ def priors_fingerprint(config: ChordDataConfig, categories: Sequence[str]) -> di
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no {config.prior_method} prior of {c}; build it with `chord prior "
                                     f"build --category {c} --method {config.prior_method} --data DIR --out {path}`")
-        out[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+        out[path.name] = prior_fingerprint(path)
     return out
 
 
@@ -211,7 +216,8 @@ use them do change key: they train differently)."""
 
 def key_dict(config, neutral: dict[tuple[str, ...], object] = KEY_NEUTRAL_DEFAULTS) -> dict:
     """:func:`chord.config.to_dict` of ``config`` without the ``neutral`` settings at their defaults (by default
-    :data:`KEY_NEUTRAL_DEFAULTS`): what keys and records are computed from."""
+    :data:`KEY_NEUTRAL_DEFAULTS`) and without the priors folder's path (``data.priors``; the priors' content is
+    in the keys): what keys and records are computed from."""
     d = to_dict(config)
     for path, default in neutral.items():
         node = d
@@ -219,6 +225,8 @@ def key_dict(config, neutral: dict[tuple[str, ...], object] = KEY_NEUTRAL_DEFAUL
             node = node.get(part) if isinstance(node, dict) else None
         if isinstance(node, dict) and node.get(path[-1], object()) == default:
             del node[path[-1]]
+    if isinstance(d.get("data"), dict):  # where the priors lie: their content counts (priors_fingerprint)
+        d["data"].pop("priors", None)
     return d
 
 

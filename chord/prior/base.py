@@ -23,10 +23,13 @@ import torch
 import trimesh
 
 from chord.io.atomic import atomic_path
+from chord.io.checksum import content_sha256
 from chord.io.torch_file import read_torch_file
 
 PRIOR_FORMAT = "chord-prior"
 PRIOR_VERSION = 1
+BUILD_TIME_METADATA = ("seconds",)
+"""Metadata that differs between two otherwise identical builds (wall time); :func:`prior_fingerprint` leaves it out."""
 
 
 @dataclass
@@ -99,6 +102,17 @@ def read_prior_file(path: str | Path) -> dict:
     if missing:
         raise ValueError(f"{path}: prior file lacks {missing}")
     return data
+
+
+def prior_fingerprint(path: str | Path) -> str:
+    """The hex SHA-256 of what a prior file holds, without its build time (:data:`BUILD_TIME_METADATA`).
+
+    Two builds from the same data, config, seed and library versions give the same fingerprint, though their
+    files' bytes differ (each stores its own ``seconds``). Raises as :func:`read_prior_file`.
+    """
+    data = read_prior_file(path)
+    data["metadata"] = {k: v for k, v in data["metadata"].items() if k not in BUILD_TIME_METADATA}
+    return content_sha256(data)
 
 
 def remesh(mesh: trimesh.Trimesh, resolution: int) -> trimesh.Trimesh:

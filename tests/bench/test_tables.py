@@ -159,6 +159,29 @@ def test_g_s_only_data_settings_change_the_row_key_and_keep_g_n_s(tiny_dataset, 
     assert other.gn_key != plan.gn_key  # G_N reads that one
 
 
+def test_row_keys_follow_the_priors_content_not_their_folder_or_build_time(tiny_dataset, priors, tmp_path):
+    """Priors rebuilt elsewhere (another folder, another build time in their metadata) keep the keys; priors
+    with other content change them."""
+    import torch
+
+    base, row = PRESETS["tiny"].experiment, TABLES["B"].rows[0]
+    plan = plan_row(base, row, tiny_dataset, tmp_path, priors)
+    moved = shutil.copytree(priors, tmp_path / "elsewhere")
+    for f in moved.glob("*_dit.prior"):
+        data = torch.load(f, weights_only=True)
+        data["metadata"] = {**data["metadata"], "seconds": 12345.6}
+        torch.save(data, f)
+        assert f.read_bytes() != (priors / f.name).read_bytes()
+    again = plan_row(base, row, tiny_dataset, tmp_path, moved)
+    assert (again.key, again.gn_key) == (plan.key, plan.gn_key)
+    (f := next(moved.glob("*_dit.prior")))
+    data = torch.load(f, weights_only=True)
+    data["vertices"] = data["vertices"] * 1.01
+    torch.save(data, f)
+    other = plan_row(base, row, tiny_dataset, tmp_path, moved)
+    assert other.key != plan.key and other.gn_key != plan.gn_key
+
+
 def test_table_c_plans_one_g_n_per_prior_and_shares_table_b_s(bench_b, tiny_dataset, priors):
     """Table C's rows as planned (training them is what Table B's test already exercises): shape feature only,
     one G_N per prior method (G_N sees the rendered prior), the DIT row is Table B's I+S run."""

@@ -64,6 +64,21 @@ def test_prior_file_round_trip_and_metadata(tmp_path):
     assert back.sdf_fn(torch.zeros(2, 3, requires_grad=True)).shape == (2,)
 
 
+def test_two_builds_of_one_prior_share_a_fingerprint_though_their_bytes_differ(tmp_path):
+    """The build time is the only thing two identical builds differ in; the fingerprint leaves it out."""
+    from chord.prior.base import prior_fingerprint
+
+    box = sample_instance("box", 5).mesh
+    a, b, c = (tmp_path / f"{n}.prior" for n in "abc")
+    build_prior("voxel", _shapes([box, box]), out=a, progress=False, resolution=16)
+    build_prior("voxel", _shapes([box, box]), out=b, progress=False, resolution=16)
+    build_prior("voxel", _shapes([box, box]), out=c, progress=False, resolution=16, seed=1)
+    meta_a, meta_b = torch.load(a, weights_only=True)["metadata"], torch.load(b, weights_only=True)["metadata"]
+    meta_a.pop("seconds"), meta_b.pop("seconds")
+    assert meta_a == meta_b
+    assert prior_fingerprint(a) == prior_fingerprint(b) != prior_fingerprint(c)  # the seed is in the metadata
+
+
 def test_unknown_or_newer_versions_and_bad_files_are_refused(tmp_path):
     box = sample_instance("box", 5).mesh
     path = tmp_path / "box.prior"
