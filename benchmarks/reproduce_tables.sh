@@ -17,7 +17,8 @@
 #
 # Settings by environment: DATA (data/comic6), PRIORS (runs/priors), OUT (runs/bench),
 # RESULTS (benchmarks/results), CHORD (.venv/bin/chord), PRESET (cpu),
-# STEPS (all: "data dit voxel main seed deepsdf rest spread").
+# STEPS (all: "data dit main seed voxel deepsdf rest spread"; the voxel and DeepSDF priors, which only
+# Table C reads, are built after the tables that do not need them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-data/comic6}
@@ -26,7 +27,7 @@ OUT=${OUT:-runs/bench}
 RESULTS=${RESULTS:-benchmarks/results}
 CHORD=${CHORD:-.venv/bin/chord}
 PRESET=${PRESET:-cpu}
-STEPS=${STEPS:-data dit voxel main seed deepsdf rest spread}
+STEPS=${STEPS:-data dit main seed voxel deepsdf rest spread}
 CATEGORIES=(mug bottle box knife camera trigger_sprayer)
 
 log() { echo "[$(date '+%F %T')] $*"; }
@@ -76,12 +77,12 @@ if want data; then
         --instances 40 --grasps 1 --views 8 --set split_fractions=0.7,0.1,0.2 --workers 2 --no-progress
 fi
 want dit && priors dit
-want voxel && priors voxel
 if want main; then
     bench B "" --rows I,I+A+S+P  # the key comparison first (image only against all three awarenesses)
     bench B,A,F,D ""
 fi
 want seed && bench B -seed1 --seed 1 --rows I,I+A+S+P
+want voxel && priors voxel
 want deepsdf && priors deepsdf
 want rest && bench E,C ""
 if want spread; then
