@@ -12,7 +12,8 @@
 # rows finished and committed before are reused where the regenerated data and priors give the
 # same keys (the same seeds give the same arrays); a row whose key differs is trained again.
 # On a 2-core CPU (measured 2026-12-17): data 37 min, DIT priors 4 min each, voxel priors under
-# 1.5 min each, G_N 15 min, a G_S row ~17 min with its evaluation. Estimated: Tables B,A,F,D
+# 1.5 min each, G_N 15 min, a G_S row ~17 min with its evaluation. Another 2-core machine (2026-12-20)
+# took 48 min for the data and 6-7 min per DIT prior. Estimated: Tables B,A,F,D
 # ~4 h, DeepSDF priors ~2 h, Tables E,C ~3 h. Nothing else should share the cores (a row slows 2-4x).
 #
 # Settings by environment: DATA (data/comic6), PRIORS (runs/priors), OUT (runs/bench),
