@@ -467,14 +467,15 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         out: the output folder (see the module docstring). preset: a :data:`PRESETS` name or a
             :class:`BenchPreset`. priors: the folder of ``<category>_<method>.prior`` files (default: the
             preset experiment's ``data.priors``). progress: progress bars. log: one call per line of news.
-        rows: row names to run (default: every row).
+        rows: row names to run (default: every row); the table written still lists every row with a finished
+            record of the current settings, so running a few rows never drops the others from it.
         seed: G_S's training seed (initialisation, pose perturbations, SDF samples, batch order) instead of
             the preset's, to measure the spread of a row; G_N keeps the preset's and is shared. The table's
             outputs go to ``OUT/<table>-seed<S>/`` and its records to ``OUT/rows/<table>-seed<S>-<row>.json``.
         eval_data: evaluate on a public dataset's test split instead of ``data``'s (Table F only; the rows still
             train on ``data``); outputs ``OUT/F-<dataset>/``.
     Returns:
-        The rows' records (those of ``OUT/rows/*.json``), in the table's order.
+        The selected rows' records (those of ``OUT/rows/*.json``), in the table's order.
     Raises:
         TableUnavailable: the table needs what chord does not have yet. ValueError: an unknown
             preset or row name, no priors folder, a public test set for a table other than F.
@@ -497,20 +498,32 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         config = replace(config, experiment=replace(e, gs=replace(e.gs, train=replace(e.gs.train, seed=seed))))
     out, selected, tag = Path(out), table.select(rows), table_tag(table, seed, eval_data)
     data_sha = data_fingerprint(data)
-    plans = [plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected]
-    records = []
-    for i, (row, plan) in enumerate(zip(selected, plans, strict=True), 1):
+    plans = {r.name: plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected}
+    records = {}
+    for i, row in enumerate(selected, 1):
         path = row_record_path(out, table, row, seed, eval_data)
-        record = finished_record(path, plan.key, config, table.poses, eval_data)
+        record = finished_record(path, plans[row.name].key, config, table.poses, eval_data)
         if record is not None:
             log(f"[table {tag}] row {i}/{len(selected)} {row.name}: done before, reusing its record")
         else:
             log(f"[table {tag}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
-            record = run_row(table, row, plan, data, path, name, config, data_sha, progress, log, eval_data)
-        records.append(record)
-    write_table(out / tag, table, records, {"preset": name, "data": str(data), "data_sha256sums": data_sha,
+            record = run_row(table, row, plans[row.name], data, path, name, config, data_sha, progress, log,
+                             eval_data)
+        records[row.name] = record
+
+    def finished(row: Row) -> dict | None:  # an unselected row's record, if it is finished and current
+        try:
+            key = plan_row(config.experiment, row, data, out, priors, data_sha).key
+        except FileNotFoundError:  # its priors are not built, so it has no current record either
+            return None
+        return finished_record(row_record_path(out, table, row, seed, eval_data), key, config, table.poses,
+                               eval_data)
+
+    # the table lists every row with a finished record, so running a few rows never drops the others from it
+    shown = [records[r.name] if r.name in records else finished(r) for r in table.rows]
+    write_table(out / tag, table, [r for r in shown if r is not None],
+                {"preset": name, "data": str(data), "data_sha256sums": data_sha,
                                             "limit": config.eval.limit, "seed_gs": config.experiment.gs.train.seed,
-                                            **({"test_set": f"{eval_data.name} at {eval_data.root}"}
-                                               if eval_data.name != "comic" else {})})
+                 **({"test_set": f"{eval_data.name} at {eval_data.root}"} if eval_data.name != "comic" else {})})
     log(f"[table {tag}] wrote {out / tag}/results.csv, table.md")
-    return records
+    return [records[r.name] for r in selected]

@@ -42,16 +42,41 @@ def record_poses(record: dict) -> dict[str, dict]:
     return record.get("by_pose") or {record["eval"].get("pose", "gt"): record["metrics"]}
 
 
-def _extra(table: Table, by_pose: dict[str, dict], category: str | None) -> dict:
-    """The :data:`EXTRA` figures of one record under the table's poses after its first (overall: category None)."""
+def _scores(record: dict, pose: str) -> dict[str, float]:
+    """``{sample_id: cd_mm2}`` of a record under ``pose``, samples without a surface left out."""
+    return {s["sample_id"]: s["cd_mm2"] for s in (record.get("samples") or {}).get(pose, []) if s["cd_mm2"] is not None}
+
+
+def common_samples(records: list[dict], pose: str) -> set[str]:
+    """The test samples that every record reconstructed under ``pose`` (a surface came out): the set on which the
+    rows' means compare like with like when some rows have no surface on some samples."""
+    sets = [set(_scores(r, pose)) for r in records]
+    return set.intersection(*sets) if sets else set()
+
+
+def _extra(table: Table, record: dict, category: str | None, common: dict[str, set[str]]) -> dict:
+    """The :data:`EXTRA` figures of one record under the table's poses after its first (overall: category None),
+    and overall its mean CD over the ``common[pose]`` samples."""
     out = {}
     for pose in table.poses[1:]:
-        m = by_pose.get(pose, {})
+        m = record_poses(record).get(pose, {})
         means = m.get("overall", {}) if category is None else m.get("per_category", {}).get(category, {})
         out.update({f"{k}_{pose}": v for k, v in _ours(means).items() if k in EXTRA})
         if category is None:
             out[f"prior_cd_mm2_{pose}"] = m.get("reference", {}).get("cd_mm2", NAN)
+            scores = _scores(record, pose)
+            ids = common.get(pose, set())
+            out[f"cd_common_mm2_{pose}"] = sum(scores[i] for i in ids) / len(ids) if ids else NAN
     return out
+
+
+def category_counts_and_prior(record: dict, pose: str) -> dict[str, tuple[int, float]]:
+    """``{category: (test samples, the undeformed prior's mean CD in mm^2)}`` of a record under ``pose``, from its
+    per-sample scores (``record["samples"]``); empty for records that hold none."""
+    groups: dict[str, list[float]] = {}
+    for s in (record.get("samples") or {}).get(pose, []):
+        groups.setdefault(s["category"], []).append(NAN if s["ref_cd_mm2"] is None else s["ref_cd_mm2"])
+    return {c: (len(v), sum(v) / len(v)) for c, v in groups.items()}
 
 
 def table_lines(table: Table, records: list[dict]) -> list[dict]:
@@ -60,9 +85,10 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
     Each line has our figures under the table's first pose setting (:data:`OURS`), ``prior_cd_mm2`` (the prior
     placed at the same poses, no deformation), and :data:`EXTRA` ``_<pose>`` for its other pose settings."""
     lines = []
+    shared = {pose: common_samples(records, pose) for pose in table.poses[1:]}
     for record in records:
         row = next(r for r in table.rows if r.name == record["row"])
-        extra = functools.partial(_extra, table, record_poses(record))
+        extra = functools.partial(_extra, table, record, common=shared)
         common = {"table": table.name, "samples": record["metrics"]["samples"],
                   "val_loss_gs": record.get("val_loss", {}).get("gs", NAN),
                   "no_surface": record["metrics"]["no_surface"], "train_gn_s": record["seconds"]["train_gn"],
@@ -71,12 +97,18 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
                   "device": record["hardware"]["device"]}
         if table.per_category:
             per = record["metrics"]["per_category"]
+            by_category = category_counts_and_prior(record, table.poses[0])
             for name, means in [*per.items(), ("overall", record["metrics"]["overall"])]:
                 paper = table.category_paper.get(name, {})
-                prior = record["metrics"]["reference"].get("cd_mm2", NAN) if name == "overall" else NAN
-                lines.append({"row": name, "cells": (), **_ours(means), "prior_cd_mm2": prior,
-                              **extra(None if name == "overall" else name),
-                              **{f"paper_{k}": paper.get(k, NAN) for k, _ in table.paper_columns}, **common})
+                if name == "overall":
+                    counts = {"prior_cd_mm2": record["metrics"]["reference"].get("cd_mm2", NAN)}
+                elif name in by_category:
+                    counts = dict(zip(("samples", "prior_cd_mm2"), by_category[name], strict=True))
+                else:
+                    counts = {"prior_cd_mm2": NAN}
+                lines.append({"row": name, "cells": (), **_ours(means), **extra(None if name == "overall" else name),
+                              **{f"paper_{k}": paper.get(k, NAN) for k, _ in table.paper_columns}, **common,
+                              **counts})
         else:
             lines.append({"row": row.name, "cells": row.cells, **_ours(record["metrics"]["overall"]),
                           "prior_cd_mm2": record["metrics"]["reference"].get("cd_mm2", NAN), **extra(None),
@@ -91,6 +123,7 @@ def extra_columns(table: Table) -> list[tuple[str, str]]:
         label = POSE_LABELS[pose]
         cols += [(f"{k}_{pose}", f"{EXTRA_HEADERS[k]}, {label})") for k in EXTRA]
         cols.append((f"prior_cd_mm2_{pose}", f"prior CD (mm², {label})"))
+        cols.append((f"cd_common_mm2_{pose}", f"CD (mm², {label}, common samples)"))
     return cols
 
 
@@ -116,7 +149,10 @@ def markdown(table: Table, lines: list[dict], meta: dict) -> str:
             f"{meta.get('limit') or 'every'} samples per row, the same training budget for every row, G_S seed "
             f"{meta.get('seed_gs', '?')}; CD in mm² and in the paper's unit (10 mm²); 'prior CD': the prior "
             "placed at the same poses, undeformed; 'G_S val loss': its last clamped-L1 SDF loss on the validation "
-            "split (in units of the 2 cm clamp)",
+            "split (in units of the 2 cm clamp)"
+            + "".join(f"; 'common samples': the mean over the {n} test samples that every row reconstructed under "
+                      f"{POSE_LABELS[p]} (a row's own mean leaves out those where it made no surface)"
+                      for p, n in meta.get("common_samples", {}).items()),
             f"- paper: chord-iccv2023.tex, the paper's main column is {POSE_LABELS[table.pose]}"
             + ("" if has_paper else "; the paper source we have holds no numbers for this table"), ""]
     extra = extra_columns(table)
@@ -140,7 +176,9 @@ def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> lis
     """Write ``OUT/results.csv`` and ``OUT/table.md`` (atomically); returns the lines."""
     lines = table_lines(table, records)
     meta = {"date": datetime.now(UTC).isoformat(timespec="seconds"),
-            "hardware": records[0]["hardware"] if records else {}, **meta}
+            "hardware": records[0]["hardware"] if records else {},
+            "common_samples": {} if table.per_category else
+            {pose: len(common_samples(records, pose)) for pose in table.poses[1:]}, **meta}
     fields = ["table", "row", *table.columns, *OURS, "prior_cd_mm2", *[k for k, _ in extra_columns(table)],
               *[f"paper_{k}" for k, _ in table.paper_columns], "val_loss_gs", "samples",
               "no_surface", "train_gn_s", "train_gs_s", "eval_s", "seed_gn", "seed_gs", "key", "device"]

@@ -148,6 +148,15 @@ def test_a_killed_run_resumes_at_its_row_and_a_rerun_trains_nothing(bench_b):
     assert stage_done(gs, 1) and not stage_done(gs, 2) and not stage_done(out / "nothing", 1)
 
 
+def test_running_one_row_keeps_the_other_finished_rows_in_the_table(bench_b, tiny_dataset, priors):
+    out, records, _, _ = bench_b
+    (only,) = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=lambda _: None,
+                        rows=["I+A+S+P"])
+    assert only["key"] == records[1]["key"]
+    with open(out / "B" / "results.csv") as f:
+        assert [(r["row"], r["key"]) for r in csv.DictReader(f)] == [(r["row"], r["key"]) for r in records]
+
+
 def test_g_s_only_data_settings_change_the_row_key_and_keep_g_n_s(tiny_dataset, priors, tmp_path):
     base = PRESETS["tiny"].experiment
     row = TABLES["B"].rows[0]
@@ -208,6 +217,10 @@ def test_table_f_reports_chord_per_category_from_table_b_s_run(bench_b, tiny_dat
     assert float(lines["bottle"]["paper_cd_est"]) == 19.86 and float(lines["box"]["paper_cd_est"]) == 15.5
     for c in ("box", "bottle"):
         assert float(lines[c]["cd_mm2"]) == pytest.approx(record["metrics"]["per_category"][c]["cd_mm2"])
+        own = [s for s in record["samples"]["gt"] if s["category"] == c]  # the per-category prior and count
+        assert int(lines[c]["samples"]) == len(own) >= 1
+        assert float(lines[c]["prior_cd_mm2"]) == pytest.approx(np.mean([s["ref_cd_mm2"] for s in own]))
+    assert sum(int(lines[c]["samples"]) for c in ("box", "bottle")) == int(lines["overall"]["samples"])
 
 
 def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, priors, capsys):
