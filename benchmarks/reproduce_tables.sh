@@ -14,12 +14,13 @@
 # On a 2-core CPU (measured 2026-12-17): data 37 min, DIT priors 4 min each, voxel priors under
 # 1.5 min each, G_N 15 min, a G_S row ~17 min with its evaluation. Another 2-core machine (2026-12-20)
 # took 48 min for the data and 6-7 min per DIT prior. Estimated: Tables B,A,F,D
-# ~4 h, DeepSDF priors ~2 h, Tables E,C ~3 h. Nothing else should share the cores (a row slows 2-4x).
+# ~4 h, DeepSDF priors ~2 h, Table E ~1.7 h, Table C ~1.5 h. Nothing else should share the cores (a row
+# slows 2-4x).
 #
 # Settings by environment: DATA (data/comic6), PRIORS (runs/priors), OUT (runs/bench),
 # RESULTS (benchmarks/results), CHORD (.venv/bin/chord), PRESET (cpu),
-# STEPS (all: "data dit main seed voxel deepsdf rest spread"; the voxel and DeepSDF priors, which only
-# Table C reads, are built after the tables that do not need them).
+# STEPS (all: "data dit main seed voxel E deepsdf C spread"; the DeepSDF priors, which only Table C
+# reads, are built after the tables that do not need them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-data/comic6}
@@ -84,8 +85,9 @@ if want main; then
 fi
 want seed && bench B -seed1 --seed 1 --rows I,I+A+S+P
 want voxel && priors voxel
+want E && bench E ""
 want deepsdf && priors deepsdf
-want rest && bench E,C ""
+want C && bench C ""
 if want spread; then
     for t in B A C D E; do
         if [[ -f "$OUT/$t/results.csv" ]]; then

@@ -49,10 +49,10 @@ def _run(env: dict, steps: str) -> list[str]:
 
 def test_tables_run_in_order_and_are_archived_with_their_records(fake):
     tmp, env = fake
-    calls = _run(env, "main seed rest")
+    calls = _run(env, "main seed E C")
     assert [c.split(" --data")[0] for c in calls] == [
         "bench --table B --rows I,I+A+S+P", "bench --table B,A,F,D", "bench --table B --seed 1 --rows I,I+A+S+P",
-        "bench --table E,C"]
+        "bench --table E", "bench --table C"]
     assert all(f"--out {tmp / 'out'} --preset cpu" in c for c in calls)
     # the committed record went into the fresh OUT before the first bench, and stays
     assert (tmp / "out" / "rows" / "B-I+S.json").read_text() == '{"committed": true}'
