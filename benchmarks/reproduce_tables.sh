@@ -29,7 +29,7 @@ OUT=${OUT:-runs/bench}
 RESULTS=${RESULTS:-benchmarks/results}
 CHORD=${CHORD:-.venv/bin/chord}
 PRESET=${PRESET:-cpu}
-STEPS=${STEPS:-data dit main seed voxel deepsdf rest spread}
+STEPS=${STEPS:-data dit main seed voxel E deepsdf C spread}
 CATEGORIES=(mug bottle box knife camera trigger_sprayer)
 
 log() { echo "[$(date '+%F %T')] $*"; }

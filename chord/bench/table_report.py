@@ -66,7 +66,7 @@ def _extra(table: Table, record: dict, category: str | None, common: dict[str, s
             out[f"prior_cd_mm2_{pose}"] = m.get("reference", {}).get("cd_mm2", NAN)
             scores = _scores(record, pose)
             ids = common.get(pose, set())
-            out[f"cd_common_mm2_{pose}"] = sum(scores[i] for i in ids) / len(ids) if ids else NAN
+            out[f"cd_common_mm2_{pose}"] = sum(scores[i] for i in sorted(ids)) / len(ids) if ids else NAN
     return out
 
 

@@ -77,3 +77,14 @@ def test_priors_are_built_once_per_category_and_method(fake):
     assert len(calls) == 12 and calls[0].startswith("prior build --category mug --method dit")
     assert sorted(p.name for p in (tmp / "priors").iterdir())[:2] == ["bottle_dit.prior", "bottle_voxel.prior"]
     assert len(_run(env, "dit voxel")) == 12  # a second run builds nothing (the log holds the first run's calls)
+
+
+def test_the_default_steps_are_every_step_in_the_documented_order():
+    import re
+
+    text = SCRIPT.read_text()
+    (default,) = re.findall(r'^STEPS=\$\{STEPS:-([^}]*)\}', text, re.M)
+    (documented,) = re.findall(r'STEPS \(all: "([^"]*)"', text)
+    used = re.findall(r'want (\w+)', text.split("want() {")[1])
+    assert default.split() == documented.split() == list(dict.fromkeys(used))
+    assert default.split().index("E") < default.split().index("deepsdf") < default.split().index("C")
