@@ -523,7 +523,7 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
     shown = [records[r.name] if r.name in records else finished(r) for r in table.rows]
     write_table(out / tag, table, [r for r in shown if r is not None],
                 {"preset": name, "data": str(data), "data_sha256sums": data_sha,
-                                            "limit": config.eval.limit, "seed_gs": config.experiment.gs.train.seed,
+                 "limit": config.eval.limit, "seed_gs": config.experiment.gs.train.seed,
                  **({"test_set": f"{eval_data.name} at {eval_data.root}"} if eval_data.name != "comic" else {})})
     log(f"[table {tag}] wrote {out / tag}/results.csv, table.md")
     return [records[r.name] for r in selected]

@@ -83,7 +83,9 @@ def table_lines(table: Table, records: list[dict]) -> list[dict]:
     """The table's lines (see the module docstring) from the rows' records; missing figures are NaN.
 
     Each line has our figures under the table's first pose setting (:data:`OURS`), ``prior_cd_mm2`` (the prior
-    placed at the same poses, no deformation), and :data:`EXTRA` ``_<pose>`` for its other pose settings."""
+    placed at the same poses, no deformation), and :data:`EXTRA` ``_<pose>`` for its other pose settings, with
+    ``cd_common_mm2_<pose>``: the row's mean CD over the samples every row reconstructed (:func:`common_samples`).
+    A per-category line's ``samples`` and ``prior_cd_mm2`` are its category's."""
     lines = []
     shared = {pose: common_samples(records, pose) for pose in table.poses[1:]}
     for record in records:
