@@ -22,9 +22,10 @@ less the priors folder's path), the dataset's manifest ``sha256sums`` and each p
 fingerprint (:func:`chord.prior.base.prior_fingerprint`: a rebuilt prior differs from the first
 build only in its build time, which the fingerprint leaves out); G_N's key
 is the same over the G_N stage's config only, with the data settings that only G_S reads
-(``object_maps``, ``sdf_points``) at their defaults. Rows of different tables with the same
-configuration (Table C's ``dit`` is Table B's ``I+S``; Table F is B's ``I+A+S+P``) share
-runs and evaluations when they share OUT.
+(``object_maps``, ``sdf_points``) at their defaults. A row without G_S's appearance stream keys
+``object_maps`` at its default too (:func:`keyed_experiment`). Rows of different tables with the same
+configuration (Table C's ``dit`` is Table B's ``I+S``; Table E's ``none`` is B's ``I+S+P``; Table F is
+B's ``I+A+S+P``) share runs when they share OUT, and evaluations where their evaluation settings agree.
 
 Resuming. A row whose record exists with the same key and evaluation settings is skipped. A
 stage whose last checkpoint holds its final epoch is reused; one with a run folder but
@@ -230,13 +231,22 @@ def key_dict(config, neutral: dict[tuple[str, ...], object] = KEY_NEUTRAL_DEFAUL
     return d
 
 
+def keyed_experiment(experiment: ChordExperiment) -> ChordExperiment:
+    """What a row's key is computed from: ``experiment``, with ``data.object_maps`` at its default when G_S has
+    no appearance stream (it never reads the object maps then, so Table E's ``none`` shares Table B's
+    ``I+S+P`` run instead of training the same network again)."""
+    if experiment.gs.model.use_appearance:
+        return experiment
+    return replace(experiment, data=replace(experiment.data, object_maps=ChordDataConfig().object_maps))
+
+
 def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, priors: str | Path | None,
              data_sha: str | None = None) -> RowPlan:
     """The row's experiment, its keys and run folders under ``out/runs`` (see the module docstring)."""
     e = row_experiment(base, row, priors)
     sha = data_sha or data_fingerprint(data)
     prior_sha = priors_fingerprint(e.data, dataset_categories(data, e.data.categories))
-    key = short_hash({"experiment": key_dict(e), "data": sha, "priors": prior_sha})
+    key = short_hash({"experiment": key_dict(keyed_experiment(e)), "data": sha, "priors": prior_sha})
     gn_key = short_hash({"gn": key_dict(stage_experiment(gn_experiment(e), "gn"), GN_KEY_NEUTRAL_DEFAULTS),
                          "data": sha, "priors": prior_sha})
     return RowPlan(e, key, gn_key, out / "runs" / f"row-{key}", out / "runs" / f"gn-{gn_key}")

@@ -244,6 +244,18 @@ def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny
     assert "| joint |" in (out / "E" / "table.md").read_text()
 
 
+def test_rows_without_appearance_key_the_object_maps_out_and_the_others_keep_them(tiny_dataset, priors, tmp_path):
+    """G_S without appearance never reads the maps: Table E's ``none`` is Table B's I+S+P run, while E's rows
+    with maps do not share B's runs (they train on the true maps, B on G_N's)."""
+    base, rows = PRESETS["tiny"].experiment, {**{f"B/{r.name}": r for r in TABLES["B"].rows},
+                                              **{f"E/{r.name}": r for r in TABLES["E"].rows}}
+    plans = {name: plan_row(base, row, tiny_dataset, tmp_path, priors) for name, row in rows.items()}
+    assert plans["E/none"].experiment.data.object_maps == "gt"  # it still trains as configured
+    assert plans["E/none"].key == plans["B/I+S+P"].key
+    assert plans["E/separate"].key != plans["B/I+A+S+P"].key
+    assert len({p.key for p in plans.values()}) == len(plans) - 1
+
+
 def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, tiny_dataset, priors):
     (record,) = run_table(TABLES["D"], tiny_dataset, bench_b[0], "tiny", priors, progress=False, log=lambda _: None,
                           rows=["contactpose23"])
