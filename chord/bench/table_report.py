@@ -143,7 +143,7 @@ def markdown(table: Table, lines: list[dict], meta: dict) -> str:
     has_paper = any(not math.isnan(line[f"paper_{k}"]) for line in lines for k, _ in table.paper_columns)
     head = [f"# Table {table.name}: {table.title}", "",
             f"- preset: {meta.get('preset')}; data: {meta.get('data')} (sha256sums {str(meta.get('data_sha256sums'))[:16]}…)",
-            f"- date: {meta.get('date')}; hardware: {hw.get('device', '?')} ({hw.get('accelerator', '?')}, "
+            f"- date (of the newest row): {meta.get('date')}; hardware: {hw.get('device', '?')} ({hw.get('accelerator', '?')}, "
             f"{hw.get('cpus', '?')} CPUs, torch {hw.get('torch', '?')})",
             f"- ours: {pose}" + (f" (and {others} in the columns so marked)" if others else "")
             + (f", the test split of {meta['test_set']} (trained on the data above)" if meta.get("test_set")
@@ -177,7 +177,9 @@ def markdown(table: Table, lines: list[dict], meta: dict) -> str:
 def write_table(out: Path, table: Table, records: list[dict], meta: dict) -> list[dict]:
     """Write ``OUT/results.csv`` and ``OUT/table.md`` (atomically); returns the lines."""
     lines = table_lines(table, records)
-    meta = {"date": datetime.now(UTC).isoformat(timespec="seconds"),
+    # the newest row's date, not the writing time: rewriting a table of the same records gives the same file
+    meta = {"date": max((r["date"] for r in records if r.get("date")),
+                        default=datetime.now(UTC).isoformat(timespec="seconds")),
             "hardware": records[0]["hardware"] if records else {},
             "common_samples": {} if table.per_category else
             {pose: len(common_samples(records, pose)) for pose in table.poses[1:]}, **meta}

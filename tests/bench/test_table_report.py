@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from chord.bench.table_report import common_samples, table_lines
+from chord.bench.table_report import common_samples, table_lines, write_table
 from chord.bench.tables import TABLES
 
 
@@ -48,3 +48,14 @@ def test_per_category_lines_count_their_samples_and_carry_their_prior():
     assert (lines["mug"]["samples"], lines["mug"]["prior_cd_mm2"]) == (2, pytest.approx(6.0))
     assert (lines["box"]["samples"], lines["box"]["prior_cd_mm2"]) == (1, pytest.approx(50.0))
     assert (lines["overall"]["samples"], lines["overall"]["prior_cd_mm2"]) == (3, pytest.approx(62 / 3))
+
+
+def test_a_table_rewritten_from_the_same_records_is_the_same_file_dated_by_its_newest_row(tmp_path):
+    gt = [("a", "mug", 10.0, 5.0), ("b", "box", 20.0, 5.0)]
+    records = [_record(row, {"gt": gt}) for row in ("I", "I+A+S+P")]
+    records[0]["date"], records[1]["date"] = "2026-12-20T10:00:00+00:00", "2026-12-21T09:30:00+00:00"
+    write_table(tmp_path, TABLES["B"], records, {"preset": "tiny"})
+    first = (tmp_path / "table.md").read_bytes(), (tmp_path / "results.csv").read_bytes()
+    assert "- date (of the newest row): 2026-12-21T09:30:00+00:00;" in first[0].decode()
+    write_table(tmp_path, TABLES["B"], records, {"preset": "tiny"})
+    assert ((tmp_path / "table.md").read_bytes(), (tmp_path / "results.csv").read_bytes()) == first
