@@ -301,13 +301,27 @@ def _link_gn(plan: RowPlan) -> None:
         shutil.copytree(target, link)
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; the platform's processor string elsewhere)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def hardware(accelerator: str) -> dict:
-    """The machine a row ran on: the device's name, CPU count, torch version, platform."""
+    """The machine a row ran on: the device's name, CPU count and model, the vector instructions torch's CPU kernels
+    use (AVX2 and AVX512 kernels round differently, so the same seed can give other bytes on another CPU), the
+    torch version, the platform."""
     import torch
 
     gpu = accelerator in ("gpu", "cuda", "auto") and torch.cuda.is_available()
     return {"device": torch.cuda.get_device_name(0) if gpu else (platform.processor() or platform.machine()),
-            "accelerator": "cuda" if gpu else "cpu", "cpus": os.cpu_count(), "torch": torch.__version__,
+            "accelerator": "cuda" if gpu else "cpu", "cpus": os.cpu_count(), "cpu": cpu_model(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
             "platform": platform.platform()}
 
 

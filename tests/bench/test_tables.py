@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 from PIL import Image
 
 import chord.bench.harness as harness
@@ -118,6 +119,8 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
     assert first["gn_key"] == full["gn_key"] and first["key"] != full["key"]  # one G_N for both rows
     assert set(first["metrics"]["per_category"]) == {"box", "bottle"}
     assert first["seeds"] == {"gn": 0, "gs": 0} and first["hardware"]["cpus"] == os.cpu_count()
+    # the record names the vector instructions its CPU kernels ran with, so byte differences can be traced
+    assert first["hardware"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability() and first["hardware"]["cpu"]
     assert first["seconds"]["train_gs"] > 0 and first["seconds"]["eval"] > 0
     assert 0 < first["val_loss"]["gs"] < 2 and float(lines[0]["val_loss_gs"]) == pytest.approx(first["val_loss"]["gs"])
     stored = json.loads((out / "rows" / "B-I+A+S+P.json").read_text())
