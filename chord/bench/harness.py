@@ -8,6 +8,9 @@ for every table; Table A adds the shipped preceding network's, ``+Est.pose``) an
     OUT/runs/gn-<key>/gn/      a G_N run, shared by every row whose G_N config, data and priors agree
     OUT/runs/row-<key>/gn      -> ../gn-<key>/gn (a relative symlink; a copy where links are refused)
     OUT/runs/row-<key>/gs/     the row's G_S run (trained on that G_N's predicted maps)
+
+(only the rows whose G_S reads G_N's maps train and link a G_N, :func:`reads_gn`; a record's ``gn_key`` is
+None for the others)
     OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of one evaluation (one per pose)
     OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done): its
                                           metrics, every test sample's CD (:func:`sample_scores`), config
@@ -240,6 +243,14 @@ def keyed_experiment(experiment: ChordExperiment) -> ChordExperiment:
     return replace(experiment, data=replace(experiment.data, object_maps=ChordDataConfig().object_maps))
 
 
+def reads_gn(experiment: ChordExperiment, evaluation: ChordEvalConfig) -> bool:
+    """Whether a row needs G_N: its G_S reads object maps (the appearance stream) and they are G_N's, in training
+    (``data.object_maps=gn``) or at test time (the evaluation's ``object_maps=gn``). The other rows train and are
+    evaluated without one (Table B's rows without appearance, Table C's shape-only rows, Table E's rows on the true
+    maps); G_N is not used by them, so leaving it out changes no figure."""
+    return experiment.gs.model.use_appearance and "gn" in (experiment.data.object_maps, evaluation.object_maps)
+
+
 def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, priors: str | Path | None,
              data_sha: str | None = None) -> RowPlan:
     """The row's experiment, its keys and run folders under ``out/runs`` (see the module docstring)."""
@@ -343,10 +354,11 @@ def shipped_preceding():
 
 
 def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
-                 log: Callable[[str], None], eval_data: EvalData = EvalData()) -> tuple[dict, float, bool, Path]:
+                 log: Callable[[str], None], eval_data: EvalData = EvalData(),
+                 gn: bool = True) -> tuple[dict, float, bool, Path]:
     """Reconstruct and score the test split (of ``data``, or of ``eval_data``'s public dataset) with ``run``'s G_N
-    and G_S (or read back a finished evaluation); ``config.pose == "est"`` takes the poses from
-    :func:`shipped_preceding` (optimisation IK by default).
+    (unless ``gn`` is False: :func:`reads_gn`) and G_S (or read back a finished evaluation); ``config.pose ==
+    "est"`` takes the poses from :func:`shipped_preceding` (optimisation IK by default).
 
     Returns:
         (the metrics of :func:`chord.bench.chord.write_chord_report`, seconds, whether it was read back, the
@@ -369,7 +381,7 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
     if config.pose == "est":
         preceding, sha = shipped_preceding()
         meta = {"preceding_sha256": sha}
-    models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
+    models = load_chord(stage_checkpoint(run, "gn") if gn else None, stage_checkpoint(run, "gs"))
     dataset = None
     if eval_data.name != "comic":
         from chord.bench.public import PublicTestSet, open_loader
@@ -425,18 +437,24 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
     """Train (or reuse) and evaluate one row under each of ``table.poses``; writes its record to
     ``record_path`` (:func:`row_record_path`) and returns it."""
     e = plan.experiment
-    gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
-    _link_gn(plan)
+    uses_gn = reads_gn(e, config.eval)
+    if uses_gn:
+        gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
+        _link_gn(plan)
+    else:
+        log("  G_N: not needed (this G_S reads no G_N maps)")
+        gn = {"seconds": None, "reused": True}
     gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
     by_pose, samples, eval_s, eval_reused = {}, {}, {}, {}
     for pose in table.poses:
         metrics, eval_s[pose], eval_reused[pose], folder = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
-                                                                        progress, log, eval_data)
+                                                                        progress, log, eval_data, uses_gn)
         by_pose[pose] = _record_metrics(metrics)
         samples[pose] = sample_scores(folder)
     main = table.poses[0]
     record = {
-        "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key, "preset": preset,
+        "table": table.name, "row": row.name, "key": plan.key, "gn_key": plan.gn_key if uses_gn else None,
+        "preset": preset,
         "eval": {**key_dict(replace(config.eval, pose=main)), **eval_data.key()}, "data": str(data),
         "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -524,7 +542,9 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
     data_sha = data_fingerprint(data)
     plans = {r.name: plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected}
     records = {}
-    for i, row in enumerate(selected, 1):
+    # the rows without G_N first, then those with it: G_S's prepared training samples (which hold G_N's maps where
+    # it reads them) are made once per group instead of at every switch (chord.train.chord._PREPARED)
+    for i, row in enumerate(sorted(selected, key=lambda r: reads_gn(plans[r.name].experiment, config.eval)), 1):
         path = row_record_path(out, table, row, seed, eval_data)
         record = finished_record(path, plans[row.name].key, config, table.poses, eval_data)
         if record is not None:

@@ -130,6 +130,8 @@ def extra_columns(table: Table) -> list[tuple[str, str]]:
 
 
 def _fmt(value, digits: int) -> str:
+    if value is None:  # e.g. the G_N time of a row without G_N
+        return "—"
     if isinstance(value, float):
         return "—" if math.isnan(value) else f"{value:.{digits}f}"
     return str(value)

@@ -69,11 +69,12 @@ def load_gs(path: str | Path) -> tuple[ChordSDF, dict]:
 class ChordModels:
     """The deformation networks and the priors they were trained with.
 
-    Attributes: gn (G_N), gs (G_S), priors (category -> canonical prior mesh), image_size (the
-    side of the networks' images), categories (those G_S has priors of).
+    Attributes: gn (G_N; None where G_S is to read no predicted maps: a G_S without the appearance stream, or
+    one given the true maps), gs (G_S), priors (category -> canonical prior mesh), image_size (the side of
+    the networks' images), categories (those G_S has priors of).
     """
 
-    gn: NormalDepthNet
+    gn: NormalDepthNet | None
     gs: ChordSDF
     priors: dict[str, trimesh.Trimesh]
     image_size: int
@@ -84,15 +85,18 @@ class ChordModels:
         return [n for n, k in zip(names, self.gs.known_categories.tolist(), strict=True) if k]
 
 
-def load_chord(gn_path: str | Path, gs_path: str | Path) -> ChordModels:
-    """G_N and G_S checkpoints (or exported weights); the priors are those G_S carries.
+def load_chord(gn_path: str | Path | None, gs_path: str | Path) -> ChordModels:
+    """G_N and G_S checkpoints (or exported weights); the priors are those G_S carries. ``gn_path`` None loads
+    G_S alone (:attr:`ChordModels.gn`).
 
     Raises:
         ValueError: the two networks were trained at different image sizes.
     """
-    gn, gn_cfg = load_gn(gn_path)
     gs, gs_cfg = load_gs(gs_path)
     size = int(gs_cfg["data"]["image_size"])
+    if gn_path is None:
+        return ChordModels(None, gs, gs.prior_meshes(), size)
+    gn, gn_cfg = load_gn(gn_path)
     if int(gn_cfg["data"]["image_size"]) != size:
         raise ValueError(f"{gn_path} and {gs_path} were trained at different image sizes "
                          f"({gn_cfg['data']['image_size']} and {size})")

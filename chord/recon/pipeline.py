@@ -159,13 +159,13 @@ def resize_image(image: torch.Tensor, K: torch.Tensor, size: int) -> tuple[torch
 
 @dataclass
 class Reconstruction:
-    """One image's result: ``mesh`` (camera frame) or None, the maps G_N predicted, the estimate,
-    SDF ``queries``, timings (s) and a ``message`` when no surface was found."""
+    """One image's result: ``mesh`` (camera frame) or None, the maps G_N predicted (None without G_N), the
+    estimate, SDF ``queries``, timings (s) and a ``message`` when no surface was found."""
 
     mesh: trimesh.Trimesh | None
     estimate: Estimate
-    obj_depth: np.ndarray
-    obj_normal: np.ndarray
+    obj_depth: np.ndarray | None
+    obj_normal: np.ndarray | None
     queries: int
     seconds: dict = field(default_factory=dict)
     message: str = ""
@@ -178,7 +178,8 @@ class Reconstructor:
 
     def __init__(self, models: ChordModels, hand: HandModel, config: ReconConfig = ReconConfig(), device: str = "cpu"):
         self.models, self.config, self.device = models, config, torch.device(device)
-        models.gn.to(self.device)
+        if models.gn is not None:
+            models.gn.to(self.device)
         models.gs.to(self.device)
         self.hand_faces = hand.faces.numpy()
         self.renderer = PriorRenderer(models.priors)
@@ -193,14 +194,18 @@ class Reconstructor:
         return centre - half, centre + half
 
     def encode(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate):
-        """Steps 2-3 and G_S's per-image part: ``(G_S context, G_N output, seconds per step)``.
+        """Steps 2-3 and G_S's per-image part: ``(G_S context, G_N output or None without G_N, seconds per step)``.
 
         Raises:
-            ValueError: a category the networks have no prior of.
+            ValueError: a category the networks have no prior of; models without G_N whose G_S reads object maps,
+                for an estimate without the true ones.
         """
         m, seconds = self.models, {}
         if estimate.category not in m.priors:
             raise ValueError(f"the weights know no {estimate.category!r} (they have {', '.join(m.categories)})")
+        if m.gn is None and m.gs.config.use_appearance and estimate.obj_maps is None:
+            raise ValueError("these weights have no G_N, and their G_S reads object depth and normal maps: give the "
+                             "true maps (Estimate.obj_maps) or load a G_N")
         start = time.perf_counter()
         img, K_s = resize_image(image, K, m.image_size)
         maps = render_pose_maps(estimate.hand_vertices, self.hand_faces, self.renderer, estimate.category,
@@ -209,13 +214,15 @@ class Reconstructor:
         img, K_s = img.to(self.device), K_s.to(self.device)
         seconds["render"] = time.perf_counter() - start
         start = time.perf_counter()
-        with torch.no_grad():
-            gn = m.gn({"image": img[None], "hand_depth": t(maps.hand_depth), "hand_normal": t(maps.hand_normal),
-                       "prior_depth": t(maps.prior_depth), "prior_normal": t(maps.prior_normal),
-                       "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])], device=self.device)})
+        gn = obj_depth = obj_normal = None
+        if m.gn is not None:
+            with torch.no_grad():
+                gn = m.gn({"image": img[None], "hand_depth": t(maps.hand_depth), "hand_normal": t(maps.hand_normal),
+                           "prior_depth": t(maps.prior_depth), "prior_normal": t(maps.prior_normal),
+                           "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])], device=self.device)})
+            obj_depth, obj_normal = gn.obj_depth, gn.obj_normal
         seconds["gn"] = time.perf_counter() - start
         start = time.perf_counter()
-        obj_depth, obj_normal = gn.obj_depth, gn.obj_normal
         if estimate.obj_maps is not None:
             factor = image.shape[-1] // m.image_size
             if factor * m.image_size != image.shape[-1]:
@@ -281,6 +288,7 @@ class Reconstructor:
             message = "" if f.mesh is not None else (
                 f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
                 "cube around the estimated prior")
-            results.append(Reconstruction(f.mesh, est, gn.obj_depth[0].cpu().numpy(), gn.obj_normal[0].cpu().numpy(),
-                                          f.queries, seconds, message))
+            results.append(Reconstruction(f.mesh, est, None if gn is None else gn.obj_depth[0].cpu().numpy(),
+                                          None if gn is None else gn.obj_normal[0].cpu().numpy(), f.queries, seconds,
+                                          message))
         return results

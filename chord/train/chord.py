@@ -3,8 +3,8 @@
 ``chord train chord --data DIR --priors DIR --out RUN [--stage gn|gs|all]`` runs
 :func:`train_chord`. The preceding models train on their own (``chord train preceding``);
 G_N and G_S train on perturbed ground-truth poses (:mod:`chord.train.chord_data`); G_S's
-object maps are G_N's predictions (``data.object_maps=gn``, so stage gs needs RUN/gn) or the
-ground truth's (``gt``). Each stage is its own resumable run folder::
+object maps are G_N's predictions (``data.object_maps=gn``, so stage gs needs RUN/gn, unless G_S has no
+appearance stream and so reads no maps) or the ground truth's (``gt``). Each stage is its own resumable run folder::
 
     RUN/gn/   G_N's run (config.yaml, checkpoints/, logs/, tensorboard/)
     RUN/gs/   G_S's run
@@ -235,7 +235,7 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
                   seed=t.seed, categories=tuple(categories),
                   progress=progress)
     gn_path = None
-    if stage.stage == "gs" and d.object_maps == "gn":
+    if stage.stage == "gs" and d.object_maps == "gn" and stage.gs.use_appearance:  # only the appearance stream reads them
         gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
     key = _samples_key(data, stage, categories, gn_path)

@@ -116,7 +116,9 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
     assert "CD (mm², +Est.pose)" not in md and "cd_mm2_est" not in lines[0]  # Table B: true poses only
     first, full = records
     assert first["config"]["gs"]["model"]["use_appearance"] is False and full["config"]["gs"]["model"]["use_pose"]
-    assert first["gn_key"] == full["gn_key"] and first["key"] != full["key"]  # one G_N for both rows
+    assert first["gn_key"] is None and full["gn_key"] and first["key"] != full["key"]  # I reads no G_N maps
+    assert first["seconds"]["train_gn"] is None and full["seconds"]["train_gn"] > 0
+    assert not os.path.exists(out / "runs" / f"row-{first['key']}" / "gn")
     assert set(first["metrics"]["per_category"]) == {"box", "bottle"}
     assert first["seeds"] == {"gn": 0, "gs": 0} and first["hardware"]["cpus"] == os.cpu_count()
     # the record names the vector instructions its CPU kernels ran with, so byte differences can be traced
@@ -139,7 +141,7 @@ def test_table_b_rows_give_finite_metrics_beside_the_paper(bench_b):
 
 def test_a_killed_run_resumes_at_its_row_and_a_rerun_trains_nothing(bench_b):
     out, records, again, (killed, rerun, third) = bench_b
-    trained = _trained(killed)  # G_N and row I's G_S, then the kill as the second row's G_S starts
+    trained = _trained(killed)  # row I's G_S, then G_N, then the kill as the second row's G_S starts
     assert len(trained) == 3 and f"row-{records[1]['key']}" in trained[2]
     assert killed[-1] == "records after the kill: B-I.json"
     assert any("row 1/2 I: done before" in line for line in rerun)
@@ -202,7 +204,8 @@ def test_table_c_plans_one_g_n_per_prior_and_shares_table_b_s(bench_b, tiny_data
     plans = [plan_row(base, row, tiny_dataset, out, priors) for row in TABLES["C"].rows]
     assert [p.experiment.data.prior_method for p in plans] == ["voxel", "deepsdf", "dit"]
     assert all(p.experiment.gs.model.use_shape and not p.experiment.gs.model.use_pose for p in plans)
-    assert len({p.gn_key for p in plans}) == 3 and plans[2].gn_key == b_records[0]["gn_key"]
+    assert len({p.gn_key for p in plans}) == 3 and plans[2].gn_key == b_records[1]["gn_key"]
+    assert not any(harness.reads_gn(p.experiment, PRESETS["tiny"].eval) for p in plans)  # so none trains a G_N
     (i_s,) = [r for r in TABLES["B"].rows if r.name == "I+S"]
     assert plans[2].key == plan_row(base, i_s, tiny_dataset, out, priors).key
     assert all(r.paper == {} for r in TABLES["C"].rows)  # the paper source lacks the table file (tables.py)
@@ -235,14 +238,15 @@ def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, pr
     assert Image.open(out / "B" / "chart.png").size[0] > 100
 
 
-def test_table_e_row_trains_and_evaluates_on_true_maps_sharing_g_n(bench_b, tiny_dataset, priors):
+def test_table_e_row_trains_and_evaluates_on_true_maps_without_g_n(bench_b, tiny_dataset, priors):
     out = bench_b[0]
     logs: list[str] = []
     (record,) = run_table(TABLES["E"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
                           rows=["joint"])
     assert record["config"]["gs"]["model"]["appearance_maps"] == "joint"
     assert record["config"]["data"]["object_maps"] == "gt" and record["eval"]["object_maps"] == "gt"
-    assert record["gn_key"] == bench_b[1][0]["gn_key"] and not record["trained"]["gn"]  # Table B's G_N, reused
+    assert record["gn_key"] is None and not record["trained"]["gn"]  # true maps in and out: no G_N
+    assert any("G_N: not needed" in line for line in logs) and not any("G_N gn-" in line for line in logs)
     assert math.isfinite(record["metrics"]["overall"]["cd_mm2"]) and record["metrics"]["samples"] == 2
     assert "| joint |" in (out / "E" / "table.md").read_text()
 
@@ -307,7 +311,7 @@ def test_a_second_seed_trains_its_own_g_s_on_the_shared_g_n(bench_b, tiny_datase
     logs: list[str] = []
     (record,) = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
                           rows=["I"], seed=1)
-    assert record["seeds"] == {"gn": 0, "gs": 1} and record["gn_key"] == b_records[0]["gn_key"]
+    assert record["seeds"] == {"gn": 0, "gs": 1} and record["gn_key"] is None
     assert record["key"] != b_records[0]["key"] and not record["trained"]["gn"] and record["trained"]["gs"]
     assert (out / "rows" / "B-seed1-I.json").is_file() and (out / "B-seed1" / "table.md").is_file()
     assert "G_S seed 1" in (out / "B-seed1" / "table.md").read_text()

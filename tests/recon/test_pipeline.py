@@ -75,6 +75,23 @@ def test_a_plane_decoder_gives_the_plane_through_the_prior_centre(tiny_run, tiny
     assert torch.allclose(torch.as_tensor(est.joints_cam), sample["joints_cam"].float(), atol=1e-4)
 
 
+def test_without_g_n_the_true_maps_give_the_same_sdf_and_no_maps_a_clear_error(tiny_run, tiny_dataset):
+    gn_ckpt, gs_ckpt = (tiny_run / stage / "checkpoints" / "last.ckpt" for stage in ("gn", "gs"))
+    hand = load_hand_model()
+    sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
+    est = estimate_from_sample(sample, hand)
+    with_gn, without = Reconstructor(load_chord(gn_ckpt, gs_ckpt), hand), Reconstructor(load_chord(None, gs_ckpt), hand)
+    assert without.models.gn is None and without.models.gs.config.use_appearance
+    with pytest.raises(ValueError, match="no G_N, and their G_S reads object depth and normal maps"):
+        without.encode(sample["image"], sample["K"], est)
+    est.obj_maps = (sample["obj_depth"].numpy(), sample["obj_normal"].numpy())  # G_S reads these, not G_N's
+    points = est.T_cam_prior[:3, 3] + np.random.default_rng(0).uniform(-0.1, 0.1, (200, 3))
+    ctx_gn, gn_out, _ = with_gn.encode(sample["image"], sample["K"], est)
+    ctx, none, _ = without.encode(sample["image"], sample["K"], est)
+    assert gn_out is not None and none is None
+    assert np.array_equal(with_gn.sdf_function(ctx_gn)(points), without.sdf_function(ctx)(points))
+
+
 def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, tmp_path, capsys):
     run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
     sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
