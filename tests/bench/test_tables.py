@@ -306,7 +306,7 @@ def test_table_a_adds_est_pose_with_the_shipped_preceding_network(bench_b, tiny_
     assert any("done before" in line for line in logs)
 
 
-def test_a_second_seed_trains_its_own_g_s_on_the_shared_g_n(bench_b, tiny_dataset, priors):
+def test_a_second_seed_trains_its_own_g_s(bench_b, tiny_dataset, priors):
     out, b_records, _, _ = bench_b
     logs: list[str] = []
     (record,) = run_table(TABLES["B"], tiny_dataset, out, "tiny", priors, progress=False, log=logs.append,
