@@ -14,7 +14,7 @@
 # On a 2-core CPU (measured 2026-12-17): data 37 min, DIT priors 4 min each, voxel priors under
 # 1.5 min each, G_N 15 min, a G_S row ~17 min with its evaluation. Another 2-core machine (2026-12-20)
 # took 48 min for the data and 6-7 min per DIT prior. A 2-core AVX512 machine (2026-12-21) took 20 min for
-# the data, 3 min per DIT prior, 15 min for G_N and ~10 min per G_S row; its data has other bytes (AVX512
+# the data, 3 min per DIT prior, 8-9 min per DeepSDF prior, 15 min for G_N and ~10 min per G_S row; its data has other bytes (AVX512
 # kernels round differently; docs/data_format.md), so it reuses none of the committed records.
 # Estimated on the slower machines: Tables B,A,F,D ~4 h, DeepSDF priors ~2 h, Table E ~1.5 h, Table C ~1 h
 # (their rows read no G_N maps, so they train no G_N). Nothing else should share the cores (a row slows 2-4x).
