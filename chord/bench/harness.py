@@ -8,13 +8,13 @@ for every table; Table A adds the shipped preceding network's, ``+Est.pose``) an
     OUT/runs/gn-<key>/gn/      a G_N run, shared by every row whose G_N config, data and priors agree
     OUT/runs/row-<key>/gn      -> ../gn-<key>/gn (a relative symlink; a copy where links are refused)
     OUT/runs/row-<key>/gs/     the row's G_S run (trained on that G_N's predicted maps)
-
-(only the rows whose G_S reads G_N's maps train and link a G_N, :func:`reads_gn`; a record's ``gn_key`` is
-None for the others)
     OUT/runs/row-<key>/eval/<eval-key>/   metrics.json and samples.csv of one evaluation (one per pose)
     OUT/rows/<table>-<row>.json           the row's record (written atomically when the row is done): its
                                           metrics, every test sample's CD (:func:`sample_scores`), config
     OUT/<table>/results.csv, table.md     the table (:mod:`chord.bench.table_report`); chart.png (the CLI)
+
+Only the rows whose G_S reads G_N's maps train and link a G_N (:func:`reads_gn`); a record's ``gn_key`` is
+None for the others.
 
 Tables share OUT: each writes its own folder ``OUT/<table>/`` and reuses the others' runs. With a
 second G_S seed (``seed=``, ``chord bench --seed S``) the folder is ``OUT/<table>-seed<S>/`` and
