@@ -1168,7 +1168,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "bench", help="one of the paper's tables (A-F) with one command: train, evaluate, table.md, chart",
         description="Reproduce a table of the CHORD paper: train (or reuse) what each row needs with the same "
-        "budget for every row (G_N once per G_N config, shared by the rows; each row's G_S on it), reconstruct the "
+        "budget for every row (G_N once per G_N config, shared by the rows whose G_S reads its maps; each row's G_S), reconstruct the "
         "test split with ground-truth poses (+GT.pose; Table A also with the shipped preceding network's, "
         "+Est.pose, and its MPJPE) and score it as `chord eval chord` does, then write OUT/<table>/results.csv, "
         "OUT/<table>/table.md (ours in mm² and in the paper's 10 mm² beside the paper's figures and the undeformed "
