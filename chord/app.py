@@ -29,6 +29,7 @@ import torch  # noqa: E402
 import trimesh  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from chord.data.comic_format import read_sample  # noqa: E402
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
 from chord.hand import HandModel  # noqa: E402
 from chord.models.grasp_pose import GraspPose  # noqa: E402
@@ -103,7 +104,7 @@ def write_examples(folder: Path, categories: list[str]) -> list[list[str]]:
     """The :data:`EXAMPLES` the weights know as PNGs in ``folder``: rows (image path, category, intrinsics)."""
     rows = []
     for category in (c for c in EXAMPLES if c in categories):
-        sample = np.load(SHIPPED_EXAMPLES / "samples" / f"{category}-00000-g00-v00.npz")
+        sample = read_sample(SHIPPED_EXAMPLES / "samples" / f"{category}-00000-g00-v00.npz")
         path = folder / f"{category}.png"
         Image.fromarray(sample["rgb"]).save(path)
         rows.append([str(path), category, format_intrinsics(sample["K"])])

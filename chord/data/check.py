@@ -26,7 +26,10 @@ class CheckReport:
         return not self.problems
 
 
-def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, problems: list[str]) -> int | None:
+def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, problems: list[str],
+                  sensor: tuple[int, int] | None = None) -> int | None:
+    """Append the problems of one sample file (unreadable, wrong arrays, bad content); returns the hand's
+    vertex count (from the first readable sample) for the next one."""
     try:
         d = fmt.read_npz(path, tuple(fmt.SAMPLE_ARRAYS) + fmt.SAMPLE_STRINGS)
     except (FileNotFoundError, ValueError) as e:
@@ -42,9 +45,7 @@ def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, prob
             return n_hand_verts
     if str(d["sample_id"]) != sid:
         problems.append(f"{path}: sample_id {str(d['sample_id'])!r} does not match the file name")
-    for part in ("obj", "hand"):
-        if not np.array_equal(d[f"{part}_mask"], d[f"{part}_depth"] > 0):
-            problems.append(f"{path}: {part}_mask disagrees with {part}_depth > 0")
+    problems += [f"{path}: {p}" for p in fmt.sample_problems({k: d[k] for k in fmt.SAMPLE_ARRAYS}, sensor)]
     vis = d["visible"]
     if not (
         np.array_equal(vis > 0, d["obj_mask"] | d["hand_mask"])
@@ -52,9 +53,6 @@ def _check_sample(path: Path, sid: str, res: int, n_hand_verts: int | None, prob
         and d["hand_mask"][vis == 2].all()
     ):
         problems.append(f"{path}: visible disagrees with the object and hand masks")
-    R = d["T_cam_obj"][:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or not np.allclose(d["T_cam_obj"][3], [0, 0, 0, 1]):
-        problems.append(f"{path}: T_cam_obj is not a rigid transform")
     return n_hand_verts
 
 
@@ -130,6 +128,10 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
             problems.append(str(e))
             continue
         V, F = d["vertices"], d["faces"]
+        bad = [k for k in ("vertices", "sdf_points", "sdf") if not np.isfinite(d[k]).all()]
+        if bad:
+            problems.append(f"{path}: {', '.join(bad)} hold NaN or inf")
+            continue
         if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or F.min() < 0 or F.max() >= len(V):
             problems.append(f"{path}: mesh arrays are malformed")
         elif not trimesh.Trimesh(V, F, process=False).is_watertight:  # the format promises closed instances
@@ -141,9 +143,15 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
     for p in files["grasps"]:
         if (root / p).is_file():
             try:
-                shapes.append(fmt.read_npz(root / p, ("shape",))["shape"])
+                g = fmt.read_npz(root / p, fmt.GRASP_ARRAYS)
             except ValueError as e:
                 problems.append(str(e))
+                continue
+            bad = [k for k in fmt.GRASP_ARRAYS if not np.isfinite(g[k]).all()]
+            if bad:
+                problems.append(f"{root / p}: {', '.join(bad)} hold NaN or inf")
+            else:
+                shapes.append(g["shape"])
     if shapes:
         report.summary += hand_shape_summary(np.stack(shapes), config.hand)
     # samples
@@ -151,7 +159,7 @@ def check_dataset(root: str | Path, verify_checksums: bool = True) -> CheckRepor
     for p in files["samples"]:
         path = root / p
         if path.is_file():
-            n_verts = _check_sample(path, path.stem, config.res, n_verts, problems)
+            n_verts = _check_sample(path, path.stem, config.res, n_verts, problems, tuple(config.view.sensor))
     return report
 
 

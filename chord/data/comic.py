@@ -55,6 +55,8 @@ class ComicDataset(torch.utils.data.Dataset):
         instances = [i for i in self.manifest["splits"][split] if wanted is None or i.rsplit("-", 1)[0] in wanted]
         self.instance_ids = instances
         cfg = self.manifest["config"]
+        sensor = cfg.get("view", {}).get("sensor")
+        self.sensor = tuple(sensor) if sensor else None
         self.sample_ids = [
             fmt.sample_id(fmt.grasp_id(iid, g), v)
             for iid in instances
@@ -84,7 +86,7 @@ class ComicDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int) -> dict:
         sid = self.sample_ids[index]
-        d = fmt.read_npz(fmt.sample_path(self.root, sid), tuple(fmt.SAMPLE_ARRAYS) + fmt.SAMPLE_STRINGS)
+        d = fmt.read_sample(fmt.sample_path(self.root, sid), self.sensor)  # content checked: corrupt sample NAME
         f32 = lambda k: torch.from_numpy(np.ascontiguousarray(d[k], dtype=np.float32))  # noqa: E731
         chw = lambda k: torch.from_numpy(np.ascontiguousarray(d[k].transpose(2, 0, 1), dtype=np.float32))  # noqa: E731
         sample = {

@@ -21,6 +21,7 @@ import json
 import os
 import re
 import zipfile
+import zlib
 from collections.abc import Collection
 from pathlib import Path
 
@@ -103,12 +104,19 @@ def write_npz(path: Path, arrays: dict, strings: dict[str, str] | None = None) -
             np.savez_compressed(f, **payload)
 
 
+_KIND_OF_FOLDER = {"samples": "sample", "instances": "instance", "grasps": "grasp"}
+
+
 def read_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     """Read an npz written by :func:`write_npz` (no pickles), with errors naming the file.
 
+    Every array is decompressed here, so a damaged file fails now, in one line
+    (``corrupt sample NAME (PATH: why)``; ``instance`` or ``grasp`` for those folders), and
+    never later inside a reader.
+
     Raises:
-        FileNotFoundError: the file is missing. ValueError: it is not a readable npz, or
-        a ``required`` key is missing.
+        FileNotFoundError: the file is missing. ValueError: it is not a readable npz (a bad zip,
+        a failed decompression, a truncated or malformed array), or a ``required`` key is missing.
     """
     path = Path(path)
     if not path.is_file():
@@ -116,12 +124,69 @@ def read_npz(path: Path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
-        raise ValueError(f"{path}: corrupt or unreadable npz ({e})") from None
+    except (zipfile.BadZipFile, zlib.error, OSError, ValueError, EOFError, KeyError, RuntimeError) as e:
+        kind = _KIND_OF_FOLDER.get(path.parent.name, "file")
+        why = " ".join(str(e).split()) or type(e).__name__
+        raise ValueError(f"corrupt {kind} {path.stem} ({path}: not a readable npz: {why})") from None
     missing = [k for k in required if k not in data]
     if missing:
         raise ValueError(f"{path}: missing keys {missing}")
     return data
+
+
+def sample_problems(d: dict[str, np.ndarray], sensor: tuple[int, int] | None = None) -> list[str]:
+    """What is wrong with the content of a sample's arrays (one line each, without the file name):
+    NaN or inf anywhere, ``T_cam_obj`` not a rigid transform with a proper rotation in front of the
+    camera, intrinsics with focal lengths that are not positive or (``K_full``, with the ``sensor``
+    (width, height)) a principal point outside the frame, masks that disagree with the depth maps.
+    An empty list: the content is sound. The arrays' dtypes and shapes are checked by the caller
+    (:data:`SAMPLE_ARRAYS`)."""
+    from chord.io.validate import check_intrinsics, check_pose
+
+    problems = []
+    for name, value in d.items():
+        a = np.asarray(value)
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            problems.append(f"{name}: {int((~np.isfinite(a)).sum())} of {a.size} values are NaN or inf")
+    if problems:
+        return problems
+    checks = []
+    if "T_cam_obj" in d:
+        checks.append(lambda: check_pose(d["T_cam_obj"], "T_cam_obj", min_depth=0.0))
+    if "K" in d and "rgb" in d:
+        h, w = d["rgb"].shape[:2]
+        checks.append(lambda: check_intrinsics(d["K"], w, h, "K", margin=float("inf")))
+    if "K_full" in d and sensor is not None:
+        checks.append(lambda: check_intrinsics(d["K_full"], sensor[0], sensor[1], "K_full", margin=0.0))
+    for check in checks:
+        try:
+            check()
+        except ValueError as e:
+            problems.append(str(e))
+    for part in ("obj", "hand"):
+        mask, depth = d.get(f"{part}_mask"), d.get(f"{part}_depth")
+        if mask is not None and depth is not None:
+            if (np.asarray(depth) < 0).any():
+                problems.append(f"{part}_depth: negative depths")
+            if not np.array_equal(mask, np.asarray(depth) > 0):
+                problems.append(f"{part}_mask disagrees with {part}_depth > 0")
+    return problems
+
+
+def read_sample(path: Path, sensor: tuple[int, int] | None = None) -> dict[str, np.ndarray]:
+    """A sample file's arrays (:func:`read_npz` with every :data:`SAMPLE_ARRAYS` and :data:`SAMPLE_STRINGS`),
+    its content checked (:func:`sample_problems`).
+
+    Raises:
+        FileNotFoundError: missing. ValueError: ``corrupt sample NAME (...)``, naming the first problem.
+    """
+    path = Path(path)
+    d = read_npz(path, tuple(SAMPLE_ARRAYS) + SAMPLE_STRINGS)
+    problems = sample_problems({k: d[k] for k in SAMPLE_ARRAYS}, sensor)
+    if problems:
+        more = f"; and {len(problems) - 1} more" if len(problems) > 1 else ""
+        raise ValueError(f"corrupt sample {path.stem} ({path}: {problems[0]}{more})")
+    return d
 
 
 def write_json(path: Path, data: dict) -> None:

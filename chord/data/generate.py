@@ -608,6 +608,9 @@ def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collecti
     refuse_other_dataset(root, config)
     stale = fmt.remove_stale_temporaries(root, instances)
     files = expected_files(config, instances)
+    from chord.data.integrity import verify_existing
+
+    verify_existing(root, all_files(files), log)  # a changed or corrupt file is deleted, then made again
     done = sum((root / p).is_file() for p in files["samples"])
     log(
         f"chord data generate: {label}{len(files['instances'])} instances, {len(files['grasps'])} grasps, "

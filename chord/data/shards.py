@@ -287,11 +287,19 @@ def _check_coverage(records: list[Record], config: GenerateConfig) -> None:
                          f"chord data generate ... --shard K/{count} and merge again")
 
 
-def _place(src: Path, dest: Path, digest: str, link: bool, verify: bool, shard: Shard) -> str:
-    """Put ``src`` at ``dest`` (atomically); returns ``"kept"``, ``"linked"`` or ``"copied"``."""
-    if verify and sha256_file(src) != digest:
+def _verify_source(src: Path, digest: str, shard: Shard) -> None:
+    """Refuse a shard's file whose bytes are not those its record names."""
+    if not src.is_file():
+        raise ValueError(f"{src}: missing, though shard {shard}'s record lists it: resume that shard")
+    if sha256_file(src) != digest:
         raise ValueError(f"{src}: its SHA-256 differs from shard {shard}'s record (changed or corrupt): delete it "
                          f"and resume that shard")
+
+
+def _place(src: Path, dest: Path, digest: str, link: bool, verify: bool, shard: Shard) -> str:
+    """Put ``src`` at ``dest`` (atomically); returns ``"kept"``, ``"linked"`` or ``"copied"``."""
+    if verify:
+        _verify_source(src, digest, shard)
     if dest.exists() and (os.path.samefile(src, dest) or sha256_file(dest) == digest):
         return "kept"
     with atomic_path(dest) as tmp:
@@ -332,14 +340,27 @@ def merge(out: str | Path, sources: Iterable[str | Path] = (), link: bool = True
                              f"chord data generate --shard?")
         records += found
     config = check_records(records)
+    if verify:  # every source first: a bad file refuses the merge before anything is placed
+        for rec in records:
+            for rel, digest in rec.data["files"].items():
+                _verify_source(rec.folder / rel, digest, rec.shard)
     out.mkdir(parents=True, exist_ok=True)
     refuse_other_dataset(out, config)
     fmt.remove_stale_temporaries(out)
     tally = {"kept": 0, "linked": 0, "copied": 0}
-    for rec in records:
-        for rel, digest in rec.data["files"].items():
-            tally[_place(rec.folder / rel, out / rel, digest, link, verify, rec.shard)] += 1
-    manifest = _finalise(out, config, records)
+    placed: list[Path] = []
+    try:
+        for rec in records:
+            for rel, digest in rec.data["files"].items():
+                how = _place(rec.folder / rel, out / rel, digest, link, False, rec.shard)
+                tally[how] += 1
+                if how != "kept":
+                    placed.append(out / rel)
+        manifest = _finalise(out, config, records)
+    except BaseException:  # a failure or an interrupt: no partial output of this merge stays behind
+        for path in placed:
+            path.unlink(missing_ok=True)
+        raise
     log(f"chord data merge: {len(records)} shards, {sum(tally.values())} files ({tally['linked']} hard-linked, "
         f"{tally['copied']} copied, {tally['kept']} already in place) -> {out}: complete; "
         f"`chord data check {out}` validates it")

@@ -117,7 +117,7 @@ def dataset_grasps(root: str | Path, split: str, hand, views: int | None = None)
     for iid in manifest["splits"][split]:
         for g in range(cfg["grasps"]):
             for v in range(min(views or cfg["views"], cfg["views"])):
-                d = np.load(fmt.sample_path(Path(root), fmt.sample_id(fmt.grasp_id(iid, g), v)))
+                d = fmt.read_sample(fmt.sample_path(Path(root), fmt.sample_id(fmt.grasp_id(iid, g), v)))
                 with torch.no_grad():
                     posed = hand(torch.as_tensor(d["hand_pose"], dtype=torch.float32).reshape(1, 16, 3),
                                  torch.as_tensor(d["hand_shape"], dtype=torch.float32).reshape(1, -1),

@@ -107,7 +107,7 @@ def test_bad_roots_and_splits_give_clear_errors(tiny_dataset, tmp_path):
     backup = path.read_bytes()
     try:
         path.write_bytes(backup[:100])
-        with pytest.raises(ValueError, match=f"{path}: corrupt or unreadable npz"):
+        with pytest.raises(ValueError, match=f"corrupt sample {path.stem} \\({path}: not a readable npz"):
             ds[0]
     finally:
         path.write_bytes(backup)

@@ -161,7 +161,7 @@ def test_check_finds_corrupt_missing_and_changed_files(tiny_dataset, tmp_path):
     np.savez_compressed(samples[2], **data)
     problems = check_dataset(root).problems
     text = "\n".join(problems)
-    assert f"{samples[0]}: corrupt or unreadable npz" in text
+    assert f"corrupt sample {samples[0].stem} ({samples[0]}: not a readable npz" in text
     assert f"{samples[1]}: missing file" in text
     assert f"{samples[2]}: obj_mask disagrees with obj_depth > 0" in text
     assert f"{samples[2]}: checksum mismatch" in text
