@@ -268,12 +268,12 @@ def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, prior
 
 def stage_done(stage_dir: Path, epochs: int) -> bool:
     """Whether the run folder ``stage_dir`` holds a last checkpoint of its final epoch (``epochs``)."""
-    import torch
+    from chord.train.engine import read_resume_epoch
 
     last = Path(stage_dir) / "checkpoints" / "last.ckpt"
     if not last.is_file():
         return False
-    return int(torch.load(last, map_location="cpu", weights_only=True)["epoch"]) + 1 >= epochs
+    return read_resume_epoch(last) + 1 >= epochs
 
 
 def _timing(run: Path) -> dict:

@@ -221,7 +221,10 @@ def build_instance(config: GenerateConfig, category: str, index: int):
 
 def make_instance(root: Path, config: GenerateConfig, category: str, index: int) -> str:
     """Write ``instances/<id>.npz`` (mesh in the canonical frame + SDF samples) if missing."""
+    from chord.io.process import guard_worker
     from chord.objects.sdf import sample_sdf
+
+    guard_worker()  # in a pool worker: Ctrl-C is the parent's, and the worker exits when the parent dies
 
     iid = fmt.instance_id(category, index)
     path = fmt.instance_path(root, iid)
@@ -430,6 +433,9 @@ def grasp_complete(root: Path, config: GenerateConfig, category: str, index: int
 
 def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> int:
     """Make one grasp and all its views (what is missing); returns the number of views."""
+    from chord.io.process import guard_worker
+
+    guard_worker()  # in a pool worker: Ctrl-C is the parent's, and the worker exits when the parent dies
     gid = fmt.grasp_id(fmt.instance_id(category, index), g)
     missing = [v for v in range(config.views) if not fmt.sample_path(root, fmt.sample_id(gid, v)).is_file()]
     if not missing and fmt.grasp_path(root, gid).is_file():

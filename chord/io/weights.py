@@ -66,11 +66,12 @@ def read_checkpoint(path: str | Path, kind: str, required: tuple[str, ...] = ())
         kind: what it should be (``"preceding"``, ``"iknet"``), for the error messages.
         required: top-level config keys that a checkpoint of this kind has.
     Raises:
-        FileNotFoundError: no such file. ValueError: unreadable, not a chord checkpoint, or of another kind.
+        FileNotFoundError: no such file. ValueError: unreadable or damaged (:func:`chord.io.torch_file.read_torch_file`),
+        not a chord checkpoint, of another kind, or weights holding NaN or inf.
     """
     import torch
 
-    from chord.io.torch_file import read_torch_file
+    from chord.io.torch_file import read_torch_file, require_finite_tensors
 
     path = Path(path)
     if not path.is_file():
@@ -85,6 +86,7 @@ def read_checkpoint(path: str | Path, kind: str, required: tuple[str, ...] = ())
                          f"kind {ck.get('kind', 'unknown')!r})")
     state = dequantize(ck["state_dict"]) if ck.get("storage") == "int8" else ck["state_dict"]
     state = {k.removeprefix("network."): v.float() if torch.is_floating_point(v) else v for k, v in state.items()}
+    require_finite_tensors(state, path, allow_inf=True)  # the network's own check: chord.io.torch_file
     return config, state
 
 

@@ -64,6 +64,7 @@ class GraspPose:
 
 def load_grasp_pose(path: str | Path) -> GraspPose:
     """A :meth:`GraspPose.save` file. Raises FileNotFoundError / ValueError (one line) for a missing or wrong file."""
+    from chord.io.torch_file import require_finite_tensors
     from chord.io.weights import read_checkpoint
 
     config, state = read_checkpoint(path, KIND, required=("categories",))
@@ -71,6 +72,7 @@ def load_grasp_pose(path: str | Path) -> GraspPose:
     names = config["categories"]
     if T is None or n is None or T.shape != (len(names), 4, 4) or n.shape != (len(names),):
         raise ValueError(f"{path}: not a grasp-pose file (needs T_wrist_obj ({len(names)},4,4) and grasps)")
+    require_finite_tensors({"T_wrist_obj": T}, path)
     return GraspPose({c: T[i].double().numpy() for i, c in enumerate(names)},
                      {c: int(n[i]) for i, c in enumerate(names)})
 

@@ -234,6 +234,7 @@ def load_iknet(path, hand) -> IKNet:
         not fit its config, or trained for another hand model (:func:`check_hand`).
     """
     from chord.config import from_dict
+    from chord.io.torch_file import require_finite_network
     from chord.io.weights import read_checkpoint
 
     config, state = read_checkpoint(path, "iknet", required=("model", "hands"))
@@ -244,4 +245,4 @@ def load_iknet(path, hand) -> IKNet:
         raise ValueError(f"{path}: the weights do not fit the checkpoint's IKNet config "
                          f"({str(e).splitlines()[0]})") from None
     check_hand(net, hand)
-    return net.eval()
+    return require_finite_network(net, path).eval()

@@ -24,7 +24,7 @@ import trimesh
 
 from chord.io.atomic import atomic_path
 from chord.io.checksum import content_sha256
-from chord.io.torch_file import read_torch_file
+from chord.io.torch_file import read_torch_file, require_finite_tensors
 
 PRIOR_FORMAT = "chord-prior"
 PRIOR_VERSION = 1
@@ -101,6 +101,7 @@ def read_prior_file(path: str | Path) -> dict:
     missing = [k for k in ("method", "category", "vertices", "faces", "metadata", "payload") if k not in data]
     if missing:
         raise ValueError(f"{path}: prior file lacks {missing}")
+    require_finite_tensors({"vertices": data["vertices"], "payload": data["payload"]}, path)
     return data
 
 

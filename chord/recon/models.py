@@ -16,6 +16,7 @@ import trimesh
 from torch import nn
 
 from chord.config import from_dict
+from chord.io.torch_file import require_finite_network
 from chord.io.weights import read_checkpoint
 from chord.models.gn import GNConfig, NormalDepthNet
 from chord.models.gs import ChordSDF, GSConfig, placeholder_frames
@@ -34,7 +35,7 @@ def _load(path: str | Path, kind: str, required: tuple[str, ...],
         net.load_state_dict(state)
     except RuntimeError as e:
         raise ValueError(f"{path}: the weights do not fit the checkpoint's config ({str(e).splitlines()[0]})") from None
-    return net.eval(), config
+    return require_finite_network(net, path).eval(), config
 
 
 def load_preceding(path: str | Path) -> PrecedingModel:

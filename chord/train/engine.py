@@ -96,6 +96,23 @@ def check_run_folder(out: Path, config: Config, resume: bool, resume_free: Itera
     return last if last.is_file() else None
 
 
+def read_resume_epoch(ckpt: Path) -> int:
+    """The last finished epoch of a run's ``last.ckpt``, after checking the file is a readable, undamaged
+    training checkpoint (``weights_only``, CRC-checked) whose network weights are finite.
+
+    Raises:
+        ValueError: one line naming the file: unreadable, refused, damaged, not a training checkpoint, or
+            NaN or inf in its weights.
+    """
+    from chord.io.torch_file import read_torch_file, require_finite_tensors
+
+    ck = read_torch_file(ckpt, "training checkpoint")
+    if not isinstance(ck, dict) or not isinstance(ck.get("epoch"), int) or not isinstance(ck.get("state_dict"), dict):
+        raise ValueError(f"{ckpt}: not a chord training checkpoint (no epoch and state_dict); delete it to start over")
+    require_finite_tensors(ck["state_dict"], ckpt, allow_inf=True)  # buffers may hold infinite bounds
+    return int(ck["epoch"])
+
+
 def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, config: Config, out: str | Path,
         resume: bool = False, progress: bool = True, resume_free: Iterable[str] = RESUME_FREE) -> FitResult:
     """Train a network in the run folder ``out`` (see the module docstring).
@@ -144,9 +161,7 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
     )
     resumed = None
     if ckpt is not None:
-        import torch
-
-        resumed = int(torch.load(ckpt, map_location="cpu", weights_only=True)["epoch"]) + 1
+        resumed = read_resume_epoch(ckpt) + 1
         log.info(f"resuming {out} from {ckpt} (epoch {resumed} done)")
     log.info(f"training: logs in {out}/logs and {out}/tensorboard, checkpoints in {out}/checkpoints")
     with warnings.catch_warnings():
