@@ -26,6 +26,7 @@ import dataclasses
 import functools
 import inspect
 import json
+import math
 import textwrap
 import typing
 from collections.abc import Iterable, Mapping
@@ -145,6 +146,8 @@ def _type_ok(value: Any, hint: Any) -> bool:
 def _check_rules(key: str, value: Any, rules: dict) -> None:
     items = value if isinstance(value, tuple) else (value,)
     for v in items:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ConfigError(key, f"must be a finite number, got {value!r}")
         for op, bound, ok in (("ge", ">=", lambda x, b: x >= b), ("gt", ">", lambda x, b: x > b),
                               ("le", "<=", lambda x, b: x <= b), ("lt", "<", lambda x, b: x < b)):
             if op in rules and not ok(v, rules[op]):
@@ -181,6 +184,21 @@ def _one_line(e: Exception) -> str:
     line = text[0] if text else type(e).__name__
     # OmegaConf leaves its template unfilled for tuple elements
     return line.replace("Value '$VALUE' of type '$VALUE_TYPE'", "An element")
+
+
+def _refuse_interpolations(tree: Any, source: str, prefix: str = "") -> None:
+    """Refuse OmegaConf interpolations (``${...}``, ``${oc.env:VAR}``) anywhere in a config's values: a
+    setting is the value written, never one read from the environment or another key (and an error
+    message never echoes an environment variable's value)."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            _refuse_interpolations(v, source, f"{prefix}{k}.")
+    elif isinstance(tree, (list, tuple)):
+        for i, v in enumerate(tree):
+            _refuse_interpolations(v, source, f"{prefix}{i}.")
+    elif isinstance(tree, str) and "${" in tree:
+        raise ConfigError(prefix.rstrip(".") or None,
+                          f"interpolations (${{...}}) are not allowed in settings (from {source})")
 
 
 def _merge(node, other, source: str, key_hint: str | None = None):
@@ -235,12 +253,14 @@ def resolve(base: C, files: Iterable[str | Path] = (), overrides: Iterable[str] 
             raise ConfigError(None, f"{path}: not a YAML config ({_one_line(e)})") from None
         if not hasattr(loaded, "keys"):
             raise ConfigError(None, f"{path}: a config file must hold a mapping of fields, got a list")
+        _refuse_interpolations(OmegaConf.to_container(loaded, resolve=False), str(path))
         node = _merge(node, loaded, str(path))
     for item in overrides:
         key, sep, raw = item.partition("=")
         key = key.strip()
         if not sep or not key:
             raise ConfigError(None, f"--set {item!r}: expected KEY=VALUE, e.g. view.max_tries=10")
+        _refuse_interpolations({key: raw}, f"--set {key}")
         try:
             dot = OmegaConf.from_dotlist([f"{key}={_override_value(cls, key, raw)}"])
         except OmegaConfBaseException as e:

@@ -18,6 +18,7 @@ Method (batched, any device, any backend):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -26,6 +27,20 @@ from torch.func import jvp, vmap
 from chord.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 from chord.hand import joints as J
 from chord.hand.limits import JointLimits, anatomical_to_pose, joint_limits
+
+
+def _load_jvp_decompositions() -> None:
+    """Load torch's forward-mode decompositions now, quietly: torch builds them with the deprecated
+    ``torch.jit.script`` on the first ``jvp`` of a process and says so in a FutureWarning that is
+    about torch's internals, not chord's code."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*torch\.jit\.script.* is deprecated", category=FutureWarning)
+        from torch.autograd.forward_ad import _maybe_load_decompositions
+
+        _maybe_load_decompositions()
+
+
+_load_jvp_decompositions()
 
 # OpenPose indices of the points rigidly attached to the wrist: wrist, thumb CMC, MCPs.
 _PALM_OPENPOSE = (0, 1, 5, 9, 13, 17)

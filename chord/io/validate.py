@@ -150,3 +150,31 @@ def read_image(path: str | Path, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarr
         raise ValueError(f"over Pillow's size limit ({str(e).split('.')[0]})") from None
     except (OSError, ValueError, TypeError, SyntaxError) as e:  # PIL's UnidentifiedImageError is an OSError
         raise ValueError(f"not a readable image ({type(e).__name__})") from None
+
+
+def check_output_path(path: str | Path, kind: str = "folder", name: str = "--out") -> Path:
+    """Refuse an output path before any work is done: a ``kind="folder"`` that exists as a file, a
+    ``kind="file"`` that exists as a folder, a path below a file, or a place this process cannot write
+    (tried with a temporary file, so it holds for root and read-only mounts alike).
+
+    Raises:
+        ValueError: one line, ``NAME PATH: why``.
+    """
+    import tempfile
+
+    path = Path(path)
+    if kind == "folder" and path.exists() and not path.is_dir():
+        raise ValueError(f"{name} {path}: exists and is not a folder")
+    if kind == "file" and path.is_dir():
+        raise ValueError(f"{name} {path}: is a folder, expected a file name")
+    base = path if (kind == "folder" and path.is_dir()) else path.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"{name} {path}: {base} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as e:
+        raise ValueError(f"{name} {path}: cannot write in {base} ({e.strerror or type(e).__name__})") from None
+    return path

@@ -30,6 +30,7 @@ import trimesh
 from chord.data.augment import warp_image
 from chord.geometry.camera import crop_intrinsics, hand_centred_box, project
 from chord.hand import HandModel
+from chord.io.validate import check_intrinsics, read_image
 from chord.models.grasp_pose import GraspPose
 from chord.models.iknet import IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
@@ -45,18 +46,15 @@ class NoHandError(ValueError):
 
 
 def read_photo(path) -> np.ndarray:
-    """(H,W,3) uint8 RGB of an image file, turned upright as its EXIF orientation says (phone photos).
+    """(H,W,3) uint8 RGB of an image file, turned upright as its EXIF orientation says (phone photos);
+    16-bit images are scaled to 8 bits, images over :data:`chord.io.validate.MAX_IMAGE_PIXELS` refused
+    (:func:`chord.io.validate.read_image`).
 
     Raises:
-        ValueError: ``not a readable image (<why>)``: missing, not an image, or corrupt.
+        ValueError: ``not a readable image (<why>)``: missing, not an image, or corrupt; or a mode or size
+        that is refused.
     """
-    from PIL import Image, ImageOps
-
-    try:
-        with Image.open(path) as im:
-            return np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
-    except (OSError, ValueError, TypeError) as e:  # PIL's UnidentifiedImageError is an OSError
-        raise ValueError(f"not a readable image ({type(e).__name__})") from None
+    return read_image(path)
 
 
 def default_intrinsics(width: int, height: int, focal: float = DEFAULT_FOCAL) -> np.ndarray:
@@ -69,7 +67,8 @@ def parse_intrinsics(text: str | None, width: int, height: int) -> np.ndarray:
     """(3,3) K from ``"fx,fy,cx,cy"`` (pixels); empty: :func:`default_intrinsics`.
 
     Raises:
-        ValueError: not four numbers, or a focal length that is not positive.
+        ValueError: not four numbers, or intrinsics :func:`chord.io.validate.check_intrinsics` refuses
+        (NaN or inf, a focal length not positive or absurdly long, a principal point far outside the image).
     """
     if not (text or "").strip():
         return default_intrinsics(width, height)
@@ -77,9 +76,11 @@ def parse_intrinsics(text: str | None, width: int, height: int) -> np.ndarray:
         fx, fy, cx, cy = (float(v) for v in text.replace(" ", "").split(","))
     except ValueError:
         raise ValueError(f"Intrinsics must be four numbers fx,fy,cx,cy (pixels), got {text!r}.") from None
-    if not (fx > 0 and fy > 0):
-        raise ValueError(f"Intrinsics: the focal lengths must be positive, got {text!r}.")
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    try:
+        return check_intrinsics(K, width, height, name="Intrinsics")
+    except ValueError as e:
+        raise ValueError(f"{e} (got {text!r}).") from None
 
 
 def mirror_intrinsics(K: np.ndarray, width: int) -> np.ndarray:

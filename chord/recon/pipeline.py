@@ -31,6 +31,7 @@ from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
 from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
+from chord.io.validate import check_pose, require_finite
 from chord.models.gs import stack_contexts
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
@@ -43,15 +44,15 @@ from chord.recon.models import ChordModels
 class ReconConfig(Config):
     """How a mesh is extracted and how the hand is fitted to estimated keypoints."""
 
-    coarse: int = setting(32, ge=2)
+    coarse: int = setting(32, ge=2, le=256)
     """Cells per axis of the first grid (the paper's 32^3)."""
     levels: int = setting(1, ge=0, le=4)
     """Refinements, each halving the step near the surface (1: the paper's 64^3)."""
-    margin: float = setting(1.0, gt=0)
+    margin: float = setting(1.0, gt=0, le=100)
     """A cell is refined when a corner is within this many cell diagonals of the surface."""
-    cube_scale: float = setting(1.3, ge=1.0)
+    cube_scale: float = setting(1.3, ge=1.0, le=10.0)
     """The grid's cube: the posed prior's bounding sphere grown by this factor."""
-    crop_passes: int = setting(2, ge=1)
+    crop_passes: int = setting(2, ge=1, le=10)
     """Preceding-model passes on an image without a given hand box: the first on the whole image, each
     next on the crop around the previous keypoints."""
     hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
@@ -82,6 +83,14 @@ class Estimate:
     hand_shape: np.ndarray
     hand_transl: np.ndarray
     obj_maps: tuple | None = None
+
+
+def check_estimate(estimate: Estimate) -> None:
+    """Refuse an estimate that cannot be reconstructed, naming the input (:mod:`chord.io.validate`): an
+    object pose that is not rigid, not finite or not in front of the camera, or a hand with NaN or inf."""
+    check_pose(estimate.T_cam_prior, "object pose T_cam_prior")
+    for name in ("hand_pose", "hand_shape", "hand_transl", "joints_cam", "hand_vertices", "hand_transforms"):
+        require_finite(f"hand estimate {name}", getattr(estimate, name))
 
 
 def hand_estimate(hand: HandModel, pose, shape, transl) -> dict:
@@ -261,7 +270,13 @@ class Reconstructor:
 
     def reconstruct_many(self, images: list[torch.Tensor], Ks: list[torch.Tensor],
                          estimates: list[Estimate]) -> list[Reconstruction]:
-        """Several images at once: each level of every object's grid goes to G_S as one batch."""
+        """Several images at once: each level of every object's grid goes to G_S as one batch.
+
+        Raises:
+            ValueError: an estimate :func:`check_estimate` refuses, or see :meth:`encode`.
+        """
+        for est in estimates:
+            check_estimate(est)
         encoded = [self.encode(im, K, est) for im, K, est in zip(images, Ks, estimates, strict=True)]
         start = time.perf_counter()
         ctx = stack_contexts([e[0] for e in encoded])
