@@ -22,6 +22,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 os.environ["GRADIO_ANALYTICS_ENABLED"] = "False"  # before gradio is imported: no calls home
+if not os.environ.get("GRADIO_TEMP_DIR"):  # gradio's copies of uploads and results: in a folder removed at exit
+    _GRADIO_TEMP = tempfile.mkdtemp(prefix="chord-app-gradio-")
+    os.environ["GRADIO_TEMP_DIR"] = _GRADIO_TEMP
+    atexit.register(shutil.rmtree, _GRADIO_TEMP, ignore_errors=True)
 
 import gradio as gr  # noqa: E402
 import numpy as np  # noqa: E402
@@ -44,6 +48,8 @@ EXAMPLES = ("bottle", "trigger_sprayer")
 """Shipped demo examples offered on the page (those MediaPipe finds the hand in)."""
 KEEP = 4
 """Request folders kept (gradio copies the outputs into its own cache; older folders are removed)."""
+MAX_UPLOAD_BYTES = 30 * 1024 * 1024
+"""Largest upload accepted (gradio refuses larger ones before they are stored; :func:`read_upload` checks again)."""
 MAX_SIDE = 1600
 """Photos with a longer side are downscaled to it first (with their intrinsics)."""
 NO_IMAGE = "No image: upload a photo of a hand holding the object, or pick an example."
@@ -65,6 +71,13 @@ def read_upload(upload: dict | str | Path) -> np.ndarray:
         ValueError: the file is not a readable image (the message says what to upload).
     """
     path = upload.get("path") if isinstance(upload, dict) else upload
+    try:
+        size = os.path.getsize(path) if path else 0
+    except (OSError, TypeError):
+        size = 0  # read_photo reports the missing file
+    if size > MAX_UPLOAD_BYTES:
+        raise ValueError(f"The file is {size / 2**20:.0f} MB, over the limit of {MAX_UPLOAD_BYTES / 2**20:.0f} MB: "
+                         "upload a smaller JPEG, PNG or WebP photo.")
     try:
         return read_photo(path)
     except ValueError as e:
@@ -138,6 +151,7 @@ def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landm
     landmarker, landmarker_problem = open_landmarker(landmarker_path)
     lock = threading.Lock()
     root = tempfile.TemporaryDirectory(prefix="chord-app-")  # removed with the app (at exit at the latest)
+    atexit.register(root.cleanup)  # users' meshes: removed at exit, a SIGTERM included (chord.cli stops on it)
     (Path(root.name) / "examples").mkdir()
     examples = write_examples(Path(root.name) / "examples", models.categories)
 
@@ -220,7 +234,7 @@ def serve(app: gr.Blocks, host: str = "127.0.0.1", port: int = 7860, block: bool
     """
     app.queue(default_concurrency_limit=1)
     _, url, _ = app.launch(server_name=host, server_port=port, share=False, prevent_thread_lock=True, quiet=True,
-                           show_error=True, footer_links=["api"])
+                           show_error=True, footer_links=["api"], max_file_size=MAX_UPLOAD_BYTES)
     if ready is not None:
         ready(url)
     if block:

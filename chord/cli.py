@@ -16,6 +16,14 @@ class CLIError(Exception):
     """A user-facing error: printed as one line, exit status 2."""
 
 
+def atomic_dir(path: Path, what: str):
+    """:func:`chord.io.atomic.atomic_dir`: a command's whole output written into a temporary folder and
+    moved onto ``path`` at the end (imported here on use: ``chord --help`` stays light)."""
+    from chord.io.atomic import atomic_dir as _atomic_dir
+
+    return _atomic_dir(path, what)
+
+
 def _add_hand_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--hand",
@@ -402,6 +410,8 @@ def cmd_data_check(args) -> int:
     """``chord data check``: validate a dataset; exit 1 listing every problem."""
     from chord.data.check import check_dataset
 
+    if not args.dir.is_dir():
+        raise CLIError(f"{args.dir}: no such dataset folder" if not args.dir.exists() else f"{args.dir}: not a folder")
     report = check_dataset(args.dir, verify_checksums=not args.no_checksums)
     for line in report.problems[: args.max_problems]:
         print(f"problem: {line}")
@@ -464,16 +474,36 @@ def cmd_train_preceding(args) -> int:
     return 0
 
 
+WEIGHTS_USED: list[dict] = []
+"""Every weights file the running command loaded: ``{"name", "file", "sha256", "shipped"}``, stored with its
+results (eval ``metrics.json``, ``reconstruct``'s ``weights.json``); reset by :func:`main`."""
+
+
+def _given_weights(path: Path, name: str, flag: str) -> Path:
+    """A weights file the user named (``--ckpt``, ``--preceding``, ...): its SHA-256 printed on stderr and
+    recorded in :data:`WEIGHTS_USED` (a missing file is left for its loader to report)."""
+    from chord.io.checksum import sha256_file
+
+    if Path(path).is_file():
+        digest = sha256_file(path)
+        print(f"chord: {flag} {path}: sha256 {digest}", file=sys.stderr)
+        WEIGHTS_USED.append({"name": name, "file": str(path), "sha256": digest, "shipped": False})
+    return path
+
+
 def _weights_file(given: Path | None, name: str, flag: str) -> Path:
-    """``given``, or the shipped weights ``name`` (SHA-256 checked)."""
+    """``given`` (:func:`_given_weights`), or the shipped weights ``name`` (SHA-256 checked against the manifest)."""
     if given is not None:
-        return given
-    from chord.io.weights import shipped_weights
+        return _given_weights(given, name, flag.split()[0])
+    from chord.io.weights import read_manifest, shipped_weights
 
     try:
-        return shipped_weights(name)
+        path = shipped_weights(name)
     except FileNotFoundError as e:
         raise CLIError(f"{e}; pass {flag}") from None
+    digest = next(e["sha256"] for e in read_manifest() if e["name"] == name)
+    WEIGHTS_USED.append({"name": name, "file": str(path), "sha256": digest, "shipped": True})
+    return path
 
 
 def cmd_train_chord(args) -> int:
@@ -518,9 +548,10 @@ def cmd_eval_preceding(args) -> int:
     rows, refs, timing = evaluate_preceding(model, args.data, args.split, config, iknet, progress=not args.no_progress)
     from chord.config import to_dict
 
-    metrics = write_report(rows, refs, args.out, {"checkpoint": str(ckpt), "iknet": iknet_file and str(iknet_file),
-                                                  "data": str(args.data), "split": args.split,
-                                                  "config": to_dict(config), **timing})
+    with atomic_dir(args.out, "chord eval preceding") as out:
+        metrics = write_report(rows, refs, out, {"checkpoint": str(ckpt), "iknet": iknet_file and str(iknet_file),
+                                                 "weights": list(WEIGHTS_USED), "data": str(args.data),
+                                                 "split": args.split, "config": to_dict(config), **timing})
     print(f"{'':16s}" + "".join(f"{m:>16s}" for m in METRICS))
     for name, summary in [("all", metrics["model"]["overall"]), *metrics["model"]["per_category"].items(),
                           ("reference", metrics["reference"]["overall"])]:
@@ -538,7 +569,8 @@ def _chord_models(args):
 
     if args.ckpt is None:
         return load_chord(_weights_file(None, "chord-gn", "--ckpt RUN"), _weights_file(None, "chord-gs", "--ckpt RUN"))
-    return load_chord(stage_checkpoint(args.ckpt, "gn"), stage_checkpoint(args.ckpt, "gs"))
+    return load_chord(_given_weights(stage_checkpoint(args.ckpt, "gn"), "chord-gn", "--ckpt"),
+                      _given_weights(stage_checkpoint(args.ckpt, "gs"), "chord-gs", "--ckpt"))
 
 
 def _preceding_models(ckpt: Path | None, ik: str, hand, ik_key: str):
@@ -597,7 +629,7 @@ def cmd_reconstruct(args) -> int:
     from chord.recon.photo import image_tensor, reconstruct_crop
     from chord.recon.pipeline import Estimate, Reconstructor, estimate_from_image, hand_estimate
 
-    if args.category not in category_names():
+    if args.category not in category_names():  # normalised by _check_common_arguments
         raise CLIError(f"unknown category {args.category!r}; choose one of {', '.join(category_names())}")
     config = _resolve_config(args)
     rgb = _read_image(args.image)
@@ -668,13 +700,18 @@ def cmd_reconstruct(args) -> int:
     if mesh is None:
         print(f"chord: {args.image}: {message}; wrote no mesh", file=sys.stderr)
         return 1
+    import json
+
     from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction
 
-    written = write_reconstruction(args.out, image_tensor(rgb), torch.from_numpy(K).float(), mesh, hand_mesh)
-    if args.turntable:
-        from chord.viz.turntable import write_turntable_gif
+    with atomic_dir(args.out, "chord reconstruct") as out:
+        written = write_reconstruction(out, image_tensor(rgb), torch.from_numpy(K).float(), mesh, hand_mesh)
+        if args.turntable:
+            from chord.viz.turntable import write_turntable_gif
 
-        written.append(write_turntable_gif(args.out / "turntable.gif", [(mesh, OBJECT_RGB), (hand_mesh, HAND_RGB)]))
+            written.append(write_turntable_gif(out / "turntable.gif", [(mesh, OBJECT_RGB), (hand_mesh, HAND_RGB)]))
+        (out / "weights.json").write_text(json.dumps({"image": str(args.image), "weights": WEIGHTS_USED}, indent=2))
+        written.append(out / "weights.json")
     print(f"reconstructed a {args.category} ({len(mesh.vertices)} vertices, {sum(seconds.values()):.2f} s; "
           f"{'left hand, mirrored; ' if left else ''}object pose: {source}): wrote "
           f"{', '.join(p.name for p in written)} to {args.out}")
@@ -711,13 +748,16 @@ def cmd_eval_chord(args) -> int:
     preceding = iknet = None
     if config.pose == "est":
         preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
-    rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, args.data, args.split, config,
-                                         preceding, iknet, meshes_dir=args.out / "meshes", progress=not args.no_progress)
-    metrics = write_chord_report(rows, refs, args.out, {"ckpt": str(args.ckpt), "data": str(args.data),
-                                                        "split": args.split, "config": to_dict(config)})
-    picks = results[:: max(1, len(results) // 12)][:12]
-    items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
-    save_image_atomic(reconstruction_sheet(items), args.out / "contact_sheet.png")
+    with atomic_dir(args.out, "chord eval chord") as out:  # a reused --out never mixes runs; a failed run leaves none
+        rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, args.data, args.split,
+                                             config, preceding, iknet, meshes_dir=out / "meshes",
+                                             progress=not args.no_progress)
+        metrics = write_chord_report(rows, refs, out, {"ckpt": str(args.ckpt), "weights": list(WEIGHTS_USED),
+                                                       "data": str(args.data), "split": args.split,
+                                                       "config": to_dict(config)})
+        picks = results[:: max(1, len(results) // 12)][:12]
+        items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
+        save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
     print(mean_table(metrics))
     print(f"({metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; pose {config.pose}) "
           f"wrote {args.out}/metrics.json, samples.csv, meshes/, contact_sheet.png")
@@ -1270,7 +1310,19 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="dotted overrides applied last, e.g. --set view.max_tries=10")
     p.add_argument("--no-comments", action="store_true", help="plain YAML without the field documentation")
     p.set_defaults(func=cmd_config_show)
+    _tag_out_kinds(parser)
     return parser
+
+
+def _tag_out_kinds(parser: argparse.ArgumentParser) -> None:
+    """Give every subcommand with ``--out`` the default ``out_kind``: ``"folder"`` where its help says the
+    output is a folder, else ``"file"`` (read by :func:`_check_common_arguments`)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _tag_out_kinds(sub)
+        elif action.dest == "out":
+            parser.set_defaults(out_kind="folder" if "folder" in (action.help or "") else "file")
 
 
 def _log_to_stderr() -> None:
@@ -1313,11 +1365,72 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     _log_to_stderr()
+    WEIGHTS_USED.clear()
+    previous = _stop_on_sigterm()
     try:
+        _check_common_arguments(args)
         return args.func(args)
-    except (CLIError, FileNotFoundError, ValueError) as e:
-        print(f"chord: error: {e}", file=sys.stderr)
+    except (CLIError, FileNotFoundError, ValueError, PermissionError, IsADirectoryError, NotADirectoryError) as e:
+        print(f"chord: error: {_one_line(e)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        name = "SIGTERM" if _TERMINATED else "Ctrl-C"
+        print(f"chord: interrupted ({name}); stopped, partial output removed", file=sys.stderr)
+        return 143 if _TERMINATED else 130
+    finally:
+        _TERMINATED.clear()
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGTERM, previous)
+
+
+_TERMINATED: list[int] = []
+"""Non-empty while a SIGTERM is being handled (it is raised as KeyboardInterrupt, so ``finally`` blocks
+and context managers clean up as for Ctrl-C)."""
+
+
+def _stop_on_sigterm():
+    """Turn SIGTERM into KeyboardInterrupt in the main thread; returns the previous handler (None where
+    signals cannot be set: another thread)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        _TERMINATED.append(signum)
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
+def _one_line(e: Exception) -> str:
+    """An error's message as one line (a FileNotFoundError raised by the OS: ``PATH: reason``)."""
+    if isinstance(e, OSError) and e.filename is not None and e.strerror:
+        return f"{e.filename}: {e.strerror}"
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+def _check_common_arguments(args) -> None:
+    """Before any work: ``--out`` can be written as the command wants it (a folder or a file; its kind is
+    read from the option's help), and ``--category`` is a chord category (normalised: ``Bottle`` ->
+    ``bottle``)."""
+    from chord.io.validate import check_output_path
+
+    out = getattr(args, "out", None)
+    if isinstance(out, Path):
+        check_output_path(out, getattr(args, "out_kind", "file"))
+        if getattr(args, "func", None) in (cmd_eval_chord, cmd_eval_preceding, cmd_reconstruct):
+            from chord.io.atomic import check_replaceable
+
+            check_replaceable(out)  # these replace --out as a whole at the end: refuse a folder of other files now
+    category = getattr(args, "category", None)
+    if isinstance(category, str):
+        from chord.objects.categories import get_category
+
+        args.category = get_category(category).name
 
 
 if __name__ == "__main__":

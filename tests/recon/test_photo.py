@@ -52,7 +52,8 @@ def test_a_photo_reconstructs_from_the_landmarks_and_the_grasp_pose(tmp_path, ca
     assert main(args + (["--turntable"] if not mirror else [])) == 0
     printed = capsys.readouterr().out
     assert "object pose: grasp pose" in printed and ("left hand, mirrored" in printed) == mirror
-    names = {"object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png"}
+    names = {"object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png", "weights.json",
+             ".chord-output"}
     assert {p.name for p in out.iterdir()} == names | (set() if mirror else {"turntable.gif"})
     hand = trimesh.load(out / "hand.ply", process=False)
     # MediaPipe's keypoints, lifted and fitted: within 4 cm of the true hand (2.2 cm measured), same side
