@@ -38,6 +38,7 @@ def _exit_when_orphaned(parent: int) -> None:
 def _exit_on_sigterm(signum, frame) -> None:
     """The pool ends its workers with SIGTERM: leave through ``finally`` blocks (a half-written temporary
     file is removed by :func:`chord.io.atomic.atomic_path`)."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second one (during the exit itself) ends it silently
     raise SystemExit(128 + signum)
 
 

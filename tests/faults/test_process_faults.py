@@ -1,0 +1,89 @@
+"""Processes: Ctrl-C and SIGTERM end a command with one line and exit 130 / 143, its workers included, leaving
+no temporary files; workers exit when their parent is killed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+CHORD = [sys.executable, "-m", "chord.cli"]
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(p) for p in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _start(out: Path) -> subprocess.Popen:
+    """A generation with two workers that runs long enough to be interrupted; returns once a worker has
+    written a file (the workers are at work)."""
+    cmd = [*CHORD, "data", "generate", "--out", str(out), "--preset", "fast", "--categories", "box",
+           "--instances", "12", "--views", "1", "--res", "32", "--sdf-points", "200", "--workers", "2",
+           "--no-progress"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while not list((out / "instances").glob("*.npz")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline, "the workers never started"
+        time.sleep(0.1)
+    time.sleep(0.5)
+    return proc
+
+
+@pytest.mark.parametrize("sig, status, name", [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 143, "SIGTERM")],
+                         ids=["SIGINT", "SIGTERM"])
+def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, status, name):
+    out = tmp_path / "data"
+    proc = _start(out)
+    workers = _children(proc.pid)
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)  # Ctrl-C reaches the terminal's whole process group
+    else:
+        proc.send_signal(sig)  # `kill PID`: the main process alone
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert [line for line in err.splitlines() if line.startswith("chord:")] == [
+        f"chord: interrupted ({name}); stopped, partial output removed"]
+    deadline = time.time() + 10
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)
+    assert not [p for p in out.rglob(".*") if p.is_file()]  # no temporary file left behind
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    out = tmp_path / "data"
+    proc = _start(out)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.time() + 5
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.05)
+    alive = [w for w in workers if _alive(w)]
+    for w in alive:  # do not leave them running if the test fails
+        os.kill(w, signal.SIGKILL)
+    assert not alive, "orphaned workers went on running"
