@@ -136,7 +136,7 @@ def open_landmarker(path: str | Path | None) -> tuple[HandLandmarker | None, str
     """The hand landmarker (closed at exit), or None and the reason (no bundle, no mediapipe)."""
     try:
         landmarker = HandLandmarker(path)
-    except (FileNotFoundError, ImportError) as e:
+    except (FileNotFoundError, ImportError, ValueError) as e:  # ValueError: a corrupt bundle
         return None, str(e)
     atexit.register(landmarker.close)  # mediapipe's own finaliser raises at interpreter exit
     return landmarker, ""

@@ -133,7 +133,7 @@ class HandLandmarker:
 
     Raises:
         FileNotFoundError: no bundle (the message says to run ``chord setup landmarker``).
-        ImportError: mediapipe is not installed.
+        ImportError: mediapipe is not installed. ValueError: the bundle is corrupt (one line naming it).
     """
 
     def __init__(self, bundle: str | Path | None = None, max_hands: int = 2, min_confidence: float = 0.3):
@@ -150,8 +150,12 @@ class HandLandmarker:
                                                num_hands=max_hands, min_hand_detection_confidence=min_confidence,
                                                min_hand_presence_confidence=min_confidence)
         ignore_stray_profiling_signals()
-        with native_stderr_silenced():
-            self._landmarker = vision.HandLandmarker.create_from_options(options)
+        try:
+            with native_stderr_silenced():
+                self._landmarker = vision.HandLandmarker.create_from_options(options)
+        except (RuntimeError, ValueError) as e:  # a truncated or foreign file
+            raise ValueError(f"{bundle}: not a usable hand landmarker bundle ({' '.join(str(e).split())}); "
+                             "run `chord setup landmarker` again") from None
 
     def detect(self, rgb: np.ndarray) -> list[HandLandmarks]:
         """The hands in an (H,W,3) uint8 RGB image, most confident first (empty when none)."""

@@ -116,3 +116,13 @@ def test_the_app_refuses_bad_uploads_in_its_status_line(tmp_path, monkeypatch):
     Image.fromarray(np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)).save(big)
     with pytest.raises(ValueError, match="over the limit of"):
         app.read_upload({"path": str(big)})
+
+
+def test_a_corrupt_hand_landmarker_bundle_is_one_line(scene, tmp_path, capsys):
+    pytest.importorskip("mediapipe")
+    bad = tmp_path / "bad.task"
+    bad.write_bytes(b"PK\x03\x04 not really a bundle" * 100)
+    args = [a for a in scene["args"] if a not in ("--hand", tmp_path / "hand.json")]
+    code, _, err = run([*args, "--landmarker", bad], capsys)
+    assert code == 2
+    one_error(err, f"{bad}: not a usable hand landmarker bundle")
