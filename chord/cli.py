@@ -11,6 +11,10 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from chord.io.process import ignore_sigint_while_spawning
+
+ignore_sigint_while_spawning()  # a dataset worker importing this module as it starts: Ctrl-C is the parent's
+
 
 class CLIError(Exception):
     """A user-facing error: printed as one line, exit status 2."""

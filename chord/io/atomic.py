@@ -9,6 +9,20 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+IN_FLIGHT: set[str] = set()
+"""The temporary files and folders of this process's :func:`atomic_path` and :func:`atomic_dir` calls now
+in progress (what :func:`remove_in_flight` deletes when a worker is ended abruptly)."""
+
+
+def remove_in_flight() -> None:
+    """Delete every temporary of :data:`IN_FLIGHT` (a process about to end without unwinding its stack)."""
+    for tmp in list(IN_FLIGHT):
+        if os.path.isdir(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+        elif os.path.exists(tmp):
+            os.remove(tmp)
+        IN_FLIGHT.discard(tmp)
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -21,6 +35,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
+    IN_FLIGHT.add(tmp)
     try:
         yield Path(tmp)
         umask = os.umask(0)
@@ -30,6 +45,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+        IN_FLIGHT.discard(tmp)
 
 
 OUTPUT_MARKER = ".chord-output"
@@ -67,6 +83,7 @@ def atomic_dir(path: str | Path, what: str = "chord") -> Iterator[Path]:
     check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial"))
+    IN_FLIGHT.add(str(tmp))
     try:
         yield tmp
         (tmp / OUTPUT_MARKER).write_text(f"{what}\n")
@@ -83,3 +100,4 @@ def atomic_dir(path: str | Path, what: str = "chord") -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+        IN_FLIGHT.discard(str(tmp))

@@ -5,7 +5,8 @@ before its first task. From then on:
 
 - it ignores SIGINT: Ctrl-C reaches every process of the terminal's group, and the parent alone
   handles it (it ends the pool, whose workers then stop without printing tracebacks of their own);
-- SIGTERM (how a pool ends its workers) leaves through ``finally`` blocks, removing temporaries;
+- SIGTERM (how a pool ends its workers) deletes the worker's temporaries in progress
+  (:data:`chord.io.atomic.IN_FLIGHT`) and exits at once;
 - it exits as soon as its parent dies, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``, and on every
   system a watcher thread that polls the parent's pid), so an orphan never goes on writing files.
 
@@ -28,6 +29,14 @@ _PR_SET_PDEATHSIG = 1
 _guarded = False
 
 
+def ignore_sigint_while_spawning() -> None:
+    """In a spawned worker that is still starting (re-importing the parent's main module), ignore SIGINT
+    already: a Ctrl-C then would otherwise print a KeyboardInterrupt traceback before :func:`guard_worker`
+    runs. Does nothing elsewhere; ``chord.cli`` calls it when it is imported."""
+    if getattr(mp.current_process(), "_inheriting", False):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _exit_when_orphaned(parent: int) -> None:
     while True:
         if os.getppid() != parent:
@@ -36,10 +45,14 @@ def _exit_when_orphaned(parent: int) -> None:
 
 
 def _exit_on_sigterm(signum, frame) -> None:
-    """The pool ends its workers with SIGTERM: leave through ``finally`` blocks (a half-written temporary
-    file is removed by :func:`chord.io.atomic.atomic_path`)."""
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second one (during the exit itself) ends it silently
-    raise SystemExit(128 + signum)
+    """The pool ends its workers with SIGTERM: delete this worker's temporaries in progress and exit at once
+    (no stack unwinding, no exit handlers: nothing can print a traceback or write on)."""
+    from chord.io.atomic import remove_in_flight
+
+    try:
+        remove_in_flight()
+    finally:
+        os._exit(128 + signum)
 
 
 def guard_worker() -> bool:

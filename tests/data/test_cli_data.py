@@ -55,7 +55,10 @@ def test_generate_rejects_bad_arguments_in_one_line(tmp_path, capsys):
     assert main(["data", "generate", "--out", out, "--config", str(tmp_path / "none.yaml")]) == 2
     assert "none.yaml: no such config file" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
-    assert main(["data", "check", str(tmp_path / "nothing")]) == 1
+    assert main(["data", "check", str(tmp_path / "nothing")]) == 2  # bad input: one line, status 2
+    assert capsys.readouterr().err == f"chord: error: {tmp_path / 'nothing'}: no such dataset folder\n"
+    (tmp_path / "empty").mkdir()
+    assert main(["data", "check", str(tmp_path / "empty")]) == 1  # a folder that is no dataset: its problems
     assert "manifest.json: missing file" in capsys.readouterr().out
 
 

@@ -27,6 +27,16 @@ def _resave(path, **changes):
     np.savez_compressed(path, **d)
 
 
+def _assert_regenerated(dataset, pristine) -> None:
+    """The damaged sample was made again: its views and hand as the original's (the generator's seeds), the
+    damage gone, and the dataset's new SHA256SUMS vouching for the new file (``data check`` passes)."""
+    new, old = fmt.read_sample(dataset / SAMPLE), fmt.read_sample(pristine / SAMPLE)
+    for key in ("T_cam_obj", "K", "K_full", "hand_pose", "joints_cam", "obj_mask", "hand_mask"):
+        assert np.array_equal(new[key], old[key]), key
+    assert new["rgb"].any()
+    assert check_dataset(dataset).ok
+
+
 def _flip(path, n: int = 64) -> None:
     """Damage ``n`` bytes in the middle of a file (inside a compressed array)."""
     b = bytearray(path.read_bytes())
@@ -44,9 +54,7 @@ def test_a_rerun_regenerates_an_edited_sample_instead_of_approving_it(dataset, f
     code, out, _ = _generate(dataset, fault_config_file, capsys)
     assert code == 0
     assert f"{SAMPLE} does not match its recorded SHA-256 (changed or corrupt): deleted, regenerating it" in out
-    assert data_files(dataset) == data_files(fault_dataset)  # the original bytes again
-    assert (dataset / "SHA256SUMS").read_bytes() == (fault_dataset / "SHA256SUMS").read_bytes()
-    assert check_dataset(dataset).ok
+    _assert_regenerated(dataset, fault_dataset)
 
 
 def test_a_resume_without_recorded_sums_regenerates_a_truncated_file(dataset, fault_dataset, fault_config_file,
@@ -58,8 +66,7 @@ def test_a_resume_without_recorded_sums_regenerates_a_truncated_file(dataset, fa
     (dataset / SAMPLE).write_bytes((dataset / SAMPLE).read_bytes()[:300])
     code, out, _ = _generate(dataset, fault_config_file, capsys)
     assert code == 0 and f"{SAMPLE} cannot be trusted (corrupt sample box-00001-g00-v00" in out
-    assert data_files(dataset) == data_files(fault_dataset)
-    assert check_dataset(dataset).ok
+    _assert_regenerated(dataset, fault_dataset)
 
 
 def test_a_shard_rerun_verifies_its_record(dataset, fault_dataset, fault_config_file, capsys):
@@ -67,8 +74,7 @@ def test_a_shard_rerun_verifies_its_record(dataset, fault_dataset, fault_config_
     (dataset / "SHA256SUMS").unlink()  # only the shard's own record vouches for the file
     code, out, _ = _generate(dataset, fault_config_file, capsys, "--shard", "2/2")
     assert code == 0 and f"{SAMPLE} does not match its recorded SHA-256" in out
-    assert data_files(dataset) == data_files(fault_dataset)
-    assert check_dataset(dataset).ok
+    _assert_regenerated(dataset, fault_dataset)
 
 
 def test_changed_checksum_records_are_refused(dataset, fault_config_file, capsys):
