@@ -26,7 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from chord.data import comic_format as fmt
-from chord.data.generate import PRESETS, GenerateConfig, GraspScene, build_instance, generate, make_grasp, render_view
+from chord.data.generate import (
+    PRESETS,
+    GenerateConfig,
+    GraspScene,
+    arm_seed,
+    build_instance,
+    generate,
+    make_grasp,
+    render_view,
+)
 
 _STATE: dict = {}
 
@@ -53,7 +62,7 @@ def _render(job):
     if key not in _STATE["scenes"]:  # once per grasp and worker (timed: part of making samples)
         inst = build_instance(cfg, category, index)
         V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
-        _STATE["scenes"][key] = GraspScene(cfg, V, F, _STATE["grasps"][key])
+        _STATE["scenes"][key] = GraspScene(cfg, V, F, _STATE["grasps"][key], arm_seed=arm_seed(cfg, category, index, 0))
     arrays, strings = render_view(cfg, _STATE["scenes"][key], category, index, 0, v)
     t1 = time.perf_counter()
     fmt.write_npz(Path(out) / f"{strings['sample_id']}.npz", arrays, strings)

@@ -43,8 +43,9 @@ from chord.io.checksum import sha256_file
 from chord.objects.categories import category_names, get_category
 
 RENDERERS = ("fast", "blender")
+STYLES = ("photo", "classic")
 
-_INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT, _SHAPE = 1, 2, 3, 4, 5, 6
+_INSTANCE, _GRASP, _VIEW, _LOOK, _SPLIT, _SHAPE, _ARM = 1, 2, 3, 4, 5, 6, 7
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,11 @@ class GenerateConfig(Config):
     """Cycles samples per pixel (renderer 'blender')."""
     view: ViewSettings = setting(factory=ViewSettings)
     """Camera ranges and the visibility rule."""
+    style: str = setting("photo", choices=STYLES)
+    """The look of the RGB images: 'photo' (a forearm, photo-like cameras, a table, walls, clutter,
+    soft shadows, camera effects: chord.data.photo_style) or 'classic' (a floating hand over
+    procedural wallpaper, seen from anywhere: datasets made before the photo style). The maps
+    are the same kind in both."""
 
     def __post_init__(self):
         try:
@@ -126,6 +132,7 @@ def config_of_manifest(manifest: dict) -> GenerateConfig:
     ``hand_shape_clip=0``.
     """
     stored = dict(manifest["config"])
+    stored.setdefault("style", "classic")  # datasets from before the photo style
     if manifest.get("version", fmt.FORMAT_VERSION) < 2:
         preset = stored.pop("grasp_preset", "default")
         stored["grasp"] = to_dict(FAST_GRASPS if preset == "fast" else GraspSettings())
@@ -326,9 +333,11 @@ class GraspScene:
         config: the dataset config (hand backend).
         obj_vertices, obj_faces: the instance mesh, canonical frame.
         grasp: the grasp's arrays (``pose``, ``shape``, ``transl``, object frame).
+        arm_seed: the photo style's forearm seed (:func:`chord.data.photo_style.build_arm`).
     """
 
-    def __init__(self, config: GenerateConfig, obj_vertices: np.ndarray, obj_faces: np.ndarray, grasp: dict):
+    def __init__(self, config: GenerateConfig, obj_vertices: np.ndarray, obj_faces: np.ndarray, grasp: dict,
+                 arm_seed: int | None = None):
         from chord.render.maps import MeshRenderer
 
         hand, _, self.hand_faces = _hand(config)
@@ -345,6 +354,23 @@ class GraspScene:
             "object": MeshRenderer(obj_vertices, obj_faces),
             "hand": MeshRenderer(self.hand_vertices, self.hand_faces),
         }
+        self.arm = self.palm = None  # the photo style's forearm and palm normal (object frame)
+        if config.style == "photo":
+            from chord.data.photo_style import build_arm
+
+            self.arm = build_arm(hand, self.shape, self.hand_vertices, out.transforms[0, 0].numpy(), obj_vertices,
+                                 obj_faces, 0 if arm_seed is None else arm_seed)
+            from chord.hand.skin_regions import skin_regions
+
+            self.skin_regions = skin_regions(hand)
+            j = self.joints  # the palm's outward normal (the palm faces -y at rest): index x little MCP about the wrist
+            palm = np.cross(j[5] - j[0], j[17] - j[0])
+            self.palm = palm / np.linalg.norm(palm)
+
+
+def arm_seed(config: GenerateConfig, category: str, index: int, g: int) -> int:
+    """The seed of grasp ``g``'s forearm (photo style)."""
+    return derive_seed(config.seed, _ARM, _category_key(category), index, g)
 
 
 def render_view(config: GenerateConfig, scene: GraspScene, category: str, index: int, g: int, v: int) -> tuple[dict, dict]:
@@ -358,13 +384,21 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     keys = (_category_key(category), index, g, v)
     rng = np.random.default_rng(derive_seed(config.seed, _VIEW, *keys))
     res = config.res
+    elbow = scene.arm.elbow if scene.arm is not None else None
+    look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))  # photo style: drawn per proposal
     for _ in range(config.view.max_tries):
-        view: View | None = propose_view(scene.hand_vertices, scene.obj_vertices, res, rng, config.view)
+        view: View | None = propose_view(scene.hand_vertices, scene.obj_vertices, res, rng, config.view, elbow,
+                                         scene.palm)
         if view is None:
             continue
         maps = combine_maps({n: r.render(view.T_cam_obj, view.K, res, res) for n, r in scene.renderers.items()})
         o, h = maps.layers["object"], maps.layers["hand"]
-        if visibility_ok(o.mask, h.mask, maps.visible, config.view):
+        if scene.arm is None:
+            if visibility_ok(o.mask, h.mask, maps.visible, config.view):
+                break
+            continue
+        photo = _photo_view(config, scene, view, maps.depth, look_rng)
+        if visibility_ok(o.mask, h.mask, maps.visible, config.view, photo[2]):
             break
     else:
         raise RuntimeError(
@@ -378,13 +412,15 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     pose_cam = scene.pose.clone()
     pose_cam[:, 0] = root_cam
     joints_cam = scene.joints @ R.T + t
-    look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))
-    centre = 0.5 * (obj_cam.mean(0) + hand_cam.mean(0))
-    look = sample_look(look_rng, res, res, mesh_names=("object", "hand"), centre=centre)
-    # solid textures are evaluated in the object frame: they stick to the object (and, the
-    # grasp being rigid, to the hand) across the views
-    T_obj_cam = np.linalg.inv(view.T_cam_obj)
-    meshes = [RenderMesh(obj_cam, scene.obj_faces, T_obj_cam), RenderMesh(hand_cam, scene.hand_faces, T_obj_cam)]
+    if scene.arm is not None:
+        meshes, look, _ = photo
+    else:
+        centre = 0.5 * (obj_cam.mean(0) + hand_cam.mean(0))
+        look = sample_look(look_rng, res, res, mesh_names=("object", "hand"), centre=centre)
+        # solid textures are evaluated in the object frame: they stick to the object (and, the
+        # grasp being rigid, to the hand) across the views
+        T_obj_cam = np.linalg.inv(view.T_cam_obj)
+        meshes = [RenderMesh(obj_cam, scene.obj_faces, T_obj_cam), RenderMesh(hand_cam, scene.hand_faces, T_obj_cam)]
     if config.renderer == "blender":
         from chord.render.blender import render_rgb_blender
 
@@ -424,6 +460,20 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     return arrays, strings
 
 
+def _photo_view(config: GenerateConfig, scene: GraspScene, view: View, near_depth: np.ndarray,
+                look_rng: np.random.Generator) -> tuple:
+    """The photo style's meshes, look and occlusion mask of a proposed view (``(meshes, look,
+    occluded)``, see :func:`chord.data.photo_style.photo_meshes_and_look`); ``near_depth`` (H,W) is
+    the depth of the nearer of hand and object (0 where neither)."""
+    from chord.data.photo_style import occlusion, photo_meshes_and_look
+
+    R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
+    obj_cam, hand_cam = scene.obj_vertices @ R.T + t, scene.hand_vertices @ R.T + t
+    meshes, look, occluders = photo_meshes_and_look(look_rng, scene.arm, view.T_cam_obj, view.up, obj_cam,
+                                                    scene.obj_faces, hand_cam, config.res, scene.skin_regions)
+    return meshes, look, occlusion(near_depth, occluders, view.T_cam_obj, view.K, config.res)
+
+
 def grasp_complete(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> bool:
     """The grasp file and all its sample files exist."""
     gid = fmt.grasp_id(fmt.instance_id(category, index), g)
@@ -443,7 +493,7 @@ def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: i
     inst = build_instance(config, category, index)
     grasp = make_grasp(root, config, category, index, g, instance=inst)
     V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
-    scene = GraspScene(config, V, F, grasp)
+    scene = GraspScene(config, V, F, grasp, arm_seed=arm_seed(config, category, index, g))
     for v in missing:
         arrays, strings = render_view(config, scene, category, index, g, v)
         fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)

@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-TEXTURE_KINDS = ("none", "stripes", "checker", "noise", "marble", "dots", "wood")
+TEXTURE_KINDS = ("none", "stripes", "checker", "noise", "marble", "dots", "wood", "label")
 BACKGROUND_KINDS = ("gradient", "noise", "checker", "stripes", "tiles", "blobs")
 SKIN_NAMES = ("hand", "skin")
 
@@ -140,7 +140,17 @@ def value_noise(points: np.ndarray, seed: int = 0) -> np.ndarray:
     return c0 + ux * (c1 - c0)
 
 
-def fbm(points: np.ndarray, seed: int = 0, octaves: int = 4, lacunarity: float = 2.0, gain: float = 0.5) -> np.ndarray:
+def _band_limit(feature: float | np.ndarray, footprint: np.ndarray | None):
+    """How much of a pattern detail of size ``feature`` survives a pixel of ``footprint`` (same units):
+    1 when the detail spans two pixels or more, fading to 0 at one pixel (a detail finer than the
+    pixel would only alias into noise); ``None`` without a footprint."""
+    if footprint is None:
+        return None
+    return _smoothstep(1.0, 2.0, feature / np.maximum(footprint, 1e-12))
+
+
+def fbm(points: np.ndarray, seed: int = 0, octaves: int = 4, lacunarity: float = 2.0, gain: float = 0.5,
+        footprint: np.ndarray | None = None) -> np.ndarray:
     """Fractal sum of :func:`value_noise` octaves, normalised back to [0,1].
 
     Octave ``k`` samples ``points * lacunarity**k`` on lattice ``seed + k`` with weight
@@ -149,6 +159,8 @@ def fbm(points: np.ndarray, seed: int = 0, octaves: int = 4, lacunarity: float =
 
     Args:
         points: (N,3) coordinates in units of the coarsest feature size.
+        footprint: optional (N,) size of the pixel each point is seen through, same units: octaves
+            finer than two pixels fade to their mean (0.5), so a distant texture does not alias.
     Returns:
         (N,) values in [0,1].
     """
@@ -159,7 +171,13 @@ def fbm(points: np.ndarray, seed: int = 0, octaves: int = 4, lacunarity: float =
     weight, freq, norm = 1.0, 1.0, 0.0
     for k in range(octaves):
         # shift each octave so lattice points do not line up across octaves
-        total += weight * value_noise(p * freq + 17.31 * k, seed + 101 * k)
+        fade = _band_limit(1.0 / freq, footprint)
+        if fade is None:
+            total += weight * value_noise(p * freq + 17.31 * k, seed + 101 * k)
+        elif fade.any():
+            total += weight * (0.5 + fade * (value_noise(p * freq + 17.31 * k, seed + 101 * k) - 0.5))
+        else:
+            total += weight * 0.5
         norm += weight
         weight *= gain
         freq *= lacunarity
@@ -219,37 +237,45 @@ class SolidTexture:
         if self.rotation.shape != (3, 3):
             raise ValueError(f"texture rotation must be (3,3), got {self.rotation.shape}")
 
-    def weight(self, points_local: np.ndarray) -> np.ndarray:
-        """(N,) pattern weight in [0,1] at (N,3) local points (metres)."""
+    def weight(self, points_local: np.ndarray, footprint: np.ndarray | None = None) -> np.ndarray:
+        """(N,) pattern weight in [0,1] at (N,3) local points (metres).
+
+        ``footprint`` (N,), optional: the size (m) of the pixel each point is seen through; pattern
+        details finer than two pixels fade to their mean instead of aliasing."""
         p = np.asarray(points_local, dtype=np.float64).reshape(-1, 3)
-        q = p @ (self.rotation.T / self.scale) + self.offset
         k = self.kind
+        fp = None if footprint is None else np.asarray(footprint, np.float64).reshape(-1) / self.scale
+        if k == "label":
+            band = 1.0 - _smoothstep(self.param - 0.001, self.param + 0.001, np.abs(p[:, 1] - self.offset[1]))
+            marks = fbm(p / self.scale * np.array([1.0, 2.5, 1.0]), self.seed, 2, footprint=fp)
+            return band * (1.0 - 0.85 * _smoothstep(0.58, 0.62, marks))
+        q = p @ (self.rotation.T / self.scale) + self.offset
+        if k in ("noise", "marble", "wood"):
+            n = fbm(q * np.array([1.0, 1.0, 0.15]) if k == "wood" else q, self.seed, self.octaves, footprint=fp)
+            if k == "noise":
+                return np.clip(0.5 + self.param * (n - 0.5), 0.0, 1.0)
+            if k == "marble":
+                s = np.abs(np.sin(np.pi * (q[:, 0] + self.param * 4.0 * (n - 0.5))))
+                return (1.0 - s) ** 4
+            r = np.hypot(q[:, 0], q[:, 1]) + self.param * 2.0 * (n - 0.5)
+            ring = r - np.floor(r)
+            return _smoothstep(0.55, 0.95, ring) * 0.8 + 0.2 * n
         if k == "stripes":
             tri = np.abs(q[:, 0] - np.floor(q[:, 0]) - 0.5) * 2.0  # 0 mid-period, 1 at its ends
             half = np.clip(self.param, 0.02, 0.98)
-            return _smoothstep(1.0 - half - 0.03, 1.0 - half + 0.03, tri)
-        if k == "checker":
-            return (np.floor(q).astype(np.int64).sum(1) & 1).astype(np.float64)
-        if k == "noise":
-            n = fbm(q, self.seed, self.octaves)
-            return np.clip(0.5 + self.param * (n - 0.5), 0.0, 1.0)
-        if k == "marble":
-            n = fbm(q, self.seed, self.octaves)
-            s = np.abs(np.sin(np.pi * (q[:, 0] + self.param * 4.0 * (n - 0.5))))
-            return (1.0 - s) ** 4
-        if k == "dots":
+            w, mean = _smoothstep(1.0 - half - 0.03, 1.0 - half + 0.03, tri), half
+        elif k == "checker":
+            w, mean = (np.floor(q).astype(np.int64).sum(1) & 1).astype(np.float64), 0.5
+        else:  # dots
             d = np.linalg.norm(q - np.round(q), axis=1)
             r = np.clip(self.param, 0.05, 0.5)
-            return 1.0 - _smoothstep(r - 0.04, r + 0.04, d)
-        # wood
-        n = fbm(q * np.array([1.0, 1.0, 0.15]), self.seed, self.octaves)
-        r = np.hypot(q[:, 0], q[:, 1]) + self.param * 2.0 * (n - 0.5)
-        ring = r - np.floor(r)
-        return _smoothstep(0.55, 0.95, ring) * 0.8 + 0.2 * n
+            w, mean = 1.0 - _smoothstep(r - 0.04, r + 0.04, d), min(4.19 * r**3, 1.0)
+        keep = _band_limit(0.5, fp)  # a period is two features
+        return w if keep is None else mean + keep * (w - mean)
 
-    def evaluate(self, points_local: np.ndarray) -> np.ndarray:
-        """(N,3) linear RGB at (N,3) local points."""
-        w = self.weight(points_local)[:, None]
+    def evaluate(self, points_local: np.ndarray, footprint: np.ndarray | None = None) -> np.ndarray:
+        """(N,3) linear RGB at (N,3) local points (``footprint``: see :meth:`weight`)."""
+        w = self.weight(points_local, footprint)[:, None]
         return self.color_a + w * (self.color_b - self.color_a)
 
 
@@ -264,6 +290,8 @@ class Material:
             specular by the base colour.
         specular: dielectric reflectance in [0,1]: F0 = 0.08 * specular (0.5 -> 4%).
         texture: optional :class:`SolidTexture` replacing ``base_color`` per point.
+        wrap: diffuse wrap-around in [0,1] (skin: light bleeding past the terminator, a cheap
+            stand-in for subsurface scattering): the diffuse term is ``max(0, (n.l + wrap) / (1 + wrap))``.
     """
 
     base_color: np.ndarray
@@ -271,20 +299,22 @@ class Material:
     metalness: float = 0.0
     specular: float = 0.5
     texture: SolidTexture | None = None
+    wrap: float = 0.0
 
     def __post_init__(self):
         self.base_color = _rgb(self.base_color, "material base_color")
-        for name in ("roughness", "metalness", "specular"):
+        for name in ("roughness", "metalness", "specular", "wrap"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"material {name} must be in [0,1], got {v}")
 
-    def albedo(self, points_local: np.ndarray) -> np.ndarray:
-        """(N,3) linear base colour at (N,3) local points (metres)."""
+    def albedo(self, points_local: np.ndarray, footprint: np.ndarray | None = None) -> np.ndarray:
+        """(N,3) linear base colour at (N,3) local points (metres); ``footprint`` (N,) the pixel size
+        there (m), which band-limits a texture (:meth:`SolidTexture.weight`)."""
         n = len(np.asarray(points_local).reshape(-1, 3))
         if self.texture is None:
             return np.broadcast_to(self.base_color, (n, 3)).copy()
-        return self.texture.evaluate(points_local)
+        return self.texture.evaluate(points_local, footprint)
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -414,6 +444,9 @@ class Light:
         position: (3,) light position, metres (point).
         casts_shadows: the renderer traces shadow rays towards it (fill lights, which stand
             for large soft sources, do not).
+        radius: the source's size, for soft shadows: angular radius (rad) of a directional
+            light, radius (m) of a point light; each shadow ray aims at a random point of it
+            (0: a hard shadow).
     """
 
     kind: str
@@ -422,6 +455,7 @@ class Light:
     direction: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     casts_shadows: bool = True
+    radius: float = 0.0
 
     def __post_init__(self):
         if self.kind not in ("directional", "point"):
@@ -633,7 +667,14 @@ class Look:
         background: (H,W,3) linear RGB in [0,1] at the output resolution.
         blur_sigma: Gaussian blur of the linear image, output pixels (0: none).
         noise_sigma: std of Gaussian pixel noise added to the sRGB image (0: none).
-        noise_seed: seed of that noise.
+        noise_seed: seed of that noise (and of the soft shadows' and ambient occlusion's rays).
+        ambient_occlusion: strength in [0,1] of ambient occlusion (the ambient term darkened where
+            nearby surfaces hide the sky: creases, contacts; 0: none).
+        camera: the photo style's camera effects (:class:`chord.render.camera_fx.CameraEffects`),
+            applied instead of ``blur_sigma`` / ``noise_sigma``; ``None`` for the classic look.
+        sky_up, sky_gradient: a hemispherical ambient: the diffuse ambient is scaled by
+            ``1 + sky_gradient * (n . sky_up)`` (``sky_up``: (3,) unit world up, camera frame),
+            brighter on surfaces facing the ceiling than the floor (``None`` / 0: uniform).
     """
 
     materials: list[Material]
@@ -643,6 +684,10 @@ class Look:
     blur_sigma: float = 0.0
     noise_sigma: float = 0.0
     noise_seed: int = 0
+    ambient_occlusion: float = 0.0
+    camera: object = None
+    sky_up: np.ndarray | None = None
+    sky_gradient: float = 0.0
 
     def __post_init__(self):
         self.ambient = _rgb(self.ambient, "look ambient")
@@ -665,15 +710,23 @@ class Look:
                 return [plain(v) for v in x]
             return x
 
-        return plain(
-            {
-                "materials": [asdict(m) for m in self.materials],
-                "lights": [asdict(light) for light in self.lights],
-                "ambient": self.ambient,
-                "blur_sigma": self.blur_sigma,
-                "noise_sigma": self.noise_sigma,
-            }
-        )
+        def lean(d: dict) -> dict:  # fields added with the photo style: left out at their defaults, so
+            return {k: v for k, v in d.items() if not (k in ("wrap", "radius") and v == 0)}  # classic looks keep their bytes
+
+        out = {
+            "materials": [lean(asdict(m)) for m in self.materials],
+            "lights": [lean(asdict(light)) for light in self.lights],
+            "ambient": self.ambient,
+            "blur_sigma": self.blur_sigma,
+            "noise_sigma": self.noise_sigma,
+        }
+        if self.ambient_occlusion:
+            out["ambient_occlusion"] = self.ambient_occlusion
+        if self.camera is not None:
+            out["camera"] = asdict(self.camera)
+        if self.sky_gradient:
+            out["sky_up"], out["sky_gradient"] = self.sky_up, self.sky_gradient
+        return plain(out)
 
 
 def sample_look(
@@ -699,6 +752,151 @@ def sample_look(
     blur = float(rng.uniform(0.3, 1.2)) if rng.random() < 0.3 else 0.0
     noise = float(rng.uniform(0.003, 0.02)) if rng.random() < 0.5 else 0.0
     return Look(materials, lights, ambient, background, blur, noise, int(rng.integers(1 << 31)))
+
+
+# --------------------------------------------------------------------------- the photo style
+
+
+def sample_photo_object_material(rng: np.random.Generator) -> Material:
+    """An object material of the photo style: the classic families plus printed labels, glass-like,
+    cardboard and wood, in proportions closer to everyday objects."""
+    family = rng.choice(["classic", "label", "glass", "cardboard", "wood"], p=[0.55, 0.2, 0.08, 0.09, 0.08])
+    if family == "classic":
+        return sample_object_material(rng)
+    if family == "label":
+        base = sample_object_material(rng)
+        band = _random_colour(rng, sat=(0.0, 0.9), val=(0.4, 0.97))
+        tex = SolidTexture("label", base.base_color, band, scale=float(rng.uniform(0.002, 0.006)),
+                           offset=np.array([0.0, rng.uniform(-0.04, 0.04), 0.0]), seed=int(rng.integers(1 << 30)),
+                           param=float(rng.uniform(0.015, 0.05)))
+        return Material(base.base_color, min(base.roughness + 0.1, 1.0), base.metalness, base.specular, tex)
+    if family == "glass":  # tinted, glossy, dark: beer / medicine bottles
+        tint = _hsv_linear(rng.choice([0.08, 0.3, 0.55, rng.random()]), rng.uniform(0.3, 0.9), rng.uniform(0.05, 0.3))
+        return Material(tint, rng.uniform(0.02, 0.08), 0.0, 1.0)
+    if family == "cardboard":
+        kraft = _hsv_linear(rng.uniform(0.07, 0.1), rng.uniform(0.35, 0.55), rng.uniform(0.55, 0.8))
+        tex = SolidTexture("noise", kraft * 0.85, kraft * 1.1, scale=float(rng.uniform(0.002, 0.008)),
+                           rotation=random_rotation(rng), seed=int(rng.integers(1 << 30)), octaves=3, param=1.5)
+        return Material(kraft, rng.uniform(0.75, 0.95), 0.0, 0.2, tex)
+    base = _random_colour(rng)
+    return Material(base, rng.uniform(0.35, 0.7), 0.0, 0.4, sample_texture(rng, base, "wood"))
+
+
+PHOTO_SKIN_HSV = np.array([  # sRGB hue, saturation, value of skin as photographed, light to dark (Monk 1, 4, 7, 10)
+    [0.060, 0.24, 0.93],
+    [0.065, 0.36, 0.82],
+    [0.060, 0.48, 0.55],
+    [0.050, 0.45, 0.33],
+])
+
+
+def sample_photo_skin_material(rng: np.random.Generator) -> Material:
+    """Skin of the photo style: a tone along the Monk scale, with the chroma skin has in photographs
+    (:data:`PHOTO_SKIN_HSV`: the Monk swatches themselves are near-white or grey at the light end,
+    which renders as plaster), faint fine mottling, and wrap-around diffuse (a soft terminator where
+    light grazes, a stand-in for subsurface scattering)."""
+    u = float(rng.random()) * (len(PHOTO_SKIN_HSV) - 1)
+    i = min(int(u), len(PHOTO_SKIN_HSV) - 2)
+    h, s, v = (1 - (u - i)) * PHOTO_SKIN_HSV[i] + (u - i) * PHOTO_SKIN_HSV[i + 1]
+    tone = _hsv_linear(h + rng.uniform(-0.015, 0.015), np.clip(s * rng.uniform(0.85, 1.15), 0, 1),
+                       np.clip(v * rng.uniform(0.92, 1.05), 0, 1))
+    tex = SolidTexture("noise", tone * rng.uniform(0.9, 0.96), np.clip(tone * np.array([1.06, 1.01, 1.0]), 0.0, 1.0),
+                       scale=float(rng.uniform(0.003, 0.008)), rotation=random_rotation(rng),
+                       offset=rng.uniform(-50, 50, size=3), seed=int(rng.integers(1 << 30)), octaves=3,
+                       param=float(rng.uniform(0.3, 0.8)))
+    return Material(tone, float(rng.uniform(0.45, 0.65)), 0.0, float(rng.uniform(0.25, 0.45)), tex, wrap=float(rng.uniform(0.2, 0.45)))
+
+
+def sample_surface_material(rng: np.random.Generator, kind: str) -> Material:
+    """A large surface's material: ``kind`` "table" (wood, laminate, stone, tablecloth, painted) or "wall"
+    (paint, wallpaper, tiles, wood panelling), evaluated in the plane's frame (its x, z span the plane)."""
+    if kind == "table":
+        family = rng.choice(["wood", "laminate", "stone", "cloth", "paint"], p=[0.35, 0.2, 0.15, 0.15, 0.15])
+    elif kind == "wall":
+        family = rng.choice(["paint", "wallpaper", "tiles", "wood"], p=[0.55, 0.2, 0.15, 0.1])
+    else:
+        raise ValueError(f"surface kind must be 'table' or 'wall', got {kind!r}")
+    seed = int(rng.integers(1 << 30))
+    if family == "wood":
+        a = _hsv_linear(rng.uniform(0.04, 0.11), rng.uniform(0.3, 0.75), rng.uniform(0.3, 0.85))
+        tex = SolidTexture("wood", a, a * rng.uniform(0.4, 0.75), scale=float(rng.uniform(0.02, 0.08)),
+                           rotation=random_rotation(rng) if rng.random() < 0.3 else np.eye(3)[[1, 2, 0]],
+                           offset=rng.uniform(-50, 50, 3), seed=seed, octaves=4, param=float(rng.uniform(0.3, 1.0)))
+        return Material(a, rng.uniform(0.3, 0.7), 0.0, 0.4, tex)
+    if family in ("laminate", "paint"):
+        c = _random_colour(rng, sat=(0.0, 0.5), val=(0.3, 0.95))
+        tex = SolidTexture("noise", c * 0.92, np.clip(c * 1.06, 0, 1), scale=float(rng.uniform(0.05, 0.4)),
+                           seed=seed, octaves=4, param=1.0)
+        return Material(c, rng.uniform(0.4, 0.9), 0.0, rng.uniform(0.2, 0.5), tex)
+    if family == "stone":
+        tex = sample_texture(rng, np.zeros(3), "marble")
+        tex.scale = float(rng.uniform(0.05, 0.2))
+        return Material(tex.color_a, rng.uniform(0.15, 0.5), 0.0, 0.5, tex)
+    if family == "cloth":
+        c1 = _random_colour(rng, sat=(0.1, 0.8), val=(0.3, 0.9))
+        kind2 = str(rng.choice(["checker", "stripes", "dots"]))
+        tex = sample_texture(rng, c1, kind2)
+        tex.scale = float(rng.uniform(0.015, 0.06))
+        return Material(c1, rng.uniform(0.8, 1.0), 0.0, 0.2, tex)
+    if family == "wallpaper":
+        c1 = _random_colour(rng, sat=(0.0, 0.5), val=(0.4, 0.95))
+        tex = sample_texture(rng, c1, str(rng.choice(["stripes", "dots", "noise"])))
+        tex.scale = float(rng.uniform(0.02, 0.1))
+        tex.color_b = np.clip(c1 * rng.uniform(0.6, 1.4), 0, 1)
+        return Material(c1, rng.uniform(0.6, 0.95), 0.0, 0.3, tex)
+    if family == "tiles":
+        c1 = _random_colour(rng, sat=(0.0, 0.4), val=(0.5, 0.95))
+        tex = SolidTexture("checker", c1, np.clip(c1 * rng.uniform(0.85, 1.0), 0, 1), scale=float(rng.uniform(0.08, 0.3)),
+                           seed=seed)
+        return Material(c1, rng.uniform(0.1, 0.4), 0.0, 0.6, tex)
+    a = _hsv_linear(rng.uniform(0.05, 0.1), rng.uniform(0.3, 0.6), rng.uniform(0.4, 0.8))
+    tex = SolidTexture("wood", a, a * 0.6, scale=float(rng.uniform(0.03, 0.08)), rotation=np.eye(3)[[1, 2, 0]],
+                       seed=seed, param=0.6)
+    return Material(a, 0.6, 0.0, 0.35, tex)
+
+
+def sample_photo_lights(
+    rng: np.random.Generator, up: np.ndarray, centre: Sequence[float]
+) -> tuple[list[Light], np.ndarray]:
+    """Lights of the photo style: a key light from above (world ``up``, camera frame), large enough for
+    soft shadows (1.5-6 degrees of angular radius, or a 2-8 cm bulb 0.5-2 m away), an optional
+    window-like second light from a side, and a brighter sky-like ambient (shaded by ambient
+    occlusion in the renderer)."""
+    up = np.asarray(up, np.float64) / np.linalg.norm(up)
+    centre = np.asarray(centre, dtype=np.float64)
+
+    def from_above(max_tilt: float) -> np.ndarray:
+        d = _tilted_unit(rng, up, max_tilt)
+        if d[2] > 0.3:  # from behind the scene: mirror towards the camera's side
+            d[2] = -d[2]
+        return d / np.linalg.norm(d)
+
+    lights = []
+    key = rng.uniform(1.2, 2.6)
+    d = from_above(np.radians(65))
+    if rng.random() < 0.4:
+        dist = rng.uniform(0.5, 2.0)
+        lights.append(Light("point", _light_colour(rng), key * dist**2, position=centre + dist * d,
+                            radius=float(rng.uniform(0.02, 0.08))))
+    else:
+        lights.append(Light("directional", _light_colour(rng), key, direction=d, radius=float(np.radians(rng.uniform(1.5, 6)))))
+    if rng.random() < 0.6:
+        side = _tilted_unit(rng, np.cross(up, rng.normal(size=3)), np.radians(40))
+        if side[2] > 0:
+            side[2] = -side[2]
+        lights.append(Light("directional", _light_colour(rng), key * rng.uniform(0.2, 0.6),
+                            direction=side / np.linalg.norm(side), radius=float(np.radians(rng.uniform(8, 20)))))
+    ambient = _light_colour(rng) * rng.uniform(0.15, 0.45)
+    return lights, ambient
+
+
+def _tilted_unit(rng: np.random.Generator, axis: np.ndarray, max_angle: float) -> np.ndarray:
+    """A unit vector within ``max_angle`` (rad) of ``axis`` (uniform in angle and azimuth)."""
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    perp = np.cross(axis, rng.normal(size=3))
+    perp /= max(np.linalg.norm(perp), 1e-12)
+    ang = rng.uniform(0.0, max_angle)
+    return np.cos(ang) * axis + np.sin(ang) * perp
 
 
 # --------------------------------------------------------------------------- post-processing

@@ -55,8 +55,9 @@ class RayScene:
             # Embree numbers the geometries of a fresh scene 0, 1, ... in attach order.
             self._geom_to_mesh[len(self._geom_to_mesh)] = i
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray) -> RayHits:
-        """First hits of rays (N,3) origins and (N,3) directions (any length)."""
+    def cast(self, origins: np.ndarray, directions: np.ndarray, refine: bool = True) -> RayHits:
+        """First hits of rays (N,3) origins and (N,3) directions (any length); ``refine=False`` keeps
+        Embree's float32 ray parameter (enough to shade an image, not for exact depth maps)."""
         directions = np.ascontiguousarray(directions, dtype=np.float32)
         origins = np.ascontiguousarray(np.broadcast_to(origins, directions.shape), dtype=np.float32)
         n = len(directions)
@@ -80,7 +81,7 @@ class RayScene:
         bary[hit] = np.stack([1.0 - u[hit] - v[hit], u[hit], v[hit]], axis=1)
         t[hit] = np.asarray(out["tfar"], dtype=np.float64)[hit]
         # Refine t in float64 from the hit triangle's plane (Embree works in float32).
-        if hit.any():
+        if refine and hit.any():
             refined = self._refine_t(origins[hit], directions[hit], mesh_id[hit], face_id[hit])
             t[hit] = np.where(np.isfinite(refined), refined, t[hit])
         return RayHits(t, mesh_id, face_id, bary)

@@ -25,7 +25,7 @@ import numpy as np
 
 from chord.geometry.camera import scale_intrinsics
 from chord.render.appearance import Light, Look, Material, post_process
-from chord.render.maps import hit_corner_normals, pixel_window
+from chord.render.maps import CREASE_DEGREES, hit_corner_normals, pixel_window
 from chord.render.raycast import RayHits, RayScene, camera_rays
 
 MIN_ROUGHNESS = 0.06  # sharper highlights than this alias badly at 2x supersampling
@@ -45,12 +45,19 @@ class RenderMesh:
         normals: optional (F,3,3) camera-frame corner normals, as
             :func:`chord.render.maps.corner_normals` gives (computed when ``None``; pass them
             to reuse across views: rotate the local-frame ones by ``T_cam_local``).
+        vertex_tint: optional (V,3) per-vertex multipliers of the material's colour, interpolated
+            over each face (a hand's lighter palms, nails, creases: :mod:`chord.hand.skin_regions`).
+        crease_degrees: faces meeting at a sharper angle than this keep a sharp shading edge
+            (the maps' :data:`chord.render.maps.CREASE_DEGREES` by default; 180 shades an organic
+            low-poly mesh such as a hand fully smooth).
     """
 
     vertices_cam: np.ndarray
     faces: np.ndarray
     T_local_cam: np.ndarray = field(default_factory=lambda: np.eye(4))
     normals: np.ndarray | None = None
+    vertex_tint: np.ndarray | None = None
+    crease_degrees: float = CREASE_DEGREES
 
     def __post_init__(self):
         self.vertices_cam = np.asarray(self.vertices_cam, dtype=np.float64)
@@ -68,6 +75,10 @@ class RenderMesh:
             self.normals = np.asarray(self.normals, dtype=np.float64)
             if self.normals.shape != (len(self.faces), 3, 3):
                 raise ValueError(f"normals must be (F,3,3) = {(len(self.faces), 3, 3)}, got {self.normals.shape}")
+        if self.vertex_tint is not None:
+            self.vertex_tint = np.asarray(self.vertex_tint, dtype=np.float32)
+            if self.vertex_tint.shape != (len(self.vertices_cam), 3):
+                raise ValueError(f"vertex_tint must be (V,3) = {(len(self.vertices_cam), 3)}, got {self.vertex_tint.shape}")
 
 
 MeshLike = RenderMesh | tuple
@@ -89,10 +100,16 @@ class _GBuffer:
     roughness: np.ndarray  # (N,)
     metalness: np.ndarray  # (N,)
     specular: np.ndarray  # (N,)
+    wrap: np.ndarray  # (N,)
+    lift: np.ndarray  # (N,) shadow-ray lift along the shading normal, m
 
 
-def _gbuffer(meshes: list[RenderMesh], materials: Sequence[Material], rays: np.ndarray, hits: RayHits) -> _GBuffer:
-    """Surface attributes of the hits (float32; the ray parameters were refined in float64)."""
+def _gbuffer(meshes: list[RenderMesh], materials: Sequence[Material], rays: np.ndarray, hits: RayHits,
+             pixel_size: float | None = None) -> _GBuffer:
+    """Surface attributes of the hits (float32; the ray parameters were refined in float64).
+
+    ``pixel_size``: the angle of a sample's pixel (1/focal length in pixels); textures are then
+    band-limited to the footprint ``depth * pixel_size`` (None: no band limit)."""
     n = len(rays)
     f32 = np.float32
     rays32 = rays.astype(f32)
@@ -100,7 +117,7 @@ def _gbuffer(meshes: list[RenderMesh], materials: Sequence[Material], rays: np.n
     view = -rays32 / np.sqrt((rays32 * rays32).sum(1, keepdims=True))
     bary = hits.bary.astype(f32)
     normal, geo, albedo = np.zeros((n, 3), f32), np.zeros((n, 3), f32), np.zeros((n, 3), f32)
-    rough, metal, spec = np.zeros(n, f32), np.zeros(n, f32), np.zeros(n, f32)
+    rough, metal, spec, wrap, lift = (np.zeros(n, f32) for _ in range(5))
     for i, (m, mat) in enumerate(zip(meshes, materials, strict=True)):
         sel = np.flatnonzero(hits.mesh_id == i)
         if len(sel) == 0:
@@ -110,7 +127,7 @@ def _gbuffer(meshes: list[RenderMesh], materials: Sequence[Material], rays: np.n
         face_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         face_n /= np.maximum(np.linalg.norm(face_n, axis=1, keepdims=True), 1e-30)
         g = face_n.astype(f32)[fid]
-        cn = (m.normals[fid] if m.normals is not None else hit_corner_normals(v, f, fid)).astype(f32)  # (n,3,3)
+        cn = (m.normals[fid] if m.normals is not None else hit_corner_normals(v, f, fid, m.crease_degrees)).astype(f32)
         b = bary[sel]
         ns = b[:, 0:1] * cn[:, 0] + b[:, 1:2] * cn[:, 1] + b[:, 2:3] * cn[:, 2]
         length = np.sqrt((ns * ns).sum(1, keepdims=True))
@@ -122,24 +139,52 @@ def _gbuffer(meshes: list[RenderMesh], materials: Sequence[Material], rays: np.n
         normal[sel], geo[sel] = ns, g
         T = m.T_local_cam
         local = (rays[sel] * hits.t[sel, None]) @ T[:3, :3].T + T[:3, 3]  # float64: textures are fine-grained
-        albedo[sel] = mat.albedo(local)
-        rough[sel], metal[sel], spec[sel] = mat.roughness, mat.metalness, mat.specular
-    return _GBuffer(points, view, normal, geo, albedo, rough, metal, spec)
+        albedo[sel] = mat.albedo(local, None if pixel_size is None else hits.t[sel] * pixel_size)
+        if m.vertex_tint is not None:
+            albedo[sel] *= np.einsum("nk,nkc->nc", b, m.vertex_tint[f[fid]])
+        rough[sel], metal[sel], spec[sel], wrap[sel] = mat.roughness, mat.metalness, mat.specular, mat.wrap
+        lift[sel] = SHADOW_LIFT if m.crease_degrees >= 180 else 0.0
+    return _GBuffer(points, view, normal, geo, albedo, rough, metal, spec, wrap, lift)
 
 
-def _visibility(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], lit: list[np.ndarray]) -> list[np.ndarray]:
+def _unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.normal(size=(n, 3)).astype(np.float32)
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+def _soft_direction(light: Light, points: np.ndarray, l: np.ndarray, dist: np.ndarray,
+                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Shadow-ray directions and lengths towards a random point of a light of non-zero ``radius``."""
+    n = len(points)
+    if light.kind == "directional":
+        d = l + np.tan(light.radius) * np.cbrt(rng.random((n, 1))).astype(np.float32) * _unit_vectors(rng, n)
+        return d / np.linalg.norm(d, axis=1, keepdims=True), dist
+    target = light.position.astype(points.dtype) + light.radius * np.cbrt(rng.random((n, 1))) * _unit_vectors(rng, n)
+    d = target - points
+    length = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+    return d / length[:, None], length
+
+
+def _visibility(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], lit: list[np.ndarray],
+                rng: np.random.Generator | None = None) -> list[np.ndarray]:
     """(N,) 0/1 visibility of each light from each hit (0 where ``lit`` is False), one batch
     of shadow rays for the lights that cast shadows (the others: visibility = ``lit``).
 
     Shadow rays start at the hit offset along its face normal (towards the camera side)
-    by 0.02% of the depth plus 1 micron, so they do not re-hit their own triangle.
+    by 0.02% of the depth plus 1 micron, so they do not re-hit their own triangle. Towards a
+    light with a ``radius``, each ray aims at a random point of the source (``rng``): averaged
+    over a pixel's samples, the shadows are soft.
     """
     eps = (2e-4 * gb.points[:, 2] + 1e-6)[:, None]
     origins, dirs, dists, owners = [], [], [], []
     for j, light in enumerate(lights):
         idx = np.flatnonzero(lit[j]) if light.casts_shadows else np.zeros(0, dtype=np.int64)
         l, _, dist = light.incident(gb.points[idx])
-        origins.append(gb.points[idx] + eps[idx] * gb.geo_normal[idx])
+        if light.radius > 0 and rng is not None and len(idx):
+            l, dist = _soft_direction(light, gb.points[idx], l, dist, rng)
+        # off the face, and a little along the shading normal: smooth-shaded low-poly surfaces (a hand)
+        # otherwise shadow themselves in jagged patches near the terminator
+        origins.append(gb.points[idx] + eps[idx] * gb.geo_normal[idx] + gb.lift[idx, None] * gb.normal[idx])
         dirs.append(l)
         dists.append(dist)
         owners.append(idx)
@@ -155,8 +200,38 @@ def _visibility(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], lit: lis
     return vis
 
 
-def _shade(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], ambient: np.ndarray, shadows: bool) -> np.ndarray:
-    """(N,3) linear radiance of the hits (units of :mod:`chord.render.appearance`)."""
+SHADOW_LIFT = 5e-4
+"""Shadow rays from fully smooth-shaded meshes (``crease_degrees >= 180``) start this far (m) along the
+shading normal (besides the offset off the face)."""
+AO_RAYS = 2
+"""Ambient-occlusion rays per sample (averaged over a pixel's supersamples)."""
+AO_DISTANCE = 0.05
+"""How far (m) an ambient-occlusion ray looks: creases and contacts, not the room."""
+
+
+def _ambient_visibility(scene: RayScene, gb: _GBuffer, rng: np.random.Generator) -> np.ndarray:
+    """(N,) fraction of :data:`AO_RAYS` cosine-weighted rays about the face normal that escape within
+    :data:`AO_DISTANCE`."""
+    n = len(gb.points)
+    eps = (2e-4 * gb.points[:, 2] + 1e-6)[:, None]
+    free = np.zeros(n, np.float32)
+    for _ in range(AO_RAYS):
+        d = gb.geo_normal + _unit_vectors(rng, n)  # cosine-weighted about the normal
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        free += ~scene.occluded(gb.points + eps * gb.geo_normal, d, np.full(n, AO_DISTANCE, np.float32))
+    return free / AO_RAYS
+
+
+def _shade(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], ambient: np.ndarray, shadows: bool,
+           ambient_occlusion: float = 0.0, rng: np.random.Generator | None = None,
+           sky: tuple[np.ndarray, float] | None = None, smooth=None) -> np.ndarray:
+    """(N,3) linear radiance of the hits (units of :mod:`chord.render.appearance`).
+
+    ``rng`` draws the rays of soft shadows and ambient occlusion (strength ``ambient_occlusion``);
+    ``sky`` = (up (3,), gradient) makes the diffuse ambient hemispherical (see :class:`Look`);
+    ``smooth`` (a function of an (N,) array of the hits) denoises each light's visibility and the
+    ambient occlusion before they shade (the adaptive renderer's filter over the pixel grid)."""
+    smooth = smooth or (lambda a: a)
     n, v = gb.normal, gb.view
     metal = gb.metalness[:, None]
     diffuse = (1.0 - metal) * gb.albedo
@@ -172,12 +247,20 @@ def _shade(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], ambient: np.n
     # in the mirror direction, so flat metal faces are not one flat grey
     f_env = f0 + (f90 - f0) * ((1.0 - ndv) ** 5 * (1.0 - r))[:, None]
     mirror_y = 2.0 * ndv * n[:, 1] - v[:, 1]
-    sky = 1.0 - ENV_GRADIENT * (1.0 - r) * mirror_y
-    out = ambient.astype(np.float32) * (diffuse + f_env * sky[:, None])
+    sky_spec = 1.0 - ENV_GRADIENT * (1.0 - r) * mirror_y
+    if sky is not None:
+        hemi = (1.0 + sky[1] * (n @ np.asarray(sky[0], np.float32)))[:, None]
+        out = ambient.astype(np.float32) * (diffuse * hemi + f_env * sky_spec[:, None])
+    else:
+        out = ambient.astype(np.float32) * (diffuse + f_env * sky_spec[:, None])
+    if ambient_occlusion > 0 and rng is not None:
+        out *= (1.0 - ambient_occlusion * (1.0 - smooth(_ambient_visibility(scene, gb, rng))))[:, None]
     incident = [light.incident(gb.points) for light in lights]
     ndls = [np.einsum("ij,ij->i", n, l) for l, _, _ in incident]
-    lit = [ndl > 0 for ndl in ndls]
-    vis = _visibility(scene, gb, lights, lit) if shadows else [m.astype(float) for m in lit]
+    lit = [ndl > -gb.wrap for ndl in ndls]  # wrap-around diffuse reaches past the terminator
+    vis = _visibility(scene, gb, lights, lit, rng) if shadows else [m.astype(float) for m in lit]
+    vis = [smooth(w) if light.radius > 0 else w for light, w in zip(lights, vis, strict=True)]
+    wrapped = np.flatnonzero(gb.wrap > 0)
     for (l, radiance, _), ndl, mask, w in zip(incident, ndls, lit, vis, strict=True):
         weight = np.where(mask, w * ndl, 0.0).astype(np.float32)
         sel = np.flatnonzero(weight > 0)
@@ -197,6 +280,11 @@ def _shade(scene: RayScene, gb: _GBuffer, lights: Sequence[Light], ambient: np.n
         fres = f0[sel] + (f90[sel] - f0[sel]) * ((1.0 - vdh) ** 5)[:, None]
         brdf = diffuse[sel] + (d_pi * vis_term)[:, None] * fres  # times pi
         out[sel] += radiance[sel] * nl[:, None] * brdf  # nl = visibility * n.l
+    if len(wrapped):  # wrap-around diffuse: (n.l + w) / (1 + w) instead of max(n.l, 0)
+        for (_, radiance, _), ndl, w in zip(incident, ndls, vis, strict=True):
+            ndl_w, wr = ndl[wrapped], gb.wrap[wrapped]
+            extra = np.clip((ndl_w + wr) / (1.0 + wr), 0.0, 1.0) - np.maximum(ndl_w, 0.0)
+            out[wrapped] += (radiance[wrapped] * (w[wrapped] * extra)[:, None] * diffuse[wrapped]).astype(np.float32)
     return out
 
 
@@ -208,7 +296,8 @@ def render_linear(
     look: Look,
     supersample: int = 2,
     shadows: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
+    with_depth: bool = False,
+) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shade meshes and composite them over the look's background, in linear RGB.
 
     Args:
@@ -218,9 +307,11 @@ def render_linear(
         look: materials, lights, ambient and a (height, width, 3) background.
         supersample: samples per pixel side (s x s box-averaged samples per pixel).
         shadows: cast shadow rays (else every light reaches every surface facing it).
+        with_depth: also return the pixels' depth.
     Returns:
         image (H,W,3) float64 linear RGB (not clipped), and coverage (H,W) float64: the
-        fraction of each pixel's samples that hit a mesh.
+        fraction of each pixel's samples that hit a mesh; with ``with_depth`` also (H,W) float64 the
+        mean camera z of the samples that hit (``inf`` where none did).
     """
     meshes = [_as_mesh(m) for m in meshes]
     K = np.asarray(K, dtype=np.float64)
@@ -242,6 +333,7 @@ def render_linear(
     wins = [w for w in wins if w[1] > w[0] and w[3] > w[2]]
     total = np.zeros((height * width, 3))
     count = np.zeros(height * width)
+    depth_sum = np.zeros(height * width)
     if wins:
         r0 = min(w[0] for w in wins) // s * s
         r1 = -(-max(w[1] for w in wins) // s) * s
@@ -258,14 +350,114 @@ def render_linear(
         if len(idx):
             sub = RayHits(hits.t[idx], hits.mesh_id[idx], hits.face_id[idx], hits.bary[idx])
             gb = _gbuffer(meshes, look.materials, rays[idx], sub)
-            colour = _shade(scene, gb, look.lights, look.ambient, shadows)
+            rng = np.random.default_rng([int(look.noise_seed), 0x50F7])
+            sky = (look.sky_up, look.sky_gradient) if look.sky_gradient and look.sky_up is not None else None
+            colour = _shade(scene, gb, look.lights, look.ambient, shadows, look.ambient_occlusion, rng, sky)
             rows, cols = np.divmod(idx, w)
             pix = ((r0 + rows) // s) * width + (c0 + cols) // s
             count = np.bincount(pix, minlength=height * width).astype(np.float64)
             total = np.stack([np.bincount(pix, colour[:, c], minlength=height * width) for c in range(3)], 1)
+            if with_depth:
+                depth_sum = np.bincount(pix, sub.t, minlength=height * width)
     coverage = (count / (s * s)).reshape(height, width)
     image = total.reshape(height, width, 3) / (s * s) + (1.0 - coverage)[..., None] * look.background
+    if with_depth:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            depth = np.where(count > 0, depth_sum / count, np.inf).reshape(height, width)
+        return image, coverage, depth
     return image, coverage
+
+
+def _mesh_aware_smoother(mesh_id: np.ndarray, hit_index: np.ndarray, shape: tuple[int, int], sigma: float):
+    """A function that smooths an (N,) per-hit array over the (H,W) pixel grid with a Gaussian of
+    ``sigma`` pixels, each mesh's pixels only among themselves (normalised convolution)."""
+    from scipy.ndimage import gaussian_filter
+
+    H, W = shape
+    grid_id = np.full(H * W, -1, np.int64)
+    grid_id[hit_index] = mesh_id
+    grid_id = grid_id.reshape(H, W)
+    ids = np.unique(mesh_id)
+    weights = {int(i): gaussian_filter((grid_id == i).astype(np.float32), sigma, mode="nearest") for i in ids}
+
+    def smooth(values: np.ndarray) -> np.ndarray:
+        grid = np.zeros(H * W, np.float32)
+        grid[hit_index] = values
+        grid = grid.reshape(H, W)
+        out = np.zeros(len(values), np.float32)
+        for i in ids:
+            sel = mesh_id == i
+            blurred = gaussian_filter(grid * (grid_id == i), sigma, mode="nearest") / np.maximum(weights[int(i)], 1e-6)
+            out[sel] = blurred.reshape(-1)[hit_index[sel]]
+        return out
+
+    return smooth
+
+
+def render_adaptive(
+    meshes: Sequence[MeshLike], K: np.ndarray, height: int, width: int, look: Look, denoise_sigma: float = 1.2,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The photo style's renderer: shading at pixel centres, 2x2 supersampling only at edges.
+
+    Every pixel is shaded once at its centre; its soft-shadow and ambient-occlusion rays (one per
+    light, :data:`AO_RAYS` for the ambient) are denoised over the pixel grid by a Gaussian of
+    ``denoise_sigma`` pixels among the pixels of the same mesh. Pixels whose centre sees another
+    mesh (or none) than one of its 4 neighbours are edges: they are shaded again at 2x2 sub-pixel
+    positions and averaged, over the background where a sub-ray misses. About 3x cheaper than
+    :func:`render_linear` at ``supersample=2`` for a full-frame scene.
+
+    Returns:
+        image (H,W,3) float64 linear, coverage (H,W) (fraction of the pixel's samples that hit; the
+        centre alone off the edges), depth (H,W) camera z of the centre hit (``inf`` on a miss).
+    """
+    meshes = [_as_mesh(m) for m in meshes]
+    K = np.asarray(K, dtype=np.float64)
+    if len(look.materials) != len(meshes):
+        raise ValueError(f"look has {len(look.materials)} materials for {len(meshes)} meshes")
+    if look.background.shape != (height, width, 3):
+        raise ValueError(f"look background is {look.background.shape}, the image is {(height, width, 3)}")
+    H, W = int(height), int(width)
+    scene = RayScene([(m.vertices_cam, m.faces) for m in meshes])
+    rng = np.random.default_rng([int(look.noise_seed), 0x50F7])
+    sky = (look.sky_up, look.sky_gradient) if look.sky_gradient and look.sky_up is not None else None
+    rays = camera_rays(K, H, W)
+    hits = scene.cast(np.zeros(3), rays, refine=False)
+    idx = np.flatnonzero(hits.hit)
+    image = look.background.reshape(-1, 3).astype(np.float64).copy()
+    coverage = np.zeros(H * W)
+    depth = np.full(H * W, np.inf)
+    if len(idx) == 0:
+        return image.reshape(H, W, 3), coverage.reshape(H, W), depth.reshape(H, W)
+    sub = RayHits(hits.t[idx], hits.mesh_id[idx], hits.face_id[idx], hits.bary[idx])
+    gb = _gbuffer(meshes, look.materials, rays[idx], sub, pixel_size=1.0 / K[0, 0])
+    smooth = _mesh_aware_smoother(sub.mesh_id, idx, (H, W), denoise_sigma) if denoise_sigma > 0 else None
+    image[idx] = _shade(scene, gb, look.lights, look.ambient, True, look.ambient_occlusion, rng, sky, smooth)
+    coverage[idx] = 1.0
+    depth[idx] = sub.t
+    # edges: the centre sees another mesh (or none) than a 4-neighbour
+    ids = hits.mesh_id.reshape(H, W)
+    edge = np.zeros((H, W), bool)
+    edge[1:] |= ids[1:] != ids[:-1]
+    edge[:-1] |= ids[1:] != ids[:-1]
+    edge[:, 1:] |= ids[:, 1:] != ids[:, :-1]
+    edge[:, :-1] |= ids[:, 1:] != ids[:, :-1]
+    epix = np.flatnonzero(edge.ravel())
+    if len(epix):
+        rows, cols = np.divmod(epix, W)
+        offsets = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
+        uv = np.stack([cols + 0.5, rows + 0.5], 1)[:, None, :] + offsets[None]  # (E,4,2)
+        uv1 = np.concatenate([uv.reshape(-1, 2), np.ones((len(epix) * 4, 1))], 1)
+        srays = uv1 @ np.linalg.inv(K).T
+        shits = scene.cast(np.zeros(3), srays, refine=False)
+        sidx = np.flatnonzero(shits.hit)
+        colour = np.broadcast_to(look.background.reshape(-1, 3)[epix][:, None], (len(epix), 4, 3)).reshape(-1, 3).copy()
+        if len(sidx):
+            ssub = RayHits(shits.t[sidx], shits.mesh_id[sidx], shits.face_id[sidx], shits.bary[sidx])
+            sgb = _gbuffer(meshes, look.materials, srays[sidx], ssub, pixel_size=0.5 / K[0, 0])
+            colour[sidx] = _shade(scene, sgb, look.lights, look.ambient, True, look.ambient_occlusion, rng, sky)
+        image[epix] = colour.reshape(-1, 4, 3).mean(1)
+        coverage[epix] = shits.hit.reshape(-1, 4).mean(1)
+    return image.reshape(H, W, 3), coverage.reshape(H, W), depth.reshape(H, W)
 
 
 def render_rgb(
@@ -280,10 +472,17 @@ def render_rgb(
     """A lit, shaded, anti-aliased image of meshes over the look's background.
 
     See :func:`render_linear` for the arguments; the look's blur and pixel noise are then
-    applied by :func:`chord.render.appearance.post_process`.
+    applied by :func:`chord.render.appearance.post_process`, or, for a look with a ``camera``
+    (the photo style), rendered by :func:`render_adaptive` (``supersample`` and ``shadows`` do not
+    apply), then its exposure, depth of field, noise and JPEG by :func:`chord.render.camera_fx.apply_camera`.
 
     Returns:
         (H,W,3) float32 sRGB in [0,1].
     """
+    if look.camera is not None:
+        from chord.render.camera_fx import apply_camera
+
+        image, _, depth = render_adaptive(meshes, K, height, width, look)
+        return apply_camera(image, depth, look.camera)
     image, _ = render_linear(meshes, K, height, width, look, supersample, shadows)
     return post_process(image, look.blur_sigma, look.noise_sigma, look.noise_seed)

@@ -114,7 +114,7 @@ def test_texture_rotation_moves_the_pattern_frame():
     np.testing.assert_allclose(st.weight(pts), [0, 1], atol=1e-9)
 
 
-@pytest.mark.parametrize("kind", [k for k in TEXTURE_KINDS if k != "none"])
+@pytest.mark.parametrize("kind", [k for k in TEXTURE_KINDS if k not in ("none", "label")])
 def test_every_texture_kind_is_bounded_and_deterministic(kind):
     rng = np.random.default_rng(4)
     tex = sample_texture(rng, np.array([0.5, 0.2, 0.1]), kind)
@@ -174,7 +174,7 @@ def test_object_materials_are_varied():
     assert (metal > 0.85).mean() > 0.08 and (metal == 0).mean() > 0.6
     assert rough.min() < 0.15 and rough.max() > 0.85
     kinds = {m.texture.kind for m in mats if m.texture is not None}
-    assert kinds == set(TEXTURE_KINDS) - {"none"}
+    assert kinds == set(TEXTURE_KINDS) - {"none", "label"}  # labels are the photo style's
     hues = np.stack([m.base_color for m in mats if m.texture is None and m.metalness == 0])
     assert np.ptp(hues, axis=0).min() > 0.5  # every channel varies widely
 
@@ -269,3 +269,43 @@ def test_sample_look_assigns_skin_to_the_hand():
     np.testing.assert_array_equal(look.materials[1].base_color, again.materials[1].base_color)
     with pytest.raises(ValueError, match="background"):
         Look([], [], np.zeros(3), np.zeros((4, 4)))
+
+
+def test_label_is_a_printed_band_about_the_local_y_axis():
+    tex = SolidTexture("label", np.array([0.1, 0.1, 0.1]), np.array([0.9, 0.8, 0.7]), scale=0.003,
+                       offset=np.array([0.0, 0.02, 0.0]), param=0.03)
+    rng = np.random.default_rng(0)
+    inside = np.c_[rng.uniform(-0.05, 0.05, 500), rng.uniform(-0.005, 0.045, 500), rng.uniform(-0.05, 0.05, 500)]
+    outside = inside + [0.0, 0.1, 0.0]
+    assert np.allclose(tex.weight(outside), 0.0)
+    w = tex.weight(inside)
+    assert (w > 0.9).mean() > 0.3 and (w < 0.3).mean() > 0.05  # the band's colour with dark print marks
+
+
+@pytest.mark.parametrize("kind", ["noise", "checker", "stripes", "dots"])
+def test_a_pixel_larger_than_the_pattern_sees_its_mean(kind):
+    """Band limiting: at a footprint of many periods the pattern is its mean (no aliasing noise); at a
+    footprint much finer than its features it is unchanged."""
+    tex = sample_texture(np.random.default_rng(2), np.array([0.5, 0.2, 0.1]), kind)
+    pts = np.random.default_rng(5).uniform(-0.1, 0.1, size=(2000, 3))
+    fine = tex.weight(pts, np.full(len(pts), tex.scale * 1e-3))
+    if kind != "noise":  # fBm's finest octave is below the scale: it fades first
+        np.testing.assert_allclose(fine, tex.weight(pts), atol=1e-12)
+    coarse = tex.weight(pts, np.full(len(pts), tex.scale * 10))
+    assert coarse.std() < 1e-9 and 0 <= coarse.mean() <= 1
+
+
+def test_photo_materials_cover_the_everyday_families():
+    from chord.render.appearance import sample_photo_object_material, sample_photo_skin_material
+
+    rng = np.random.default_rng(3)
+    mats = [sample_photo_object_material(rng) for _ in range(400)]
+    kinds = {m.texture.kind for m in mats if m.texture is not None}
+    assert {"label", "wood", "noise"} <= kinds
+    assert sum(m.specular == 1.0 and m.roughness < 0.1 for m in mats) > 10  # glass-like
+    skins = [sample_photo_skin_material(rng) for _ in range(200)]
+    assert all(0.2 <= m.wrap <= 0.45 for m in skins)
+    lum = np.array([m.base_color @ [0.2126, 0.7152, 0.0722] for m in skins])
+    assert lum.min() < 0.08 and lum.max() > 0.6  # dark to light
+    sat = np.array([np.ptp(m.base_color) / max(m.base_color.max(), 1e-9) for m in skins])
+    assert sat.min() > 0.2  # no grey or white skin

@@ -278,3 +278,67 @@ def test_bad_inputs_are_reported():
     # meshes given as tuples, and nothing in view, work
     img = render_rgb([(mesh.vertices_cam - [0, 0, 2.0], mesh.faces)], K, H, W, look)
     assert (img == 0).all()
+
+
+# ----------------------------------------------------------------------------- the photo style's additions
+
+
+def test_adaptive_render_matches_the_centre_sample_inside_and_averages_edges():
+    from chord.render.rgb import render_adaptive
+
+    light = Light("directional", np.ones(3), 1.5, direction=np.array([0.3, -0.5, -0.8]))
+    look = flat_look([lambert([0.6, 0.5, 0.4])], [light], ambient=(0.05, 0.05, 0.05), bg=(0.2, 0.3, 0.4))
+    img, cov, depth = render_adaptive([sphere()], K, H, W, look, denoise_sigma=0.0)
+    ref, _ = render_linear([sphere()], K, H, W, look, supersample=1)
+    mask = render_surface_maps(SPHERE.vertices + SPHERE_C, SPHERE.faces, K, H, W).mask
+    edge = mask ^ np.roll(mask, 1, 0) | mask ^ np.roll(mask, -1, 0) | mask ^ np.roll(mask, 1, 1) | mask ^ np.roll(mask, -1, 1)
+    inner = mask & ~edge
+    assert np.allclose(img[inner], ref[inner], atol=1e-5)  # one centre sample off the edges
+    assert np.array_equal(cov[~edge], mask[~edge].astype(float))
+    assert ((cov[edge] > 0) & (cov[edge] < 1)).any()  # edges partly covered
+    assert np.isfinite(depth[mask]).all() and np.isinf(depth[~mask & ~edge]).all()
+
+
+def test_wrap_diffuse_lights_past_the_terminator():
+    light = Light("directional", np.ones(3), 1.0, direction=np.array([1.0, 0.0, 0.0]), casts_shadows=False)
+    plain = Material(np.array([0.5, 0.5, 0.5]), specular=0.0)
+    wrapped = Material(np.array([0.5, 0.5, 0.5]), specular=0.0, wrap=0.4)
+    a, _ = render_linear([sphere()], K, H, W, flat_look([plain], [light]), supersample=1)
+    b, _ = render_linear([sphere()], K, H, W, flat_look([wrapped], [light]), supersample=1)
+    maps = render_surface_maps(SPHERE.vertices + SPHERE_C, SPHERE.faces, K, H, W)
+    ndl = maps.normal[..., 0]
+    dark = maps.mask & (ndl < -0.05) & (ndl > -0.35)
+    assert np.allclose(a[dark], 0.0) and (b[dark] > 0).all()
+    # the wrap formula: albedo * clip((n.l + w) / (1 + w)), evaluated on the maps' normals
+    want = 0.5 * np.clip((ndl + 0.4) / 1.4, 0, 1)
+    assert np.allclose(b[dark][:, 0], want[dark], atol=0.02)
+
+
+def test_vertex_tint_multiplies_the_albedo():
+    light = Light("directional", np.ones(3), 1.0, direction=np.array([0.0, 0.0, -1.0]))
+    mat = lambert([0.5, 0.5, 0.5])
+    tint = np.tile([[2.0, 1.0, 0.5]], (len(SPHERE.vertices), 1))
+    base, _ = render_linear([sphere()], K, H, W, flat_look([mat], [light]), supersample=1)
+    tinted, _ = render_linear([RenderMesh(SPHERE.vertices + SPHERE_C, SPHERE.faces, vertex_tint=tint)], K, H, W,
+                              flat_look([mat], [light]), supersample=1)
+    m = base.sum(-1) > 0
+    assert np.allclose(tinted[m], base[m] * [2.0, 1.0, 0.5], rtol=1e-5)
+
+
+def test_a_sized_light_softens_the_shadow_edge():
+    from chord.render.rgb import render_adaptive
+
+    blocker = RenderMesh(SPHERE.vertices * 0.5 + [0.0, 0.0, 0.5], SPHERE.faces)
+    ground = plane(z=1.0)
+    mats = [lambert([0.5, 0.5, 0.5]), lambert([0.8, 0.8, 0.8])]
+
+    def penumbra(radius):
+        light = Light("directional", np.ones(3), 1.0, direction=np.array([0.0, 0.0, -1.0]), radius=radius)
+        look = flat_look(mats, [light])
+        img, _, depth = render_adaptive([blocker, ground], K, H, W, look)
+        floor = np.isclose(depth, 1.0, atol=1e-3)
+        v = img[..., 0][floor] / 0.8
+        return ((v > 0.05) & (v < 0.95)).mean()
+
+    hard, soft = penumbra(0.0), penumbra(np.radians(10))
+    assert soft > 3 * hard + 0.005, (hard, soft)
