@@ -11,9 +11,9 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from chord.io.process import ignore_sigint_while_spawning
+from chord.io.process import guard_spawning_worker
 
-ignore_sigint_while_spawning()  # a dataset worker importing this module as it starts: Ctrl-C is the parent's
+guard_spawning_worker()  # a dataset worker importing this module as it starts: Ctrl-C is the parent's
 
 
 class CLIError(Exception):

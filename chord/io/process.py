@@ -29,12 +29,13 @@ _PR_SET_PDEATHSIG = 1
 _guarded = False
 
 
-def ignore_sigint_while_spawning() -> None:
-    """In a spawned worker that is still starting (re-importing the parent's main module), ignore SIGINT
-    already: a Ctrl-C then would otherwise print a KeyboardInterrupt traceback before :func:`guard_worker`
-    runs. Does nothing elsewhere; ``chord.cli`` calls it when it is imported."""
+def guard_spawning_worker() -> bool:
+    """In a spawned worker that is still starting (re-importing the parent's main module), guard it already
+    (:func:`guard_worker`): a Ctrl-C or the parent's death while it starts must not leave a traceback or an
+    orphan. Does nothing elsewhere; ``chord.cli`` calls it when it is imported."""
     if getattr(mp.current_process(), "_inheriting", False):
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return _guard()
+    return False
 
 
 def _exit_when_orphaned(parent: int) -> None:
@@ -58,8 +59,14 @@ def _exit_on_sigterm(signum, frame) -> None:
 def guard_worker() -> bool:
     """In a ``multiprocessing`` child (and once per process): ignore SIGINT and exit when the parent dies
     (see the module docstring). Does nothing in the main process; returns whether it guarded now."""
+    if mp.parent_process() is None:
+        return False
+    return _guard()
+
+
+def _guard() -> bool:
     global _guarded
-    if _guarded or mp.parent_process() is None:
+    if _guarded:
         return False
     _guarded = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)

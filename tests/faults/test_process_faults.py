@@ -33,9 +33,9 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
-def _start(out: Path) -> subprocess.Popen:
-    """A generation with two workers that runs long enough to be interrupted; returns once a worker has
-    written a file (the workers are at work)."""
+def _start(out: Path, files: int = 1) -> subprocess.Popen:
+    """A generation with two workers that runs long enough to be interrupted; returns once the workers have
+    written ``files`` instance files (they are at work)."""
     cmd = [*CHORD, "data", "generate", "--out", str(out), "--preset", "fast", "--categories", "box",
            "--instances", "12", "--views", "1", "--res", "32", "--sdf-points", "200", "--workers", "2",
            "--no-progress"]
@@ -43,7 +43,7 @@ def _start(out: Path) -> subprocess.Popen:
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
     deadline = time.time() + 120
-    while not list((out / "instances").glob("*.npz")):
+    while len(list((out / "instances").glob("*.npz"))) < files:
         assert proc.poll() is None, proc.communicate()
         assert time.time() < deadline, "the workers never started"
         time.sleep(0.1)
@@ -75,11 +75,13 @@ def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, statu
 
 def test_workers_exit_when_their_parent_is_killed(tmp_path):
     out = tmp_path / "data"
-    proc = _start(out)
+    proc = _start(out, files=2)
     workers = _children(proc.pid)
     assert len(workers) >= 2
     proc.kill()
-    proc.communicate(timeout=30)
+    proc.wait(timeout=30)  # (not communicate: a live orphan would hold the pipes open)
+    proc.stdout.close()
+    proc.stderr.close()
     deadline = time.time() + 5
     while any(_alive(w) for w in workers) and time.time() < deadline:
         time.sleep(0.05)
