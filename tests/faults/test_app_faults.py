@@ -39,5 +39,6 @@ def test_sigterm_stops_the_app_and_removes_its_temporary_folders(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0 and "Traceback" not in output, output
+    # 0 when gradio's loop took the stop, 143 when it came before that loop began (chord's one line)
+    assert proc.returncode in (0, 143) and "Traceback" not in output, output
     assert not list(tmp_path.glob("chord-app-*"))
