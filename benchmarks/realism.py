@@ -12,7 +12,9 @@ MediaPipe's default confidences (0.5) and one hand. Reported per dataset:
 - ``error_px`` (mean, median): where found, the mean distance in pixels of the stored
   resolution between its 21 landmarks and the true keypoints (``joints_cam`` projected by
   ``K``), the same OpenPose order on both sides;
-- ``right_rate``: where found, the fraction labelled a right hand (chord's hands are right);
+- ``right_rate``: where found, the fraction labelled a right hand (chord's hands are right), and
+  ``error_px_right``: the mean error of those alone (a hand taken for a left one is fitted
+  mirrored, thumb for little finger, and is far off);
 - per category, the detection rate and the mean error.
 
 ``--sheet`` draws a contact sheet: each image with the true keypoints (green) and MediaPipe's
@@ -51,6 +53,7 @@ class RealismReport:
     error_px_mean: float | None
     error_px_median: float | None
     right_rate: float | None
+    error_px_right: float | None = None
     per_category: dict = field(default_factory=dict)
     results: list[ImageResult] = field(default_factory=list)
 
@@ -119,6 +122,7 @@ def report_of(name: str, results: list[ImageResult]) -> RealismReport:
         error_px_mean=round(float(errs.mean()), 2) if len(found) else None,
         error_px_median=round(float(np.median(errs)), 2) if len(found) else None,
         right_rate=round(float(np.mean([r.right for r in found])), 3) if found else None,
+        error_px_right=round(float(np.mean([r.error_px for r in found if r.right])), 2) if any(r.right for r in found) else None,
         per_category=per_cat, results=results,
     )
 
@@ -169,7 +173,8 @@ def main() -> None:
             reports.append(rep)
             err = "-" if rep.error_px_mean is None else f"{rep.error_px_mean:.1f} px mean, {rep.error_px_median:.1f} median"
             print(f"{root}: {rep.images} images, hand found in {rep.detection_rate:.1%}, landmark error {err}, "
-                  f"right hand {rep.right_rate}")
+                  + ("" if rep.right_rate is None else
+                     f"called a right hand in {rep.right_rate:.1%} (their error {rep.error_px_right} px)"))
             for cat, c in rep.per_category.items():
                 print(f"    {cat:16s} found {c['detection_rate']:.0%} of {c['images']}, error {c['error_px_mean']}")
         if args.sheet:
