@@ -33,21 +33,35 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
-def _start(out: Path, files: int = 1) -> subprocess.Popen:
-    """A generation with two workers that runs long enough to be interrupted; returns once the workers have
-    written ``files`` instance files (they are at work)."""
+def _guarded_workers(pid: int) -> list[int]:
+    """The pool workers of ``pid`` that ignore SIGINT already (chord guards a worker as it starts)."""
+    out = []
+    for child in _children(pid):
+        try:
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+            ignored = int(next(line.split()[1] for line in Path(f"/proc/{child}/status").read_text().splitlines()
+                               if line.startswith("SigIgn:")), 16)
+        except (OSError, StopIteration):
+            continue
+        if b"spawn_main" in cmdline and ignored & (1 << (signal.SIGINT - 1)):
+            out.append(child)
+    return out
+
+
+def _start(out: Path) -> subprocess.Popen:
+    """A generation with two workers that runs long enough to be interrupted; returns once both workers are
+    guarded and one has written a file (they are at work)."""
     cmd = [*CHORD, "data", "generate", "--out", str(out), "--preset", "fast", "--categories", "box",
-           "--instances", "12", "--views", "1", "--res", "32", "--sdf-points", "200", "--workers", "2",
+           "--instances", "60", "--views", "1", "--res", "32", "--sdf-points", "200", "--workers", "2",
            "--no-progress"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             start_new_session=True)
-    deadline = time.time() + 120
-    while len(list((out / "instances").glob("*.npz"))) < files:
+    deadline = time.time() + 240
+    while len(_guarded_workers(proc.pid)) < 2 or not list((out / "instances").glob("*.npz")):
         assert proc.poll() is None, proc.communicate()
         assert time.time() < deadline, "the workers never started"
-        time.sleep(0.1)
-    time.sleep(0.5)
+        time.sleep(0.05)
     return proc
 
 
@@ -56,7 +70,7 @@ def _start(out: Path, files: int = 1) -> subprocess.Popen:
 def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, status, name):
     out = tmp_path / "data"
     proc = _start(out)
-    workers = _children(proc.pid)
+    workers = _guarded_workers(proc.pid)
     if sig == signal.SIGINT:
         os.killpg(proc.pid, sig)  # Ctrl-C reaches the terminal's whole process group
     else:
@@ -75,8 +89,8 @@ def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, statu
 
 def test_workers_exit_when_their_parent_is_killed(tmp_path):
     out = tmp_path / "data"
-    proc = _start(out, files=2)
-    workers = _children(proc.pid)
+    proc = _start(out)
+    workers = _guarded_workers(proc.pid)
     assert len(workers) >= 2
     proc.kill()
     proc.wait(timeout=30)  # (not communicate: a live orphan would hold the pipes open)
