@@ -78,7 +78,7 @@ done
 if want data; then
     log "data $DATA"
     "$CHORD" data generate --out "$DATA" --categories "$(IFS=,; echo "${CATEGORIES[*]}")" \
-        --instances 40 --grasps 1 --views 8 --set split_fractions=0.7,0.1,0.2 --workers 2 --no-progress
+        --instances 40 --grasps 1 --views 8 --set split_fractions=0.7,0.1,0.2 style=classic --workers 2 --no-progress
 fi
 want dit && priors dit
 if want main; then

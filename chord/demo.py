@@ -74,9 +74,11 @@ SHIPPED_EXAMPLES = Path(__file__).resolve().parent / "examples" / "demo"
 
 
 def example_config(config: DemoConfig, categories: list[str]):
-    """The generator settings of the examples: one grasp and one view per instance, all in one split."""
+    """The generator settings of the examples: one grasp and one view per instance, all in one split, in the
+    classic look (the look the shipped examples and the shipped networks' training data have; the photo
+    style is for the networks trained on it)."""
     return replace(DATA_PRESETS["fast"], categories=tuple(categories), instances=config.examples, grasps=1, views=1,
-                   res=config.res, seed=config.seed, split_fractions=(1.0, 0.0, 0.0), sdf_points=2000)
+                   res=config.res, seed=config.seed, split_fractions=(1.0, 0.0, 0.0), sdf_points=2000, style="classic")
 
 
 def shipped_examples(config, directory: Path = SHIPPED_EXAMPLES) -> Path | None:

@@ -532,9 +532,25 @@ def _run(jobs: list, workers: int, bar) -> None:
         finally:
             torch.set_num_threads(threads)
         return
-    with mp.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+    with _spawn_ignoring_sigint(workers) as pool:
         for n in pool.imap_unordered(_run_job, jobs):
             bar.update(n)
+
+
+def _spawn_ignoring_sigint(workers: int):
+    """A spawn pool whose workers start with Ctrl-C ignored: the parent ignores SIGINT while it starts them
+    (an ignored signal stays ignored across exec, and Python then installs no KeyboardInterrupt handler),
+    so a Ctrl-C during their start-up prints no traceback of theirs; the parent alone handles it."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return mp.get_context("spawn").Pool(workers, initializer=_worker_init)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return mp.get_context("spawn").Pool(workers, initializer=_worker_init)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def instance_order(config: GenerateConfig) -> list[tuple[str, int]]:
