@@ -58,11 +58,11 @@ class ViewSettings(Config):
     upright_fraction: float = setting(0.6, ge=0, le=1)
     """Photo style: share of views in which the object is held near upright (world up within 30 degrees
     of the object's +y); the others draw world up at random (the forearm never points upwards)."""
-    palm_view_fraction: float = setting(0.15, ge=0, le=1)
+    palm_view_fraction: float = setting(0.1, ge=0, le=1)
     """Photo style: share of the camera directions that see the palm side (more than 17 degrees from
     side-on) that are kept: the object sits in the palm and hides it, and photos of a held object
     mostly show the back or the side of the hand."""
-    photo_min_hand_visible: float = setting(0.75, ge=0, le=1)
+    photo_min_hand_visible: float = setting(0.8, ge=0, le=1)
     """Photo style: smallest visible fraction of the hand's silhouette, counting occlusion by the object,
     the forearm and occluders (a detector cannot find a hand it cannot see)."""
 
