@@ -290,6 +290,23 @@ def draw_hand_shape(config: GenerateConfig, category: str, index: int, g: int, n
     return np.clip(rng.standard_normal(num_betas), -config.hand_shape_clip, config.hand_shape_clip)
 
 
+_SDFS: dict = {}
+
+
+def _object_sdfs(config: GenerateConfig, category: str, index: int, instance) -> tuple:
+    """The grasp optimiser's SDF grid of the instance's keep-out mesh and the exact SDF of its mesh,
+    built once per process and instance (the last few kept; the instance is a function of the config,
+    category and index): what ``synthesize_grasp`` would build itself on every call."""
+    from chord.grasp.synthesis import grasp_sdfs
+
+    key = (config.seed, config.objects, category, index, config.grasp.grid_spacing)
+    if key not in _SDFS:
+        if len(_SDFS) >= 4:
+            _SDFS.pop(next(iter(_SDFS)))
+        _SDFS[key] = grasp_sdfs(instance, config.grasp)
+    return _SDFS[key]
+
+
 def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g: int, instance=None) -> dict:
     """Write ``grasps/<id>.npz`` if missing; returns its arrays (object frame).
 
@@ -305,10 +322,12 @@ def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g:
     _, grasp_hand, _ = _hand(config)
     shape = torch.as_tensor(draw_hand_shape(config, category, index, g, grasp_hand.num_betas), dtype=torch.float32)
     geometry = HandGeometry(grasp_hand, shape)
+    grid, exact = _object_sdfs(config, category, index, instance)  # once for every try and grasp of the instance
     best = None
     for attempt in range(config.grasp_tries):
         seed = derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt)
-        result = synthesize_grasp(grasp_hand, instance, seed=seed, settings=config.grasp, geometry=geometry)
+        result = synthesize_grasp(grasp_hand, instance, seed=seed, settings=config.grasp, geometry=geometry,
+                                  grid=grid, exact=exact)
         if best is None or result.quality.penetration_depth_mm < best.quality.penetration_depth_mm:
             best = result
         if result.quality.plausible:

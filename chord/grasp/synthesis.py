@@ -162,6 +162,14 @@ def _preshape(template: GraspTemplate, geo: HandGeometry) -> torch.Tensor:
     return torch.maximum(torch.minimum(angles, hi), torch.where(torch.isfinite(lo), lo, angles))
 
 
+def grasp_sdfs(instance: ObjectInstance, settings: GraspSettings | None = None) -> tuple[SdfGrid, MeshSDF]:
+    """The SDF grid (of the grasp proxy, or the mesh) and the exact SDF (of the mesh) that
+    :func:`synthesize_grasp` uses, to build once for many grasps of one instance."""
+    s = settings or GraspSettings()
+    keepout = instance.grasp_proxy if instance.grasp_proxy is not None else instance.mesh
+    return SdfGrid.from_mesh(keepout, spacing=s.grid_spacing), MeshSDF(instance.mesh)
+
+
 def synthesize_grasp(
     hand,
     instance: ObjectInstance,
@@ -202,8 +210,8 @@ def synthesize_grasp(
     geo = geometry
     keepout = instance.grasp_proxy if instance.grasp_proxy is not None else instance.mesh
     grid = grid or SdfGrid.from_mesh(keepout, spacing=s.grid_spacing)
-    exact_keepout = MeshSDF(keepout)
     exact = exact or MeshSDF(instance.mesh)
+    exact_keepout = MeshSDF(keepout)
     rng = np.random.default_rng([int(seed), 7])
     tpl = choose_template(instance, rng, template)
 
