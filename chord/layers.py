@@ -3,7 +3,7 @@
 A module may import from its own layer and the layers below it, never from a layer above
 (``tests/test_layers.py`` walks every import, module-level and function-local, and fails
 otherwise). Data flows one way: image and estimates -> features -> signed distances ->
-mesh -> metrics; the layers follow it (``../shared/DESIGN.md`` section 4).
+mesh -> metrics; the layers follow it (``docs/conventions.md``, "Layers").
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Joint and keypoint orders of the right hand.
 
-Three orders appear in this project (see ../shared/DESIGN.md, section 3):
+Three orders appear in this project (see docs/conventions.md, "Hands"):
 
 * ``MANO_JOINT_NAMES`` -- the 16 articulated joints in MANO order: wrist; index 1-3;
   middle 1-3; little (pinky) 1-3; ring 1-3; thumb 1-3.

@@ -1,1 +1,1 @@
-"""Evaluation metrics (the protocol of ../shared/DESIGN.md section 4.5)."""
+"""Evaluation metrics (the protocol of docs/conventions.md, "Evaluation protocol")."""
