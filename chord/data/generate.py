@@ -226,18 +226,16 @@ def build_instance(config: GenerateConfig, category: str, index: int):
     raise AssertionError("unreachable")
 
 
-def make_instance(root: Path, config: GenerateConfig, category: str, index: int) -> str:
-    """Write ``instances/<id>.npz`` (mesh in the canonical frame + SDF samples) if missing."""
-    from chord.io.process import guard_worker
+def make_instance(root: Path, config: GenerateConfig, category: str, index: int, instance=None) -> str:
+    """Write ``instances/<id>.npz`` (mesh in the canonical frame + SDF samples) if missing
+    (``instance``: the already built :func:`build_instance`)."""
     from chord.objects.sdf import sample_sdf
-
-    guard_worker()  # in a pool worker: Ctrl-C is the parent's, and the worker exits when the parent dies
 
     iid = fmt.instance_id(category, index)
     path = fmt.instance_path(root, iid)
     if path.is_file():
         return iid
-    inst = build_instance(config, category, index)
+    inst = instance if instance is not None else build_instance(config, category, index)
     seed = inst.seed
     sdf = sample_sdf(inst.mesh, n_points=config.sdf_points, seed=seed)
     params = {"seed": seed, "params": inst.params}
@@ -307,41 +305,49 @@ def _object_sdfs(config: GenerateConfig, category: str, index: int, instance) ->
     return _SDFS[key]
 
 
-def make_grasp(root: Path, config: GenerateConfig, category: str, index: int, g: int, instance=None) -> dict:
-    """Write ``grasps/<id>.npz`` if missing; returns its arrays (object frame).
+def make_grasps(root: Path, config: GenerateConfig, category: str, index: int, gs: Collection[int],
+                instance=None) -> dict[int, dict]:
+    """Write the missing ``grasps/<id>.npz`` of grasps ``gs`` of one instance; returns every grasp's
+    arrays (object frame), by ``g``.
 
-    The grasp is synthesised for its own hand shape (:func:`draw_hand_shape`); every seed
-    tried keeps that shape.
+    Grasp ``g`` is synthesised for its own hand shape (:func:`draw_hand_shape`) from the seeds of its
+    tries in order; the first plausible try is kept, else the one that penetrates least. All the
+    grasps still looking for a plausible try are optimised together, one batch per round of tries
+    (:func:`chord.grasp.synthesis.synthesize_grasps`): the same grasps as one by one, for about the
+    cost of one.
     """
-    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
-    path = fmt.grasp_path(root, gid)
-    if path.is_file():
-        return fmt.read_npz(path, fmt.GRASP_ARRAYS)
-    from chord.grasp.synthesis import HandGeometry, synthesize_grasp
+    from chord.grasp.synthesis import HandGeometry, synthesize_grasps
 
-    _, grasp_hand, _ = _hand(config)
-    shape = torch.as_tensor(draw_hand_shape(config, category, index, g, grasp_hand.num_betas), dtype=torch.float32)
-    geometry = HandGeometry(grasp_hand, shape)
-    grid, exact = _object_sdfs(config, category, index, instance)  # once for every try and grasp of the instance
-    best = None
-    for attempt in range(config.grasp_tries):
-        seed = derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt)
-        result = synthesize_grasp(grasp_hand, instance, seed=seed, settings=config.grasp, geometry=geometry,
-                                  grid=grid, exact=exact)
-        if best is None or result.quality.penetration_depth_mm < best.quality.penetration_depth_mm:
-            best = result
-        if result.quality.plausible:
-            best = result
-            break
-    arrays = {
-        "pose": best.pose.detach().double().numpy(),
-        "shape": best.shape.detach().double().numpy().reshape(-1),
-        "transl": best.transl.detach().double().numpy().reshape(-1),
-    }
-    quality = {**best.quality.to_dict(), "seed": best.seed, "attempts": attempt + 1}
-    strings = {"instance_id": fmt.instance_id(category, index), "grasp_id": gid, "template": best.template}
-    fmt.write_npz(path, arrays, {**strings, "quality": json.dumps(quality, default=_json_default)})
-    return fmt.read_npz(path, fmt.GRASP_ARRAYS)
+    iid = fmt.instance_id(category, index)
+    paths = {g: fmt.grasp_path(root, fmt.grasp_id(iid, g)) for g in gs}
+    todo = [g for g in gs if not paths[g].is_file()]
+    if todo:
+        instance = instance if instance is not None else build_instance(config, category, index)
+        _, grasp_hand, _ = _hand(config)
+        geometry = {g: HandGeometry(grasp_hand, torch.as_tensor(
+            draw_hand_shape(config, category, index, g, grasp_hand.num_betas), dtype=torch.float32)) for g in todo}
+        grid, exact = _object_sdfs(config, category, index, instance)  # once for every try and grasp of the instance
+        best, attempts, searching = {}, {}, list(todo)
+        for attempt in range(config.grasp_tries):
+            if not searching:
+                break
+            seeds = [derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt) for g in searching]
+            results = synthesize_grasps(grasp_hand, instance, seeds, [geometry[g] for g in searching],
+                                        settings=config.grasp, grid=grid, exact=exact)
+            for g, result in zip(searching, results):
+                attempts[g] = attempt + 1
+                if result.quality.plausible or g not in best or \
+                        result.quality.penetration_depth_mm < best[g].quality.penetration_depth_mm:
+                    best[g] = result
+            searching = [g for g in searching if not best[g].quality.plausible]
+        for g in todo:
+            b = best[g]
+            arrays = {"pose": b.pose.detach().double().numpy(), "shape": b.shape.detach().double().numpy().reshape(-1),
+                      "transl": b.transl.detach().double().numpy().reshape(-1)}
+            quality = {**b.quality.to_dict(), "seed": b.seed, "attempts": attempts[g]}
+            strings = {"instance_id": iid, "grasp_id": fmt.grasp_id(iid, g), "template": b.template}
+            fmt.write_npz(paths[g], arrays, {**strings, "quality": json.dumps(quality, default=_json_default)})
+    return {g: fmt.read_npz(paths[g], fmt.GRASP_ARRAYS) for g in gs}
 
 
 class GraspScene:
@@ -493,30 +499,38 @@ def _photo_view(config: GenerateConfig, scene: GraspScene, view: View, near_dept
     return meshes, look, occlusion(near_depth, occluders, view.T_cam_obj, view.K, config.res)
 
 
-def grasp_complete(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> bool:
-    """The grasp file and all its sample files exist."""
-    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
-    samples = (fmt.sample_path(root, fmt.sample_id(gid, v)) for v in range(config.views))
-    return fmt.grasp_path(root, gid).is_file() and all(p.is_file() for p in samples)
+def instance_complete(root: Path, config: GenerateConfig, category: str, index: int) -> bool:
+    """The instance file and all its grasp and sample files exist."""
+    iid = fmt.instance_id(category, index)
+    gids = [fmt.grasp_id(iid, g) for g in range(config.grasps)]
+    return fmt.instance_path(root, iid).is_file() and all(fmt.grasp_path(root, gid).is_file() for gid in gids) \
+        and all(fmt.sample_path(root, fmt.sample_id(gid, v)).is_file() for gid in gids for v in range(config.views))
 
 
-def make_grasp_views(root: Path, config: GenerateConfig, category: str, index: int, g: int) -> int:
-    """Make one grasp and all its views (what is missing); returns the number of views."""
+def make_instance_views(root: Path, config: GenerateConfig, category: str, index: int) -> int:
+    """Make what is missing of one instance: its file, its grasps (batched), every grasp's views;
+    returns the number of samples it holds."""
     from chord.io.process import guard_worker
 
     guard_worker()  # in a pool worker: Ctrl-C is the parent's, and the worker exits when the parent dies
-    gid = fmt.grasp_id(fmt.instance_id(category, index), g)
-    missing = [v for v in range(config.views) if not fmt.sample_path(root, fmt.sample_id(gid, v)).is_file()]
-    if not missing and fmt.grasp_path(root, gid).is_file():
-        return config.views
+    n = config.grasps * config.views
+    if instance_complete(root, config, category, index):
+        return n
+    iid = fmt.instance_id(category, index)
     inst = build_instance(config, category, index)
-    grasp = make_grasp(root, config, category, index, g, instance=inst)
+    make_instance(root, config, category, index, instance=inst)
+    grasps = make_grasps(root, config, category, index, range(config.grasps), instance=inst)
     V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
-    scene = GraspScene(config, V, F, grasp, arm_seed=arm_seed(config, category, index, g))
-    for v in missing:
-        arrays, strings = render_view(config, scene, category, index, g, v)
-        fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)
-    return config.views
+    for g, grasp in grasps.items():
+        gid = fmt.grasp_id(iid, g)
+        missing = [v for v in range(config.views) if not fmt.sample_path(root, fmt.sample_id(gid, v)).is_file()]
+        if not missing:
+            continue
+        scene = GraspScene(config, V, F, grasp, arm_seed=arm_seed(config, category, index, g))
+        for v in missing:
+            arrays, strings = render_view(config, scene, category, index, g, v)
+            fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)
+    return n
 
 
 # ----------------------------------------------------------------------------- the driver
@@ -528,11 +542,8 @@ def _worker_init():
 
 
 def _run_job(job):
-    kind, root, config, args = job
-    if kind == "instance":
-        make_instance(Path(root), config, *args)
-        return 1
-    return make_grasp_views(Path(root), config, *args)
+    root, config, (category, index) = job
+    return make_instance_views(Path(root), config, category, index)
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -663,17 +674,12 @@ def finish_dataset(root: Path, config: GenerateConfig, digests: dict[str, str], 
 
 
 def make_items(root: Path, config: GenerateConfig, items: list[tuple[str, int]], workers: int, progress: bool) -> None:
-    """Make what is missing of ``items`` (``(category, index)``): instance files first, then
-    every grasp with its views."""
-    inst_jobs = [("instance", str(root), config, (c, i)) for c, i in items
-                 if not fmt.instance_path(root, fmt.instance_id(c, i)).is_file()]
-    with _progress(len(inst_jobs), "instances", progress and bool(inst_jobs)) as bar:
-        _run(inst_jobs, workers, bar)
-    todo = [("grasp", str(root), config, (c, i, g)) for c, i in items for g in range(config.grasps)
-            if not grasp_complete(root, config, c, i, g)]
+    """Make what is missing of ``items`` (``(category, index)``), one job per instance: its file, its
+    grasps, their views (the instance is built once, and its grasps optimised as one batch)."""
+    todo = [(str(root), config, (c, i)) for c, i in items if not instance_complete(root, config, c, i)]
     total = len(items) * config.grasps * config.views
     with _progress(total, "samples", progress) as bar:
-        bar.update(total - len(todo) * config.views)
+        bar.update(total - len(todo) * config.grasps * config.views)
         _run(todo, workers, bar)
 
 

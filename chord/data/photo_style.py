@@ -96,14 +96,19 @@ def _arm_faces(faces: np.ndarray, n_hand: int) -> np.ndarray:
 
 def occlusion(maps_hand_obj_depth: np.ndarray, others: list, T_cam_obj: np.ndarray, K: np.ndarray, res: int) -> np.ndarray:
     """(H,W) bool: one of ``others`` (``(vertices, faces)`` in the camera frame) lies in front of the hand
-    or object surface whose depth is ``maps_hand_obj_depth`` (0 where empty)."""
-    from chord.render.maps import render_surface_maps
+    or object surface whose depth is ``maps_hand_obj_depth`` (0 where empty).
 
-    front = np.full((res, res), np.inf)
-    for v, f in others:
-        m = render_surface_maps(v, f, K, res, res, smooth=False)
-        front = np.where(m.mask, np.minimum(front, m.depth), front)
-    return (maps_hand_obj_depth > 0) & (front < maps_hand_obj_depth)
+    One any-hit query per hand or object pixel centre, from the camera to just short of the surface
+    (camera rays have z = 1, so the ray parameter is the depth)."""
+    from chord.render.raycast import RayScene, camera_rays
+
+    depth = maps_hand_obj_depth.reshape(-1)
+    pixels = np.flatnonzero(depth > 0)
+    out = np.zeros(res * res, dtype=bool)
+    if len(pixels) and others:
+        rays = camera_rays(K, res, res)[pixels]
+        out[pixels] = RayScene(others).occluded(np.zeros_like(rays), rays, depth[pixels] * (1 - 1e-6))
+    return out.reshape(res, res)
 
 
 def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndarray, up_obj: np.ndarray,
@@ -161,8 +166,7 @@ def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndar
     for item in items:
         materials.append(item.material)
         meshes.append(RenderMesh(item.vertices, item.faces, item.T_local_cam))
-        if item.kind == "occluder":
-            occluders.append((item.vertices, item.faces))
+        occluders.append((item.vertices, item.faces))  # a distractor or the table can hide the hand too
     lights, ambient = sample_photo_lights(rng, up, centre)
     background = sample_background(rng, res, res, "gradient")
     look = Look(materials, lights, ambient, background, noise_seed=int(rng.integers(1 << 31)),

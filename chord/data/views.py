@@ -58,11 +58,15 @@ class ViewSettings(Config):
     upright_fraction: float = setting(0.6, ge=0, le=1)
     """Photo style: share of views in which the object is held near upright (world up within 30 degrees
     of the object's +y); the others draw world up at random (the forearm never points upwards)."""
-    palm_view_fraction: float = setting(0.1, ge=0, le=1)
+    palm_view_fraction: float = setting(0.0, ge=0, le=1)
     """Photo style: share of the camera directions that see the palm side (more than 17 degrees from
     side-on) that are kept: the object sits in the palm and hides it, and photos of a held object
     mostly show the back or the side of the hand."""
-    photo_min_hand_visible: float = setting(0.8, ge=0, le=1)
+    side_view_fraction: float = setting(0.25, ge=0, le=1)
+    """Photo style: share of the side-on camera directions (within 17 degrees of the palm's plane) that
+    are kept; the rest of the draws see the back of the hand, whose knuckles and nails show which hand
+    it is."""
+    photo_min_hand_visible: float = setting(0.95, ge=0, le=1)
     """Photo style: smallest visible fraction of the hand's silhouette, counting occlusion by the object,
     the forearm and occluders (a detector cannot find a hand it cannot see)."""
 
@@ -116,7 +120,8 @@ def photo_direction(rng: np.random.Generator, elbow: np.ndarray, settings: ViewS
     at most 17 degrees above the horizontal. The camera looks from an elevation in
     ``settings.elevation_range`` above the horizontal plane, at a uniform azimuth, at least
     ``settings.arm_clearance`` degrees away from the forearm; a direction that sees the palm (``palm``: its
-    unit outward normal) is kept in ``settings.palm_view_fraction`` of the draws.
+    unit outward normal) is kept in ``settings.palm_view_fraction`` of the draws, a side-on one in
+    ``settings.side_view_fraction``.
 
     Returns:
         (up (3,), direction (3,)) unit vectors.
@@ -141,8 +146,12 @@ def photo_direction(rng: np.random.Generator, elbow: np.ndarray, settings: ViewS
         d = np.cos(e) * (np.cos(phi) * h1 + np.sin(phi) * h2) + np.sin(e) * up
         if np.degrees(np.arccos(np.clip(np.dot(d, elbow), -1, 1))) < settings.arm_clearance:
             continue
-        if palm is not None and np.dot(d, palm) > 0.3 and rng.random() >= settings.palm_view_fraction:
-            continue
+        if palm is not None:
+            facing = np.dot(d, palm)
+            if facing > 0.3 and rng.random() >= settings.palm_view_fraction:
+                continue
+            if -0.3 <= facing <= 0.3 and settings.side_view_fraction < 1 and rng.random() >= settings.side_view_fraction:
+                continue
         direction = d
         break
     if direction is None:

@@ -10,7 +10,7 @@ Stages (losses in mm^2 on signed distances, see :func:`synthesize_grasp`):
    surface by their closest point, tip targets pulled to their points, penetration pushed
    out, a weak prior keeps the pose near the template;
 3. settle -- the same with exact distances (:class:`chord.objects.sdf.MeshSDF`) instead of
-   the grid, and a stronger penetration weight.
+   the grid near the surface, and a stronger penetration weight.
 
 Stages 1-2 use a 3 mm :class:`chord.objects.sdf_grid.SdfGrid` for speed. Angles are
 projected onto the joint-limit box after every step.
@@ -95,6 +95,10 @@ class GraspSettings(Config):
     grid_spacing: float = setting(0.003, gt=0)
     """Spacing of the SDF grid of stages 1-2, metres."""
 
+
+SETTLE_BAND_SPACINGS = 3.0
+"""Stage 3 queries exact distances for the hand vertices the grid puts within this many grid spacings of
+the surface (the grid's own error is below one spacing) and keeps the grid's value for the rest."""
 
 FAST_GRASPS = replace(GraspSettings(), approach_iters=10, close_iters=30, settle_iters=5)
 """A short optimisation for tests and smoke runs (about 5x faster, grasps less settled)."""
@@ -198,72 +202,137 @@ def synthesize_grasp(
     Returns:
         :class:`GraspResult` in the object's canonical frame.
     """
+    if geometry is None or (shape is not None and not torch.equal(
+            torch.as_tensor(shape, dtype=geometry.shape.dtype).reshape(geometry.shape.shape), geometry.shape)):
+        geometry = HandGeometry(hand, shape)
+    return synthesize_grasps(hand, instance, [seed], [geometry], template, settings, grid, exact)[0]
+
+
+def synthesize_grasps(
+    hand,
+    instance: ObjectInstance,
+    seeds: list[int],
+    geometries: list[HandGeometry],
+    template: str | None = None,
+    settings: GraspSettings | None = None,
+    grid: SdfGrid | None = None,
+    exact: MeshSDF | None = None,
+) -> list[GraspResult]:
+    """Synthesise B grasps of one object at once: grasp ``b`` from ``seeds[b]`` by the hand of
+    ``geometries[b]`` (its shape), each as :func:`synthesize_grasp` makes it.
+
+    The B optimisations run as one batch: every loss term is a sum over the grasps of terms that
+    depend on that grasp's parameters alone, and Adam updates each parameter from its own
+    gradient, so a grasp comes out as it would alone (up to float rounding) while the per-step
+    cost of the small tensor operations is shared. Generating B = 3 grasps so takes about the
+    time of 1.2 single ones (``benchmarks/grasps.py --batch``).
+
+    Returns:
+        B :class:`GraspResult`, in the order of ``seeds``.
+    """
     if not isinstance(instance, ObjectInstance):  # an ImportedMesh: anchors from its geometry
         from chord.objects.anchors import imported_instance
 
         instance = imported_instance(instance)
     get_category(instance.category)
+    if len(seeds) != len(geometries) or not seeds:
+        raise ValueError(f"synthesize_grasps needs one hand geometry per seed, got {len(geometries)} for {len(seeds)}")
     s = settings or GraspSettings()
-    if geometry is None or (shape is not None and not torch.equal(
-            torch.as_tensor(shape, dtype=geometry.shape.dtype).reshape(geometry.shape.shape), geometry.shape)):
-        geometry = HandGeometry(hand, shape)
-    geo = geometry
     keepout = instance.grasp_proxy if instance.grasp_proxy is not None else instance.mesh
     grid = grid or SdfGrid.from_mesh(keepout, spacing=s.grid_spacing)
     exact = exact or MeshSDF(instance.mesh)
-    exact_keepout = MeshSDF(keepout)
-    rng = np.random.default_rng([int(seed), 7])
-    tpl = choose_template(instance, rng, template)
+    exact_keepout = MeshSDF(keepout) if instance.grasp_proxy is not None else exact
+    B, geo0 = len(seeds), geometries[0]
+    V = len(hand.v_template)
+    labels = torch.from_numpy(geo0.labels.astype(np.int64))  # part labels come from the skinning weights alone
+    tip_ids = torch.tensor([geo0.tip_ids[name] for name in FINGERS])
 
-    R0 = torch.from_numpy(tpl.rotation()).float()
-    t0 = torch.from_numpy(tpl.palm_target - tpl.approach * tpl.standoff).float() - R0 @ geo.palm_centre
-    prior = _preshape(tpl, geo)
-    fingers = prior[1:].clone().requires_grad_(True)  # the wrist row stays zero: omega turns the hand
-    omega = torch.zeros(3, requires_grad=True)
-    delta = torch.zeros(3, requires_grad=True)
-    shape = geo.shape
-    targets = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in tpl.tip_targets.items()}
-    contact_parts = [j for name in tpl.contact_fingers for j in FINGERS[name] if len(geo.part_ids[j])]
+    # Per grasp: its template and object surface points, drawn from its own generator as one grasp alone draws them.
+    R0, t0, prior, surface, tip_target, tip_on, contact_on, palm_on = [], [], [], [], [], [], [], []
+    palm_mask = torch.zeros(B, V, dtype=torch.bool)
+    templates = []
+    for b, (seed, geo) in enumerate(zip(seeds, geometries)):
+        rng = np.random.default_rng([int(seed), 7])
+        tpl = choose_template(instance, rng, template)
+        templates.append(tpl)
+        R = torch.from_numpy(tpl.rotation()).float()
+        R0.append(R)
+        t0.append(torch.from_numpy(tpl.palm_target - tpl.approach * tpl.standoff).float() - R @ geo.palm_centre)
+        prior.append(_preshape(tpl, geo)[1:])
+        tip_target.append(torch.stack([torch.as_tensor(tpl.tip_targets.get(name, np.zeros(3)), dtype=torch.float32)
+                                       for name in FINGERS]))
+        tip_on.append(torch.tensor([name in tpl.tip_targets for name in FINGERS]))
+        parts = {j for name in tpl.contact_fingers for j in FINGERS[name] if len(geo.part_ids[j])}
+        contact_on.append(torch.tensor([j in parts for j in range(16)]))
+        palm_on.append(bool(tpl.palm_contact))
+        palm_mask[b, geo.palm_ids] = True
+        surface.append(torch.from_numpy(
+            sample_surface_points(np.asarray(keepout.vertices), np.asarray(keepout.faces), s.n_object_points, rng)
+        ).float())
+    R0, t0, prior, surface = torch.stack(R0), torch.stack(t0), torch.stack(prior), torch.stack(surface)
+    tip_target, tip_on, contact_on = torch.stack(tip_target), torch.stack(tip_on), torch.stack(contact_on)
+    palm_on = torch.tensor(palm_on, dtype=torch.float32)
+    shape = torch.cat([geo.shape for geo in geometries]).float()
+    bone_radius = torch.stack([geo.bone_radius for geo in geometries])  # (B,15)
+    bone_child = geo0.bone_child
+    limits = geo0.limits  # joint limits do not depend on the shape
+    lo, hi = limits.lower[1:], limits.upper[1:]
 
-    surface = torch.from_numpy(
-        sample_surface_points(np.asarray(keepout.vertices), np.asarray(keepout.faces), s.n_object_points, rng)
-    ).float()
+    fingers = prior.clone().requires_grad_(True)  # (B,15,3); the wrist row stays zero: omega turns the hand
+    omega = torch.zeros(B, 3, requires_grad=True)
+    delta = torch.zeros(B, 3, requires_grad=True)
 
     def full_angles():
-        return torch.cat([torch.zeros(1, 3), fingers])
+        return torch.cat([torch.zeros(B, 1, 3), fingers], dim=1)
 
     def posed():
-        out = hand.articulate(anatomical_to_pose(full_angles()[None], geo.limits), shape)
-        R = axis_angle_to_matrix(omega[None])[0] @ R0
-        keypoints = torch.cat([out.transforms[0, :, :3, 3], out.vertices[0, hand.tip_vertex_ids]])
-        return out.vertices[0] @ R.T + t0 + delta, keypoints @ R.T + t0 + delta
+        out = hand.articulate(anatomical_to_pose(full_angles(), limits), shape)
+        R = axis_angle_to_matrix(omega) @ R0
+        keypoints = torch.cat([out.transforms[:, :, :3, 3], out.vertices[:, hand.tip_vertex_ids]], dim=1)
+        shift = (t0 + delta)[:, None]
+        return out.vertices @ R.transpose(1, 2) + shift, keypoints @ R.transpose(1, 2) + shift
 
-    def vertices():
-        return posed()[0]
+    def capsule_distance(surface_pts, a, ab):
+        """Distance of points (..., 3) to the segments ``a + [0,1] ab`` (..., 3)."""
+        rel = surface_pts - a
+        t = ((rel * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)
+        return (rel - t[..., None] * ab).norm(dim=-1)
 
     def object_in_fingers(keypoints):
-        """mm^2 penalty of object surface points inside the finger-bone capsules."""
-        a, b = keypoints[1:16], keypoints[geo.bone_child]  # (15,3)
+        """(B,) mm^2 penalty of object surface points inside the finger-bone capsules.
+
+        Only the (grasp, point, bone) triples inside a capsule add to it, so they are found first without
+        gradients over all B x P x 15, and the differentiable term is evaluated on those alone (the same
+        value and gradient: the others are zero in both)."""
+        a, b = keypoints[:, 1:16], keypoints[:, bone_child]  # (B,15,3)
         ab = b - a
-        t = (((surface[:, None] - a) * ab).sum(-1) / (ab * ab).sum(-1)).clamp(0, 1)  # (P,15)
-        dist = (surface[:, None] - (a + t[..., None] * ab)).norm(dim=-1)
-        return torch.relu((geo.bone_radius - dist) * 1000.0).pow(2).sum()
+        with torch.no_grad():  # a point in a capsule is within half its length plus its radius of its middle
+            reach = 0.5 * ab.norm(dim=-1) + bone_radius  # (B,15)
+            near = torch.cdist(surface, a + 0.5 * ab) < reach[:, None]  # (B,P,15)
+            gi, pi, ji = near.nonzero(as_tuple=True)
+            inside = capsule_distance(surface[gi, pi], a[gi, ji], ab[gi, ji]) < bone_radius[gi, ji]
+            gi, pi, ji = gi[inside], pi[inside], ji[inside]
+        dist = capsule_distance(surface[gi, pi], a[gi, ji], ab[gi, ji])
+        pen = torch.relu((bone_radius[gi, ji] - dist) * 1000.0).pow(2)
+        return torch.zeros(B).index_add(0, gi, pen)
 
     def losses(sdf, w_pen, fingers_on):
+        """Per-grasp loss terms, each (B,)."""
         v, keypoints = posed()
-        d = sdf(v) * 1000.0  # mm
-        out = {"penetration": w_pen * torch.relu(-d).pow(2).sum(), "rotation": s.w_rotation * omega.pow(2).sum(),
+        d = sdf(v.reshape(-1, 3)).reshape(B, V) * 1000.0  # mm
+        out = {"penetration": w_pen * torch.relu(-d).pow(2).sum(1), "rotation": s.w_rotation * omega.pow(2).sum(1),
                "object_in_hand": s.w_object_penetration * object_in_fingers(keypoints)}
         if fingers_on:
-            con = torch.stack([torch.relu(d[geo.part_ids[j]].min()).pow(2) for j in contact_parts]).sum()
-            out["contact"] = s.w_contact * con
-            out["prior"] = s.w_prior * (fingers - prior[1:]).pow(2).sum()
-        if tpl.palm_contact:
-            out["palm"] = s.w_palm * torch.relu(d[geo.palm_ids].min()).pow(2)
-        if targets:
-            out["tips"] = s.w_tip * sum(
-                ((v[geo.tip_ids[k]] - p) * 1000.0).pow(2).sum() for k, p in targets.items()
-            )
+            part_min = torch.full((B, 16), torch.inf).scatter_reduce(1, labels.expand(B, V), d, "amin")
+            part_min = torch.where(contact_on, part_min, torch.zeros(()))
+            out["contact"] = s.w_contact * torch.relu(part_min).pow(2).sum(1)
+            out["prior"] = s.w_prior * (fingers - prior).pow(2).sum((1, 2))
+        if palm_on.any():
+            palm_d = d.masked_fill(~palm_mask, torch.inf).min(1).values
+            out["palm"] = s.w_palm * palm_on * torch.relu(palm_d).pow(2)
+        if tip_on.any():
+            err = ((v[:, tip_ids] - tip_target) * 1000.0).pow(2).sum(-1)  # (B,5)
+            out["tips"] = s.w_tip * (err * tip_on).sum(1)
         return out
 
     def run(iters, params, sdf, w_pen, fingers_on):
@@ -272,28 +341,41 @@ def synthesize_grasp(
         for _ in range(iters):
             opt.zero_grad()
             terms = losses(sdf, w_pen, fingers_on)
-            sum(terms.values()).backward()
+            sum(t.sum() for t in terms.values()).backward()
             opt.step()
             with torch.no_grad():
-                fingers.copy_(torch.maximum(torch.minimum(fingers, geo.limits.upper[1:]), geo.limits.lower[1:]))
-        return {k: float(v.detach()) for k, v in terms.items()}
+                fingers.copy_(torch.maximum(torch.minimum(fingers, hi), lo))
+        return {k: v.detach() for k, v in terms.items()}
 
     rigid = [{"params": [omega], "lr": s.lr_rot}, {"params": [delta], "lr": s.lr_transl}]
     joints = [{"params": [fingers], "lr": s.lr_angles}]
     run(s.approach_iters, rigid, grid, s.w_penetration, False)
     run(s.close_iters, rigid + joints, grid, s.w_penetration, True)
 
-    def exact_sdf(p):
-        return sdf_torch(exact_keepout, p)
+    band = SETTLE_BAND_SPACINGS * grid.spacing
 
-    final = run(s.settle_iters, rigid + joints, exact_sdf, s.w_settle_penetration, True)
+    def settle_sdf(p):
+        """Exact distances where the grid says the surface is near (every term that is not zero comes from
+        there: penetration, the contacts' closest points, the palm), the grid's elsewhere."""
+        d = grid(p)
+        near = (d.detach().abs() < band).nonzero(as_tuple=True)[0]
+        if len(near) == 0:
+            return d
+        return d.index_put((near,), sdf_torch(exact_keepout, p[near]))
 
+    final = run(s.settle_iters, rigid + joints, settle_sdf, s.w_settle_penetration, True)
+
+    results = []
     with torch.no_grad():
-        v = vertices().double().numpy()
-        R = axis_angle_to_matrix(omega[None])[0] @ R0
-        pose = anatomical_to_pose(full_angles()[None], geo.limits)[0].clone()
-        pose[0] = matrix_to_axis_angle(R[None])[0]
-        J0 = hand.rest_joints(shape)[0, 0]
-        transl = t0 + delta + R @ J0 - J0
-    quality = grasp_quality(v, hand.faces.cpu().numpy(), geo.labels, exact)
-    return GraspResult(pose.detach(), shape[0], transl.detach(), v, tpl.name, quality, int(seed), final)
+        v_all = posed()[0].double().numpy()
+        R_all = axis_angle_to_matrix(omega) @ R0
+        pose_all = anatomical_to_pose(full_angles(), limits)
+        for b in range(B):
+            pose = pose_all[b].clone()
+            pose[0] = matrix_to_axis_angle(R_all[b][None])[0]
+            J0 = hand.rest_joints(shape[b:b + 1])[0, 0]
+            transl = t0[b] + delta[b] + R_all[b] @ J0 - J0
+            quality = grasp_quality(v_all[b], hand.faces.cpu().numpy(), geo0.labels, exact)
+            results.append(GraspResult(pose.detach(), shape[b], transl.detach(), v_all[b], templates[b].name, quality,
+                                       int(seeds[b]), {k: float(t[b]) for k, t in final.items()}))
+    return results

@@ -71,6 +71,7 @@ class MeshSDF:
         self.vertices, self.faces = _as_vertices_faces(mesh_or_vertices, faces)
         self._tree = igl.AABB()
         self._tree.init(self.vertices, self.faces)
+        self._winding = None  # igl's fast-winding-number hierarchy, built on the first query and kept
         tri = self.vertices[self.faces]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(n, axis=1, keepdims=True)
@@ -82,7 +83,10 @@ class MeshSDF:
         P = _as_points(points)
         if len(P) == 0:
             return np.zeros(0)
-        return np.asarray(igl.fast_winding_number(self.vertices, self.faces, P), dtype=np.float64)
+        if self._winding is None:  # the same numbers as igl.fast_winding_number, without rebuilding its tree per call
+            self._winding = igl.FastWindingNumberBVH()
+            self._winding.init(self.vertices, self.faces, 2)
+        return np.asarray(self._winding.winding_number(P, 2.0), dtype=np.float64)
 
     def inside(self, points) -> np.ndarray:
         """(N,) bool: winding number > 0.5 for (N,3) points."""

@@ -61,3 +61,22 @@ def test_manifests_from_before_the_photo_style_read_as_classic():
     assert GenerateConfig().style == "photo"
     with pytest.raises(ValueError, match="style"):
         GenerateConfig(style="cartoon")
+
+
+def test_occlusion_marks_the_pixels_a_nearer_mesh_hides():
+    """A square at depth 0.5 in front of the left half of a surface at depth 1: occluded exactly there
+    (pixel centres against the square's edge); behind the surface or where it is empty, never."""
+    from chord.data.photo_style import occlusion
+
+    res, f = 32, 32.0
+    K = np.array([[f, 0, res / 2], [0, f, res / 2], [0, 0, 1.0]])
+    depth = np.ones((res, res))
+    depth[:, -4:] = 0  # nothing there
+    z = 0.5  # square x in [-1, 0] at depth z covers pixel columns whose centre has x/z*f + 16 < 16
+    front = (np.array([[-1, -1, z], [0, -1, z], [0, 1, z], [-1, 1, z]]), np.array([[0, 1, 2], [0, 2, 3]]))
+    behind = (front[0] + [1.5, 0, 1.0], front[1])  # at depth 1.5, right half
+    occ = occlusion(depth, [front, behind], np.eye(4), K, res)
+    cols = np.arange(res) + 0.5
+    expect = np.broadcast_to(cols < res / 2, (res, res)) & (depth > 0)
+    expect = expect & (np.abs((np.arange(res)[:, None] + 0.5 - 16) / f * z) <= 1)
+    assert np.array_equal(occ, expect) and occ.sum() == res * 16
