@@ -1,120 +1,160 @@
-"""Dataset generation throughput: samples per second at 256^2 with 2 workers.
+"""Dataset generation speed, end to end, beside a previous version of the generator, in one run.
 
-Usage: .venv/bin/python benchmarks/datagen.py [--workers 2] [--res 256] [--views 12]
-       [--instances 4] [--categories mug,bottle] [--end-to-end]
+Usage: .venv/bin/python benchmarks/datagen.py [--baseline datagen-v1] [--no-baseline]
+       [--categories mug,bottle,box,knife,camera,trigger_sprayer] [--instances 2] [--grasps 2]
+       [--views 12] [--res 256] [--workers 2] [--json PATH]
 
-Render stage (the issue-4 target, >= 4 samples/s for maps + fast RGB): grasps are
-synthesised first (not timed), then ``workers`` spawned processes each render and write
-their share of ``instances x categories x views`` samples (exact hand/object depth, normal
-and mask maps, the supersampled lit RGB image, the compressed npz). The wall time counts
-from the moment every worker is warm. A per-stage breakdown (maps, RGB, write) of one
-worker's samples is printed too.
+For this working tree and for the ``--baseline`` revision (checked out into a temporary git
+worktree; default the tag ``datagen-v1``, the generator before batched grasps: 0.77 samples/s
+measured on 2026-12-21), in turn, with the same config (default look, default grasp settings,
+``--instances`` per category x ``--grasps`` x ``--views`` at ``--res``):
 
-``--end-to-end`` additionally times ``chord data generate`` as a user runs it (instances,
-SDF samples and grasp synthesis included) on a small config.
+- **total**: that version's own ``chord.data.generate.generate`` with ``--workers`` processes
+  (instances, SDF samples, grasps, renders, files): samples per second of wall time;
+- **stages**: one process makes one instance per category stage by stage and times each:
+  instances (mesh + SDF samples), grasps (synthesis with its tries; the version's own batching),
+  renders (views, maps, RGB, the npz). Reported per core: instances/s, grasps/s, views/s.
+
+Each version runs in its own Python process, importing its own ``chord``; nothing else should
+run on the machine meanwhile. Prints a table, and with ``--json`` writes the figures.
 """
 
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
+import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from chord.data import comic_format as fmt
-from chord.data.generate import (
-    PRESETS,
-    GenerateConfig,
-    GraspScene,
-    arm_seed,
-    build_instance,
-    generate,
-    make_grasp,
-    render_view,
-)
-
-_STATE: dict = {}
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_BASELINE = "datagen-v1"
 
 
-def _init(config, grasps):
+def _config(args):
+    from chord.data.generate import GenerateConfig
+
+    return GenerateConfig(categories=tuple(args.categories.split(",")), instances=args.instances, grasps=args.grasps,
+                          views=args.views, res=args.res)
+
+
+def _stages(args, root: Path) -> dict:
+    """Time each stage for one instance per category, in this process (one core)."""
+    import numpy as np
     import torch
 
+    from chord.data import comic_format as fmt
+    from chord.data import generate as G
+
     torch.set_num_threads(1)
-    _STATE["config"] = config
-    _STATE["grasps"] = grasps
-    _STATE["scenes"] = {}
-
-
-def _warm(_):
-    time.sleep(0.2)
-    return mp.current_process().pid
-
-
-def _render(job):
-    category, index, v, out = job
-    cfg = _STATE["config"]
-    key = (category, index)
-    t0 = time.perf_counter()
-    if key not in _STATE["scenes"]:  # once per grasp and worker (timed: part of making samples)
-        inst = build_instance(cfg, category, index)
+    config = _config(args)
+    for folder in ("instances", "grasps", "samples"):
+        (root / folder).mkdir(parents=True, exist_ok=True)
+    t = {"instances": 0.0, "grasps": 0.0, "views": 0.0}
+    n = {"instances": 0, "grasps": 0, "views": 0}
+    G.make_instance(root, config, "bottle", 1)  # warm: imports, the hand model
+    for cat in config.categories:
+        t0 = time.perf_counter()
+        inst = G.build_instance(config, cat, 0)
+        G.make_instance(root, config, cat, 0)
+        t1 = time.perf_counter()
+        if hasattr(G, "make_grasps"):  # batched (this version)
+            grasps = G.make_grasps(root, config, cat, 0, range(config.grasps), instance=inst)
+        else:  # one grasp at a time (earlier versions)
+            grasps = {g: G.make_grasp(root, config, cat, 0, g, instance=inst) for g in range(config.grasps)}
+        t2 = time.perf_counter()
         V, F = inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64)
-        _STATE["scenes"][key] = GraspScene(cfg, V, F, _STATE["grasps"][key], arm_seed=arm_seed(cfg, category, index, 0))
-    arrays, strings = render_view(cfg, _STATE["scenes"][key], category, index, 0, v)
-    t1 = time.perf_counter()
-    fmt.write_npz(Path(out) / f"{strings['sample_id']}.npz", arrays, strings)
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1
+        for g, grasp in grasps.items():
+            scene = G.GraspScene(config, V, F, grasp, arm_seed=G.arm_seed(config, cat, 0, g))
+            for v in range(config.views):
+                arrays, strings = G.render_view(config, scene, cat, 0, g, v)
+                fmt.write_npz(fmt.sample_path(root, strings["sample_id"]), arrays, strings)
+        t3 = time.perf_counter()
+        for key, dt, k in (("instances", t1 - t0, 1), ("grasps", t2 - t1, config.grasps),
+                           ("views", t3 - t2, config.grasps * config.views)):
+            t[key] += dt
+            n[key] += k
+    return {key: {"count": n[key], "seconds": round(t[key], 2), "per_s": round(n[key] / t[key], 3)} for key in t}
+
+
+def _total(args, root: Path) -> dict:
+    from chord.data.generate import generate
+
+    config = _config(args)
+    start = time.time()
+    generate(root, config, workers=args.workers, progress=False, log=lambda *_: None)
+    wall = time.time() - start
+    samples = len(list((root / "samples").glob("*.npz")))
+    return {"samples": samples, "seconds": round(wall, 1), "samples_per_s": round(samples / wall, 3)}
+
+
+def measure(args) -> dict:
+    """Both measurements of the ``chord`` this process imports."""
+    import chord.data.generate as G
+
+    with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+        out = {"code": str(Path(G.__file__).resolve().parents[2]), "total": _total(args, Path(a))}
+        out["stages"] = _stages(args, Path(b))
+    return out
+
+
+def _run_version(tree: Path, args) -> dict:
+    """``measure`` in a child process that imports ``chord`` from ``tree``."""
+    with tempfile.NamedTemporaryFile(suffix=".json") as f:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--measure-into", f.name,
+               "--categories", args.categories, "--instances", str(args.instances), "--grasps", str(args.grasps),
+               "--views", str(args.views), "--res", str(args.res), "--workers", str(args.workers)]
+        env = dict(os.environ, PYTHONPATH=str(tree))
+        subprocess.run(cmd, env=env, cwd=tree, check=True)
+        return json.loads(Path(f.name).read_text())
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--res", type=int, default=256)
-    ap.add_argument("--views", type=int, default=12, help="views per instance (default: 12)")
-    ap.add_argument("--instances", type=int, default=4, help="instances per category (default: 4)")
-    ap.add_argument("--categories", default="mug,bottle")
-    ap.add_argument("--end-to-end", action="store_true", help="also time `chord data generate` end to end")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--baseline", default=DEFAULT_BASELINE,
+                    help=f"git revision of the previous version to compare with (default: {DEFAULT_BASELINE})")
+    ap.add_argument("--no-baseline", action="store_true", help="measure this working tree only")
+    ap.add_argument("--categories", default="mug,bottle,box,knife,camera,trigger_sprayer", help="comma-separated")
+    ap.add_argument("--instances", type=int, default=2, help="instances per category in the total run (default 2)")
+    ap.add_argument("--grasps", type=int, default=2, help="grasps per instance (default 2)")
+    ap.add_argument("--views", type=int, default=12, help="views per grasp (default 12)")
+    ap.add_argument("--res", type=int, default=256, help="image side (default 256)")
+    ap.add_argument("--workers", type=int, default=2, help="processes of the total run (default 2)")
+    ap.add_argument("--json", type=Path, default=None, help="write the figures here")
+    ap.add_argument("--measure-into", default=None, help=argparse.SUPPRESS)  # the child process
     args = ap.parse_args()
-    cats = tuple(args.categories.split(","))
-    config = replace(PRESETS["fast"], categories=cats, instances=args.instances, grasps=1, views=args.views,
-                     res=args.res)
-    with tempfile.TemporaryDirectory() as tmp:
-        grasps = {}
-        t = time.time()
-        for c in cats:
-            for i in range(args.instances):
-                inst = build_instance(config, c, i)
-                grasps[(c, i)] = make_grasp(Path(tmp), config, c, i, 0, instance=inst)
-        print(f"setup: {len(grasps)} grasps synthesised in {time.time() - t:.1f} s (not timed below)")
-        jobs = [(c, i, v, tmp) for c in cats for i in range(args.instances) for v in range(args.views)]
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(args.workers, initializer=_init, initargs=(config, grasps)) as pool:
-            pool.map(_warm, range(args.workers * 2))
-            pool.map(_render, jobs[: args.workers])  # first render per worker: imports, caches
-            t = time.time()
-            times = pool.map(_render, jobs, chunksize=1)
-            wall = time.time() - t
-        render = np.array([a for a, _ in times])
-        write = np.array([b for _, b in times])
-        size = np.mean([p.stat().st_size for p in Path(tmp).glob("*.npz")]) / 1e6
-    n = len(jobs)
-    print(f"render stage: {n} samples at {args.res}x{args.res}, {args.workers} workers: "
-          f"{wall:.1f} s wall -> {n / wall:.2f} samples/s (target >= 4)")
-    print(f"  per sample in one worker: views + maps + RGB {render.mean() * 1000:.0f} ms (median "
-          f"{np.median(render) * 1000:.0f}), write npz {write.mean() * 1000:.0f} ms; file {size:.2f} MB")
-    if args.end_to_end:
-        e2e = GenerateConfig(categories=cats, instances=2, grasps=1, views=8, res=args.res, sdf_points=100_000)
-        with tempfile.TemporaryDirectory() as tmp:
-            t = time.time()
-            generate(tmp, e2e, workers=args.workers, progress=False, log=lambda *_: None)
-            wall = time.time() - t
-        n = len(cats) * 2 * 8
-        print(f"end to end (`chord data generate`, default grasp settings, {len(cats) * 2} instances x 1 grasp x 8 views,"
-              f" {args.workers} workers): {n} samples in {wall:.1f} s -> {n / wall:.2f} samples/s")
+    if args.measure_into:
+        Path(args.measure_into).write_text(json.dumps(measure(args)))
+        return
+    versions = {"this tree": REPO}
+    worktree = None
+    if not args.no_baseline:
+        worktree = Path(tempfile.mkdtemp(prefix="chord-baseline-"))
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-f", str(worktree), args.baseline],
+                       check=True, capture_output=True)
+        versions = {args.baseline: worktree, **versions}
+    results = {}
+    try:
+        for name, tree in versions.items():
+            print(f"measuring {name} ({tree}) ...", flush=True)
+            results[name] = _run_version(tree, args)
+    finally:
+        if worktree is not None:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(worktree)], check=False)
+    n_cat = len(args.categories.split(","))
+    print(f"\n{n_cat} categories x {args.instances} instances x {args.grasps} grasps x {args.views} views at "
+          f"{args.res}x{args.res}; stages: 1 instance per category, one core")
+    print("| version | total samples/s (" + f"{args.workers} workers) | instances/s per core | grasps/s per core | "
+          "views/s per core |\n|---|---|---|---|---|")
+    for name, r in results.items():
+        s = r["stages"]
+        print(f"| {name} | {r['total']['samples_per_s']:.2f} ({r['total']['samples']} in {r['total']['seconds']} s) | "
+              f"{s['instances']['per_s']:.2f} | {s['grasps']['per_s']:.2f} | {s['views']['per_s']:.2f} |")
+    if args.json:
+        args.json.write_text(json.dumps({"config": vars(args) | {"json": str(args.json)}, "results": results}, indent=1))
 
 
 if __name__ == "__main__":

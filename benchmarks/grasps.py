@@ -1,15 +1,18 @@
 """Grasp synthesis benchmark: N grasps per category, quality figures and time per grasp.
 
 Usage: .venv/bin/python benchmarks/grasps.py [--per-category 20] [--categories mug,box] [--out DIR]
-       [--shape-clip 2.5] [--preset fast] [--set close_iters=60 ...] [--plot PATH.png]
+       [--per-instance 1 [--batch]] [--shape-clip 2.5] [--preset fast] [--set close_iters=60 ...] [--plot PATH.png]
        [--objects DIR [--per-mesh 3] [--sheet PATH.png]] [--no-sim]
 
-Each grasp uses a fresh instance (seed i) and grasp seed i, the open hand with a shape drawn
+Each grasp uses a fresh instance (seed i) and grasp seed i (with ``--per-instance K``, instance i // K
+and seed i), the open hand with a shape drawn
 as the dataset generator draws it (standard normal per coefficient, clipped at
 +-``--shape-clip``; 0: the mean hand), the grasp settings of ``--preset`` and ``--set``, CPU.
 Prints one table row per category and an overall row, and the hand lengths; the targets
 (issue 3) are median penetration <= 2 mm, 95th percentile <= 5 mm, median intersection
-volume <= 1 cm^3, >= 3 fingers in contact in >= 90% of grasps. With --out, writes the
+volume <= 1 cm^3, >= 3 fingers in contact in >= 90% of grasps. ``--batch`` optimises each
+instance's K grasps as one batch (``synthesize_grasps``, as ``chord data generate`` does): the same
+grasps and figures as one by one, and the time per grasp is the batch's divided by K. With --out, writes the
 resolved settings and the per-grasp figures as JSON. With --plot, draws the table's figures per
 category as bars (penetration, intersection volume, contact), the targets in the titles.
 
@@ -34,7 +37,7 @@ import torch
 from chord.config import resolve, to_dict
 from chord.grasp.physics import SIM_MAX_DISPLACEMENT_CM, simulate_instance_grasp
 from chord.grasp.quality import PLAUSIBLE_MIN_OPPOSITION_DEG, hand_part_labels
-from chord.grasp.synthesis import PRESETS, HandGeometry, synthesize_grasp
+from chord.grasp.synthesis import PRESETS, HandGeometry, synthesize_grasp, synthesize_grasps
 from chord.hand import load_hand_model
 from chord.hand.measure import hand_length
 from chord.objects import category_names, sample_instance
@@ -106,6 +109,8 @@ def main() -> None:
     ap.add_argument("--sheet", type=Path, default=None, metavar="PATH.png",
                     help="with --objects: a contact sheet of the imported meshes' grasps")
     ap.add_argument("--no-sim", action="store_true", help="skip the physics simulation")
+    ap.add_argument("--per-instance", type=int, default=1, help="grasps per procedural instance (default 1)")
+    ap.add_argument("--batch", action="store_true", help="optimise each instance's grasps as one batch")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     settings = resolve(PRESETS[args.preset], overrides=args.set)
@@ -116,13 +121,28 @@ def main() -> None:
               "tips in contact | thumb opposed | median sim. displacement cm | stable | plausible | time/grasp |\n"
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
+    def grasps(inst, seeds: list[int], name: str) -> list[tuple[dict, object]]:
+        shapes = [np.clip(rng.standard_normal(hand.num_betas), -args.shape_clip, args.shape_clip) for _ in seeds]
+        geos = [HandGeometry(hand, torch.as_tensor(shape, dtype=torch.float32)) for shape in shapes]
+        if args.batch:
+            t = time.perf_counter()
+            gs = synthesize_grasps(hand, inst, seeds, geos, settings=settings)
+            seconds = [(time.perf_counter() - t) / len(seeds)] * len(seeds)
+        else:
+            gs, seconds = [], []
+            for seed, geo in zip(seeds, geos):
+                t = time.perf_counter()
+                gs.append(synthesize_grasp(hand, inst, seed=seed, settings=settings, geometry=geo))
+                seconds.append(time.perf_counter() - t)
+        return [finish(inst, g, shape, sec, name) for g, shape, sec in zip(gs, shapes, seconds)]
+
     def grasp(inst, seed: int, name: str) -> tuple[dict, object]:
-        shape = np.clip(rng.standard_normal(hand.num_betas), -args.shape_clip, args.shape_clip)
-        t = time.perf_counter()
-        g = synthesize_grasp(hand, inst, seed=seed, settings=settings,
-                             geometry=HandGeometry(hand, torch.as_tensor(shape, dtype=torch.float32)))
+        return grasps(inst, [seed], name)[0]
+
+    def finish(inst, g, shape, seconds, name) -> tuple[dict, object]:
+        seed = g.seed
         rec = g.quality.to_dict() | {"object": name, "seed": seed, "template": g.template, "shape": shape.tolist(),
-                                      "seconds": time.perf_counter() - t}
+                                      "seconds": seconds}
         line = (f"{name} {seed}: {g.template}, PD {rec['penetration_depth_mm']:.2f} mm, "
                 f"IV {rec['intersection_volume_cm3']:.2f} cm3, fingers {rec['n_contact_fingers']}, "
                 f"opposition {rec['opposition_deg']:.0f} deg")
@@ -136,7 +156,9 @@ def main() -> None:
 
     rows, everything, by_category = [], [], {}
     for cat in args.categories.split(","):
-        recs = [grasp(sample_instance(cat, i), i, cat)[0] for i in range(args.per_category)]
+        k = args.per_instance
+        recs = [rec for i in range(0, args.per_category, k)
+                for rec, _ in grasps(sample_instance(cat, i // k), list(range(i, min(i + k, args.per_category))), cat)]
         rows.append(row(cat, recs))
         everything += recs
         by_category[cat] = recs

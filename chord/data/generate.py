@@ -422,6 +422,16 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
             if visibility_ok(o.mask, h.mask, maps.visible, config.view):
                 break
             continue
+        # The photo style's rule, cheapest test first: the object alone, then the forearm, then the surroundings
+        # (drawn only for a view that passed the others).
+        if not visibility_ok(o.mask, h.mask, maps.visible, config.view, np.zeros_like(o.mask)):
+            continue
+        from chord.data.photo_style import arm_occluders, occlusion
+
+        arm_hides = occlusion(maps.depth, arm_occluders(scene.arm, view.T_cam_obj, len(scene.hand_vertices)),
+                              view.T_cam_obj, view.K, res)
+        if not visibility_ok(o.mask, h.mask, maps.visible, config.view, arm_hides):
+            continue
         photo = _photo_view(config, scene, view, maps.depth, look_rng)
         if visibility_ok(o.mask, h.mask, maps.visible, config.view, photo[2]):
             break
@@ -549,7 +559,7 @@ def _run_job(job):
 def _progress(total: int, desc: str, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="item", disable=not enabled, dynamic_ncols=True, leave=True)
+    return tqdm(total=total, desc=desc, unit="sample", disable=not enabled, dynamic_ncols=True, leave=True)
 
 
 def _run(jobs: list, workers: int, bar) -> None:
@@ -565,6 +575,11 @@ def _run(jobs: list, workers: int, bar) -> None:
     with _spawn_ignoring_sigint(workers) as pool:
         for n in pool.imap_unordered(_run_job, jobs):
             bar.update(n)
+        # Done: the workers leave on the queue's sentinel. (Leaving the block terminates them with SIGTERM,
+        # which is for an interrupted run; a worker that is waiting on the task queue then needs its
+        # signal handler to run, and need not.)
+        pool.close()
+        pool.join()
 
 
 def _spawn_ignoring_sigint(workers: int):

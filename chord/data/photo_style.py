@@ -89,6 +89,23 @@ def build_arm(hand, shape: torch.Tensor, hand_vertices: np.ndarray, T_obj_wrist:
     return Arm(spec, skin, sleeve, T_obj_wrist[:3, 3].copy(), elbow_direction(spec, T_obj_wrist))
 
 
+_BACKGROUND_RES = 32
+
+
+def _enlarged(image: np.ndarray, res: int) -> np.ndarray:
+    """(res,res,C) bilinear enlargement of a small (h,w,C) image, pixel centres aligned, edges clamped."""
+
+    def weights(n: int) -> np.ndarray:  # (res, n): each output pixel's two input neighbours
+        x = np.clip((np.arange(res) + 0.5) * n / res - 0.5, 0, n - 1)
+        i = np.minimum(x.astype(int), n - 2)
+        w = np.zeros((res, n))
+        w[np.arange(res), i] = 1 - (x - i)
+        w[np.arange(res), i + 1] += x - i
+        return w
+
+    return np.einsum("yh,hwc,xw->yxc", weights(image.shape[0]), image, weights(image.shape[1]), optimize=True)
+
+
 def _arm_faces(faces: np.ndarray, n_hand: int) -> np.ndarray:
     """The faces of a hand-and-arm mesh that use an arm vertex (index >= ``n_hand``)."""
     return faces[(faces >= n_hand).any(1)]
@@ -109,6 +126,16 @@ def occlusion(maps_hand_obj_depth: np.ndarray, others: list, T_cam_obj: np.ndarr
         rays = camera_rays(K, res, res)[pixels]
         out[pixels] = RayScene(others).occluded(np.zeros_like(rays), rays, depth[pixels] * (1 - 1e-6))
     return out.reshape(res, res)
+
+
+def arm_occluders(arm: Arm, T_cam_obj: np.ndarray, n_hand: int) -> list:
+    """The ``(vertices, faces)`` (camera frame) of the grasp's forearm skin and sleeve: what hides the hand
+    in every view of the grasp, whatever the surroundings."""
+    R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
+    out = [(arm.skin[0] @ R.T + t, _arm_faces(arm.skin[1], n_hand))]
+    if arm.sleeve is not None:
+        out.append((arm.sleeve[0] @ R.T + t, arm.sleeve[1]))
+    return out
 
 
 def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndarray, up_obj: np.ndarray,
@@ -168,7 +195,8 @@ def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndar
         meshes.append(RenderMesh(item.vertices, item.faces, item.T_local_cam))
         occluders.append((item.vertices, item.faces))  # a distractor or the table can hide the hand too
     lights, ambient = sample_photo_lights(rng, up, centre)
-    background = sample_background(rng, res, res, "gradient")
+    # Walls and table fill nearly every pixel, so the smooth gradient behind them is drawn small and enlarged.
+    background = _enlarged(sample_background(rng, _BACKGROUND_RES, _BACKGROUND_RES, "gradient"), res)
     look = Look(materials, lights, ambient, background, noise_seed=int(rng.integers(1 << 31)),
                 ambient_occlusion=float(rng.uniform(0.6, 1.0)),
                 camera=sample_camera(rng, focus=float(centre[2])), sky_up=up, sky_gradient=float(rng.uniform(0.3, 0.7)))

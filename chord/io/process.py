@@ -39,6 +39,11 @@ def guard_spawning_worker() -> bool:
 
 
 def _exit_when_orphaned(parent: int) -> None:
+    # The kernel hands a process-wide signal to any thread that does not block it, but Python runs its
+    # handlers in the main thread only, and only once that thread runs Python code again: a SIGTERM that
+    # lands here while the main thread waits on the pool's task-queue lock would never be handled, and
+    # the pool's terminate() would wait for this worker forever. So this thread blocks them.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
     while True:
         if os.getppid() != parent:
             os._exit(1)

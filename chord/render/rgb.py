@@ -378,7 +378,20 @@ def _mesh_aware_smoother(mesh_id: np.ndarray, hit_index: np.ndarray, shape: tupl
     grid_id[hit_index] = mesh_id
     grid_id = grid_id.reshape(H, W)
     ids = np.unique(mesh_id)
-    weights = {int(i): gaussian_filter((grid_id == i).astype(np.float32), sigma, mode="nearest") for i in ids}
+    # Each mesh is filtered within its pixels' bounding box grown by the kernel's reach (scipy truncates the
+    # Gaussian at 4 sigma), clipped to the image: the values outside the box are zero, so the result is the
+    # whole image's, for the cost of the box (most meshes cover a small part of the picture).
+    reach = int(np.ceil(4.0 * sigma)) + 1
+    rows, cols = np.divmod(hit_index, W)
+    boxes, masks, weights, local = {}, {}, {}, {}
+    for i in ids:
+        sel = mesh_id == i
+        r, c = rows[sel], cols[sel]
+        box = (slice(max(r.min() - reach, 0), min(r.max() + reach + 1, H)),
+               slice(max(c.min() - reach, 0), min(c.max() + reach + 1, W)))
+        boxes[int(i)], masks[int(i)] = box, grid_id[box] == i
+        weights[int(i)] = gaussian_filter(masks[int(i)].astype(np.float32), sigma, mode="nearest")
+        local[int(i)] = (r - box[0].start, c - box[1].start)
 
     def smooth(values: np.ndarray) -> np.ndarray:
         grid = np.zeros(H * W, np.float32)
@@ -387,8 +400,9 @@ def _mesh_aware_smoother(mesh_id: np.ndarray, hit_index: np.ndarray, shape: tupl
         out = np.zeros(len(values), np.float32)
         for i in ids:
             sel = mesh_id == i
-            blurred = gaussian_filter(grid * (grid_id == i), sigma, mode="nearest") / np.maximum(weights[int(i)], 1e-6)
-            out[sel] = blurred.reshape(-1)[hit_index[sel]]
+            box, r, c = boxes[int(i)], *local[int(i)]
+            blurred = gaussian_filter(grid[box] * masks[int(i)], sigma, mode="nearest") / np.maximum(weights[int(i)], 1e-6)
+            out[sel] = blurred[r, c]
         return out
 
     return smooth

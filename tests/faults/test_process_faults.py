@@ -103,3 +103,24 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     for w in alive:  # do not leave them running if the test fails
         os.kill(w, signal.SIGKILL)
     assert not alive, "orphaned workers went on running"
+
+
+def test_a_workers_orphan_watcher_leaves_sigterm_to_the_main_thread():
+    """Python runs signal handlers in the main thread only: a SIGTERM the kernel handed to the watcher thread
+    would never run while the main thread waits on the pool's queue lock (a pool's terminate() then hangs),
+    so the watcher blocks SIGTERM and SIGINT, and the main thread does not."""
+    code = (
+        "import threading, chord.io.process as p\n"
+        "assert p._guard()\n"
+        "[w] = [t for t in threading.enumerate() if t.name == 'chord-orphan-watch']\n"
+        "import time; time.sleep(0.2)\n"
+        "def blocked(tid):\n"
+        "    line = [x for x in open(f'/proc/self/task/{tid}/status') if x.startswith('SigBlk:')][0]\n"
+        "    return int(line.split()[1], 16)\n"
+        "print(blocked(w.native_id), blocked(threading.main_thread().native_id))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    watcher, main = (int(x) for x in out.stdout.split())
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        bit = 1 << (int(sig) - 1)
+        assert watcher & bit and not main & bit

@@ -102,3 +102,31 @@ def test_unknown_template_name_lists_the_options():
     inst = sample_instance("mug", 0)
     with pytest.raises(ValueError, match="mug body wrap, mug handle grasp"):
         choose_template(inst, np.random.default_rng(0), "mug lid grasp")
+
+
+def test_batched_grasps_match_one_by_one(hand):
+    """Grasps optimised as one batch (different seeds, templates and hand shapes) come out as each does
+    alone: the same template, vertices within a fraction of a millimetre, the same quality figures."""
+    from chord.grasp.synthesis import FAST_GRASPS, grasp_sdfs, synthesize_grasps
+
+    inst = sample_instance("trigger_sprayer", 2)  # tip targets and a power grasp's palm: every loss term
+    grid, exact = grasp_sdfs(inst, FAST_GRASPS)
+    shapes = [torch.zeros(10), torch.linspace(-1.5, 1.5, 10)]
+    geos = [HandGeometry(hand, s) for s in shapes]
+    seeds = [4, 9]
+    batch = synthesize_grasps(hand, inst, seeds, geos, settings=FAST_GRASPS, grid=grid, exact=exact)
+    for seed, geo, b in zip(seeds, geos, batch):
+        one = synthesize_grasp(hand, inst, seed=seed, settings=FAST_GRASPS, geometry=geo, grid=grid, exact=exact)
+        assert b.template == one.template and b.seed == seed
+        assert np.abs(b.vertices - one.vertices).max() < 2e-4
+        torch.testing.assert_close(b.shape, one.shape)
+        assert abs(b.quality.penetration_depth_mm - one.quality.penetration_depth_mm) < 0.2
+        assert b.quality.contact_fingers == one.quality.contact_fingers
+    assert np.abs(batch[0].vertices - batch[1].vertices).max() > 0.005  # two different grasps
+
+
+def test_batched_grasps_need_one_hand_per_seed(hand):
+    from chord.grasp.synthesis import synthesize_grasps
+
+    with pytest.raises(ValueError, match="one hand geometry per seed"):
+        synthesize_grasps(hand, sample_instance("box", 0), [1, 2], [HandGeometry(hand)])
