@@ -130,11 +130,11 @@ def main() -> None:
             seconds = [(time.perf_counter() - t) / len(seeds)] * len(seeds)
         else:
             gs, seconds = [], []
-            for seed, geo in zip(seeds, geos):
+            for seed, geo in zip(seeds, geos, strict=True):
                 t = time.perf_counter()
                 gs.append(synthesize_grasp(hand, inst, seed=seed, settings=settings, geometry=geo))
                 seconds.append(time.perf_counter() - t)
-        return [finish(inst, g, shape, sec, name) for g, shape, sec in zip(gs, shapes, seconds)]
+        return [finish(inst, g, shape, sec, name) for g, shape, sec in zip(gs, shapes, seconds, strict=True)]
 
     def grasp(inst, seed: int, name: str) -> tuple[dict, object]:
         return grasps(inst, [seed], name)[0]

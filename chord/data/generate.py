@@ -334,7 +334,7 @@ def make_grasps(root: Path, config: GenerateConfig, category: str, index: int, g
             seeds = [derive_seed(config.seed, _GRASP, _category_key(category), index, g, attempt) for g in searching]
             results = synthesize_grasps(grasp_hand, instance, seeds, [geometry[g] for g in searching],
                                         settings=config.grasp, grid=grid, exact=exact)
-            for g, result in zip(searching, results):
+            for g, result in zip(searching, results, strict=True):
                 attempts[g] = attempt + 1
                 if result.quality.plausible or g not in best or \
                         result.quality.penetration_depth_mm < best[g].quality.penetration_depth_mm:

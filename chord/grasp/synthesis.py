@@ -251,7 +251,7 @@ def synthesize_grasps(
     R0, t0, prior, surface, tip_target, tip_on, contact_on, palm_on = [], [], [], [], [], [], [], []
     palm_mask = torch.zeros(B, V, dtype=torch.bool)
     templates = []
-    for b, (seed, geo) in enumerate(zip(seeds, geometries)):
+    for b, (seed, geo) in enumerate(zip(seeds, geometries, strict=True)):
         rng = np.random.default_rng([int(seed), 7])
         tpl = choose_template(instance, rng, template)
         templates.append(tpl)

@@ -115,7 +115,7 @@ def test_batched_grasps_match_one_by_one(hand):
     geos = [HandGeometry(hand, s) for s in shapes]
     seeds = [4, 9]
     batch = synthesize_grasps(hand, inst, seeds, geos, settings=FAST_GRASPS, grid=grid, exact=exact)
-    for seed, geo, b in zip(seeds, geos, batch):
+    for seed, geo, b in zip(seeds, geos, batch, strict=True):
         one = synthesize_grasp(hand, inst, seed=seed, settings=FAST_GRASPS, geometry=geo, grid=grid, exact=exact)
         assert b.template == one.template and b.seed == seed
         assert np.abs(b.vertices - one.vertices).max() < 2e-4
