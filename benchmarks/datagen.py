@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -55,7 +56,19 @@ def _stages(args, root: Path) -> dict:
         (root / folder).mkdir(parents=True, exist_ok=True)
     t = {"instances": 0.0, "grasps": 0.0, "views": 0.0}
     n = {"instances": 0, "grasps": 0, "views": 0}
-    G.make_instance(root, config, "bottle", 1)  # warm: imports, the hand model
+    warm = root / "warm"  # imports, the hand model, the renderer's caches: one instance, grasp and view, untimed
+    for folder in ("instances", "grasps", "samples"):
+        (warm / folder).mkdir(parents=True, exist_ok=True)
+    one = replace(config, grasps=1, views=1)
+    cat = config.categories[0]
+    G.make_instance(warm, one, cat, 0)
+    inst = G.build_instance(one, cat, 0)
+    grasp = G.make_grasp(warm, one, cat, 0, 0, instance=inst) if hasattr(G, "make_grasp") else \
+        G.make_grasps(warm, one, cat, 0, [0], instance=inst)[0]
+    scene = G.GraspScene(one, inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64), grasp,
+                         arm_seed=G.arm_seed(one, cat, 0, 0))
+    G.render_view(one, scene, cat, 0, 0, 0)
+    getattr(G, "_SDFS", {}).clear()  # no instance's grids carried into the timed part
     for cat in config.categories:
         t0 = time.perf_counter()
         inst = G.build_instance(config, cat, 0)
@@ -77,7 +90,7 @@ def _stages(args, root: Path) -> dict:
                            ("views", t3 - t2, config.grasps * config.views)):
             t[key] += dt
             n[key] += k
-    return {key: {"count": n[key], "seconds": round(t[key], 2), "per_s": round(n[key] / t[key], 3)} for key in t}
+    return {key: {"count": n[key], "seconds": round(t[key], 4), "per_s": round(n[key] / t[key], 3)} for key in t}
 
 
 def _total(args, root: Path) -> dict:

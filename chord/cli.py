@@ -820,8 +820,9 @@ def cmd_demo(args) -> int:
     if config.pose == "est" or (config.pose == "auto" and args.preceding is not None):
         preceding, iknet = _preceding_models(args.preceding, config.recon.hand_pose.ik, hand, "recon.hand_pose.ik")
     try:
-        result = run_demo(args.out, models, hand, config, preceding, iknet, workers=args.workers,
-                          progress=not args.no_progress)
+        with atomic_dir(args.out, "chord demo") as out:  # a rerun replaces the whole folder; a failed run leaves none
+            result = run_demo(out, models, hand, config, preceding, iknet, workers=args.workers,
+                              progress=not args.no_progress)
     except ValueError as e:
         raise CLIError(str(e)) from None
     print(f"wrote {args.out}/: report.html (open it in a browser), metrics.json, samples.csv, contact_sheet.png, "

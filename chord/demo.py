@@ -131,7 +131,7 @@ def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: Demo
                                          evaluation, preceding, iknet, meshes_dir=out / "meshes", progress=progress)
     seconds["reconstruct"] = time.perf_counter() - start
     start = time.perf_counter()
-    metrics = write_chord_report(rows, refs, out, {"data": str(out / "examples"), "split": "all",
+    metrics = write_chord_report(rows, refs, out, {"data": "examples", "split": "all",
                                                    "config": to_dict(evaluation)})
     items = [{**s, "mesh": rec.mesh, "label": s["sample_id"]} for s, rec in results]
     save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")

@@ -64,6 +64,10 @@ def test_demo_writes_the_report_and_reconstructs_the_prior_of_a_zero_correction(
     sources = re.findall(r'src="([^"]+)"', page)
     assert len(sources) == 5 and all((out / src).is_file() for src in sources)  # the script and 2 x 2 images
     assert (out / "plotly.min.js").stat().st_size > 1_000_000
+    # written whole into a temporary folder, then moved into place (a rerun replaces it, a failed run leaves none)
+    assert (out / ".chord-output").read_text() == "chord demo\n"
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".demo.")]
+    assert json.dumps(metrics).count(".partial") == 0
     for folder in [p for p in out.iterdir() if p.is_dir() and p.name not in ("examples", "meshes")]:
         assert {f.name for f in folder.iterdir()} >= {"input.png", "overlay.png", "two_views.png", "object.ply",
                                                        "object.obj", "hand.ply", "hand.obj"}

@@ -54,40 +54,41 @@ class GenerateConfig(Config):
 
     categories: tuple[str, ...] = ("mug", "bottle")
     """Categories to generate (chord's names; case and '-'/'_' are normalised)."""
-    instances: int = setting(10, ge=0)
+    instances: int = setting(10, ge=0, le=1_000_000)
     """Procedural object instances per category (0: only the meshes of ``objects``)."""
     objects: str = ""
     """A folder of your own meshes per category (``DIR/mug/*.obj|ply|stl``, axes in
     ``DIR/objects.json``; :mod:`chord.objects.library`), imported and added to each category
     after its procedural instances; '' for procedural instances only."""
-    grasps: int = setting(2, ge=1)
+    grasps: int = setting(2, ge=1, le=1000)
     """Synthesised grasps per instance."""
-    views: int = setting(4, ge=1)
+    views: int = setting(4, ge=1, le=10_000)
     """Camera views per grasp."""
-    res: int = setting(256, ge=8)
+    res: int = setting(256, ge=8, le=2048)
     """Side of the stored hand-centred crop, pixels."""
     seed: int = 0
     """The dataset seed: the same seed gives the same arrays."""
     split_fractions: tuple[float, float, float] = setting((0.8, 0.1, 0.1), ge=0, le=1)
     """(train, val, test) fractions of each category's instances; a category with at least 2
     instances gets a test instance, with at least 3 a validation instance."""
-    sdf_points: int = setting(100_000, ge=1)
+    sdf_points: int = setting(100_000, ge=1, le=10_000_000)
     """DeepSDF-style SDF samples stored per instance."""
     hand: str = setting("open", choices=("open", "mano"))
     """Hand model backend ('mano' reads $CHORD_MANO_PATH)."""
-    hand_shape_clip: float = setting(2.5, ge=0)
+    hand_shape_clip: float = setting(2.5, ge=0, le=5)
     """Each grasp's hand shape: 10 coefficients drawn from a standard normal (one unit is about
     one adult standard deviation) and clipped to +-this; 0 gives every grasp the mean hand."""
     grasp: GraspSettings = setting(factory=GraspSettings)
     """The grasp optimisation (chord.grasp.synthesis.GraspSettings)."""
-    grasp_tries: int = setting(3, ge=1)
+    grasp_tries: int = setting(3, ge=1, le=100)
     """Grasp seeds tried per grasp until one is plausible (else the least penetrating is kept)."""
-    supersample: int = setting(2, ge=1)
+    supersample: int = setting(2, ge=1, le=8)
     """RGB anti-aliasing samples per pixel side (the maps use pixel centres)."""
     renderer: str = setting("fast", choices=RENDERERS)
-    """RGB renderer: 'fast' (ray-cast deferred shading, ~0.15 s/image) or 'blender' (Cycles in a
-    separate Python with bpy, ~1.5 s/image; set $CHORD_BLENDER_PYTHON)."""
-    blender_samples: int = setting(16, ge=1)
+    """RGB renderer: 'fast' (ray-cast deferred shading on the CPU: about 0.15 s per 256x256 image in the
+    classic style, 0.37 s in the photo style) or 'blender' (Cycles in a separate Python with bpy,
+    ~1.5 s/image; set $CHORD_BLENDER_PYTHON)."""
+    blender_samples: int = setting(16, ge=1, le=4096)
     """Cycles samples per pixel (renderer 'blender')."""
     view: ViewSettings = setting(factory=ViewSettings)
     """Camera ranges and the visibility rule."""

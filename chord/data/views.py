@@ -46,7 +46,7 @@ class ViewSettings(Config):
     """Smallest fraction of the crop the visible object covers."""
     min_hand_visible: float = setting(0.1, ge=0, le=1)
     """Smallest visible fraction of the hand's silhouette."""
-    max_tries: int = setting(30, ge=1)
+    max_tries: int = setting(30, ge=1, le=10_000)
     """Camera draws per view before the generator gives up with an error."""
     elevation_range: tuple[float, float] = setting((-10.0, 65.0), ge=-90, le=90)
     """Photo style: the camera's elevation above the horizontal plane through the hand, degrees (uniform)."""

@@ -182,3 +182,32 @@ def test_blender_renderer_needs_its_python_and_makes_a_valid_dataset(tiny_config
     rgb = d["rgb"].astype(float)
     # the object and hand pixels differ from the background the look put behind them
     assert rgb.std() > 5 and d["visible"].any()
+
+
+def test_pool_workers_start_with_ctrl_c_ignored_and_the_parent_handler_comes_back(monkeypatch):
+    """The generator's pool is created while the parent ignores SIGINT (spawned workers inherit the ignored
+    signal, so a Ctrl-C while they start prints no traceback of theirs); the parent's handler is back after."""
+    import multiprocessing as mp
+    import signal
+
+    from chord.data import generate as G
+
+    seen = {}
+
+    class FakeContext:
+        def Pool(self, workers, initializer=None):  # noqa: N802 (multiprocessing's name)
+            seen["handler"], seen["workers"], seen["init"] = signal.getsignal(signal.SIGINT), workers, initializer
+            return "pool"
+
+    monkeypatch.setattr(mp, "get_context", lambda kind: FakeContext() if kind == "spawn" else None)
+
+    def mine(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, mine)
+    try:
+        assert G._spawn_ignoring_sigint(3) == "pool"
+        assert seen == {"handler": signal.SIG_IGN, "workers": 3, "init": G._worker_init}
+        assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, previous)

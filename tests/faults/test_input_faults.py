@@ -104,6 +104,20 @@ def test_settings_have_upper_bounds_and_no_interpolations(scene, tmp_path, capsy
     one_error(err, "margin: must be a finite number")
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--res", "100000"], "res: must be <= 2048, got 100000"),
+    (["--views", "1000000"], "views: must be <= 10000, got 1000000"),
+    (["--set", "grasp_tries=1000"], "grasp_tries: must be <= 100, got 1000"),
+    (["--set", "view.max_tries=99999"], "view.max_tries: must be <= 10000, got 99999"),
+])
+def test_dataset_sizes_have_upper_bounds_before_anything_is_written(tmp_path, capsys, flags, message):
+    out = tmp_path / "data"
+    code, _, err = run(["data", "generate", "--out", out, *flags], capsys)
+    assert code == 2
+    one_error(err, message)
+    assert not out.exists()
+
+
 def test_the_app_refuses_bad_uploads_in_its_status_line(tmp_path, monkeypatch):
     pytest.importorskip("gradio")
     from chord import app
