@@ -47,6 +47,10 @@ class ConfigError(ValueError):
         super().__init__(f"{key}: {message}" if key else message)
 
 
+SEED_MAX = 2**63 - 1
+"""The largest seed a config takes (numpy's generators take any non-negative integer; torch's, 64 bits)."""
+
+
 def setting(default: Any = dataclasses.MISSING, *, factory: Any = dataclasses.MISSING, ge: float | None = None,
             gt: float | None = None, le: float | None = None, lt: float | None = None,
             choices: Iterable | None = None) -> Any:

@@ -34,7 +34,7 @@ from pathlib import Path
 from PIL import Image
 
 from chord.bench.chord import ChordEvalConfig, evaluate_chord, mean_table, write_chord_report
-from chord.config import Config, setting, to_dict
+from chord.config import SEED_MAX, Config, setting, to_dict
 from chord.data.generate import PRESETS as DATA_PRESETS
 from chord.data.generate import generate
 from chord.hand import HandModel
@@ -53,11 +53,11 @@ class DemoConfig(Config):
 
     categories: tuple[str, ...] = ()
     """Categories of the examples (empty: every category the weights know)."""
-    examples: int = setting(1, ge=1)
+    examples: int = setting(1, ge=1, le=100)
     """Generated images per category (each a new instance)."""
-    res: int = setting(256, ge=16)
+    res: int = setting(256, ge=16, le=1024)
     """Side of the generated images (256: as the training data's crops)."""
-    seed: int = 2026
+    seed: int = setting(2026, ge=0, le=SEED_MAX)
     """Seed of the generated examples (no shipped network was trained on this seed's instances)."""
     pose: str = setting("auto", choices=("auto", "gt", "est"))
     """Poses given to G_N and G_S: the preceding models' (est; the shipped ones unless --preceding is given),

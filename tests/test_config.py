@@ -153,3 +153,31 @@ def test_presets_are_derived_from_their_base():
     assert differences(to_dict(GRASP["default"]), to_dict(GRASP["fast"])) == ["approach_iters", "close_iters",
                                                                               "settle_iters"]
     assert DIT["paper"].latent == 256 and DIT["paper"].device == "cuda" and DIT["cpu"].latent == 64
+
+
+def test_every_integer_setting_has_an_upper_bound():
+    """Integers size allocations and loops (a resolution, a count of points, an epoch count): every one a
+    config holds is bounded above, so a typo is one line, not an attempt to allocate terabytes."""
+    import dataclasses
+    import importlib
+    import pkgutil
+
+    import chord
+    from chord.config import _RULES, Config
+
+    for m in pkgutil.walk_packages(chord.__path__, "chord."):
+        if m.name.startswith(("chord.app", "chord.render.blender_script")):
+            continue  # needs gradio / runs inside Blender
+        importlib.import_module(m.name)
+
+    def subclasses(c):
+        for s in c.__subclasses__():
+            yield s
+            yield from subclasses(s)
+
+    classes = {c for c in subclasses(Config) if c.__module__.startswith("chord.")}
+    assert len(classes) > 20
+    unbounded = [f"{c.__name__}.{f.name}" for c in classes for f in dataclasses.fields(c)
+                 if str(f.type) in ("int", "tuple[int, ...]", "tuple[int, int]")
+                 and not {"le", "lt", "choices"} & set(f.metadata.get(_RULES, {}))]
+    assert unbounded == []

@@ -56,7 +56,7 @@ class ChordEvalConfig(Config):
     """The poses given to G_N and G_S: ground truth (+GT.pose) or the preceding models' (+Est.pose)."""
     recon: ReconConfig = setting(factory=ReconConfig)
     """Surface extraction and IK."""
-    limit: int = setting(0, ge=0)
+    limit: int = setting(0, ge=0, le=10**9)
     """Evaluate at most this many samples per split, spread evenly (0: all)."""
     object_maps: str = setting("gn", choices=("gn", "gt"))
     """G_S's object depth and normal maps: G_N's predictions ('gn', the method) or the sample's true ones ('gt',

@@ -46,7 +46,7 @@ class PrecedingEvalConfig(Config):
 
     hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
     """Keypoints -> hand: which IK and its settings."""
-    batch_size: int = setting(16, ge=1)
+    batch_size: int = setting(16, ge=1, le=65_536)
     """Samples per forward pass (and per batched IK call)."""
 
 

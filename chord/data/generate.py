@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from chord.config import Config, ConfigError, from_dict, require_same, setting, to_dict
+from chord.config import SEED_MAX, Config, ConfigError, from_dict, require_same, setting, to_dict
 from chord.data import comic_format as fmt
 from chord.data.views import View, ViewSettings, propose_view, visibility_ok
 from chord.grasp.synthesis import FAST_GRASPS, GraspSettings
@@ -66,7 +66,7 @@ class GenerateConfig(Config):
     """Camera views per grasp."""
     res: int = setting(256, ge=8, le=2048)
     """Side of the stored hand-centred crop, pixels."""
-    seed: int = 0
+    seed: int = setting(0, ge=0, le=SEED_MAX)
     """The dataset seed: the same seed gives the same arrays."""
     split_fractions: tuple[float, float, float] = setting((0.8, 0.1, 0.1), ge=0, le=1)
     """(train, val, test) fractions of each category's instances; a category with at least 2

@@ -28,7 +28,7 @@ from chord.geometry.camera import crop_intrinsics, hand_centred_box, look_at, pr
 class ViewSettings(Config):
     """Camera sampling ranges (metres, pixels) and the visibility thresholds."""
 
-    sensor: tuple[int, int] = setting((640, 480), ge=1)
+    sensor: tuple[int, int] = setting((640, 480), ge=1, le=16_384)
     """Full-frame sensor (width, height) in pixels; the stored crop is cut from it."""
     focal_range: tuple[float, float] = setting((480.0, 720.0), gt=0)
     """Range of the focal length in pixels (uniform)."""

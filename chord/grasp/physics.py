@@ -37,9 +37,9 @@ SIM_MAX_DISPLACEMENT_CM = 2.0
 class SimSettings(Config):
     """The simulation of :func:`simulate_grasp`."""
 
-    duration_s: float = setting(1.0, gt=0)
+    duration_s: float = setting(1.0, gt=0, le=60)
     """Simulated time, seconds."""
-    timestep_s: float = setting(0.002, gt=0)
+    timestep_s: float = setting(0.002, gt=0, le=0.1)
     """Integration step, seconds."""
     gravity: float = setting(9.81, ge=0)
     """Gravity (m/s^2), along the object's canonical -y."""
@@ -52,7 +52,7 @@ class SimSettings(Config):
     """Object density over its enclosed volume, kg/m^3."""
     coacd_threshold: float = setting(0.05, gt=0)
     """CoACD concavity threshold (smaller: more, tighter parts, slower)."""
-    max_parts: int = setting(16, ge=1)
+    max_parts: int = setting(16, ge=1, le=256)
     """Most convex parts of the object."""
     hand_squeeze: float = setting(0.0015)
     """Each hand part's points move this far (m) out from the part's centroid: the grip's squeeze.

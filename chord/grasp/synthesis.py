@@ -62,11 +62,11 @@ class GraspResult:
 class GraspSettings(Config):
     """Optimisation settings of :func:`synthesize_grasp`: iterations per stage, learning rates, loss weights."""
 
-    approach_iters: int = setting(40, ge=0)
+    approach_iters: int = setting(40, ge=0, le=100_000)
     """Adam steps of stage 1 (rigid approach, fingers at the template's pre-shape)."""
-    close_iters: int = setting(120, ge=0)
+    close_iters: int = setting(120, ge=0, le=100_000)
     """Adam steps of stage 2 (finger angles join; SDF grid)."""
-    settle_iters: int = setting(25, ge=0)
+    settle_iters: int = setting(25, ge=0, le=100_000)
     """Adam steps of stage 3 (exact distances, stronger penetration weight)."""
     lr_rot: float = setting(0.01, gt=0)
     """Learning rate of the hand's rotation (axis-angle, rad)."""
@@ -90,9 +90,9 @@ class GraspSettings(Config):
     """Weight keeping the hand's rotation near the template's (rad^2)."""
     w_object_penetration: float = setting(4.0, ge=0)
     """Weight of object surface points inside the finger-bone capsules (mm^2)."""
-    n_object_points: int = setting(4000, ge=1)
+    n_object_points: int = setting(4000, ge=1, le=1_000_000)
     """Object surface points sampled for the capsule term."""
-    grid_spacing: float = setting(0.003, gt=0)
+    grid_spacing: float = setting(0.003, ge=0.0005, le=0.05)
     """Spacing of the SDF grid of stages 1-2, metres."""
 
 

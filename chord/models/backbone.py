@@ -31,7 +31,7 @@ class BackboneConfig(Config):
 
     depth: int = setting(18, choices=(18, 34, 50))
     """ResNet depth: 18, 34 or 50."""
-    width: int = setting(32, ge=8)
+    width: int = setting(32, ge=8, le=1024)
     """Channels of the first stage (torchvision's ResNets: 64); later stages double it."""
     weights: str = ""
     """Optional local torchvision checkpoint to start from (width 64 only); '' trains from scratch."""

@@ -42,13 +42,13 @@ IN_CHANNELS = 3 + 4 + 4
 class GNConfig(Config):
     """G_N: the generator's size and the loss weights."""
 
-    input_size: int = setting(128, ge=16)
+    input_size: int = setting(128, ge=16, le=1024)
     """Side the image and maps are resized to (a multiple of 2^downsamples)."""
-    channels: int = setting(16, ge=4)
+    channels: int = setting(16, ge=4, le=1024)
     """Channels of the first convolution (pix2pixHD's ngf: 64); each downsampling doubles them."""
     downsamples: int = setting(3, ge=1, le=6)
     """Strided convolutions (pix2pixHD's global generator: 4)."""
-    blocks: int = setting(4, ge=0)
+    blocks: int = setting(4, ge=0, le=64)
     """Residual blocks at the lowest resolution (pix2pixHD: 9)."""
     norm: str = setting("instance", choices=("instance", "batch"))
     """Normalisation layers (pix2pixHD: instance)."""

@@ -77,30 +77,30 @@ class GSConfig(Config):
     hand (for HALO's occupancy)."""
     backbone: BackboneConfig = setting(factory=lambda: BackboneConfig(depth=18, width=16))
     """The image encoder of the image stream (the paper: ResNet-34/50)."""
-    input_size: int = setting(128, ge=32)
+    input_size: int = setting(128, ge=32, le=1024)
     """Side the image is resized to before the encoder (a multiple of 32)."""
-    image_dim: int = setting(16, ge=1)
+    image_dim: int = setting(16, ge=1, le=1024)
     """Width the sampled pyramid features are mapped to (the paper's 16)."""
-    shape_dim: int = setting(16, ge=1)
+    shape_dim: int = setting(16, ge=1, le=1024)
     """Width of the shape feature (the paper's 16)."""
-    code_dim: int = setting(16, ge=1)
+    code_dim: int = setting(16, ge=1, le=1024)
     """Width of each anchored latent code."""
-    anchors: int = setting(1024, ge=4)
+    anchors: int = setting(1024, ge=4, le=65_536)
     """Latent codes per category, on points spread over the prior's surface."""
-    shape_resolution: int = setting(32, ge=4)
+    shape_resolution: int = setting(32, ge=4, le=256)
     """Voxels per axis of the shape volume (even)."""
-    shape_channels: int = setting(16, ge=4)
+    shape_channels: int = setting(16, ge=4, le=1024)
     """Width of the 3D convolution network that diffuses the codes."""
     shape_conv: str = setting("dense", choices=("dense", "sparse"))
     """The diffusion network: dense Conv3d over the grid, or sparse convolutions from the anchors' voxels (spconv)."""
     cube_margin: float = setting(1.3, ge=1.0)
     """The shape volume's cube is the prior's bounding cube grown by this factor."""
-    width: int = setting(256, ge=8)
+    width: int = setting(256, ge=8, le=8192)
     """Width of the decoder's hidden layers (the paper's DeepSDF decoder: 512)."""
     prior_residual: bool = True
     """The decoder predicts a correction to the prior's own SDF at canonical x (a grid stored with the weights),
     so an untrained decoder already returns the prior at its pose; off: the SDF alone (the paper's form)."""
-    prior_grid: int = setting(48, ge=4)
+    prior_grid: int = setting(48, ge=4, le=256)
     """Points per axis of that prior-SDF grid over the shape volume's cube."""
     point_scale: float = setting(0.1, gt=0)
     """Metres per unit of the point and pose streams' coordinates."""

@@ -42,9 +42,9 @@ _WRIST, _MIDDLE_MCP = OPENPOSE_NAMES.index("wrist"), OPENPOSE_NAMES.index("middl
 class IKNetConfig(Config):
     """The IKNet MLP and its loss."""
 
-    width: int = setting(512, ge=16)
+    width: int = setting(512, ge=16, le=8192)
     """Width of the hidden layers."""
-    layers: int = setting(4, ge=1)
+    layers: int = setting(4, ge=1, le=64)
     """Hidden layers (each Linear, BatchNorm, ReLU)."""
     w_keypoints: float = setting(1.0, ge=0)
     """Weight of the mean keypoint distance (m) of the posed hand to the true keypoints."""
@@ -60,7 +60,7 @@ class HandPoseConfig(Config):
 
     ik: str = setting("optim", choices=("optim", "iknet"))
     """'optim': Levenberg-Marquardt fit (chord.hand.ik.fit_keypoints); 'iknet': the learned IKNet, one pass."""
-    iterations: int = setting(40, ge=1)
+    iterations: int = setting(40, ge=1, le=100_000)
     """LM iterations of the 'optim' fit."""
 
 

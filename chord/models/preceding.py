@@ -44,17 +44,17 @@ class PrecedingConfig(Config):
 
     backbone: BackboneConfig = setting(factory=BackboneConfig)
     """The shared image encoder."""
-    input_size: int = setting(128, ge=32)
+    input_size: int = setting(128, ge=32, le=1024)
     """Side the crop is resized to before the encoder (a multiple of 32)."""
-    head_channels: int = setting(64, ge=8)
+    head_channels: int = setting(64, ge=8, le=2048)
     """Channels of the volumetric head's deconvolutions."""
-    depth_bins: int = setting(32, ge=4)
+    depth_bins: int = setting(32, ge=4, le=1024)
     """Heatmap bins along the depth relative to the wrist."""
     depth_range: float = setting(0.5, gt=0)
     """Metres the depth bins span, centred on the wrist."""
     root_extent: float = setting(0.3, gt=0)
     """Metres whose image fills the crop at the reference depth k of the wrist-depth regression."""
-    category_embedding: int = setting(16, ge=1)
+    category_embedding: int = setting(16, ge=1, le=1024)
     """Width of the learned category embedding fed to the rotation head."""
     w_uv: float = setting(10.0, ge=0)
     """Weight of the L1 on the keypoints' and object centre's normalised image coordinates (10: these

@@ -52,7 +52,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from chord.config import Config, ConfigError, from_dict, setting, to_dict
+from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
     CodeSDF,
@@ -86,23 +86,23 @@ class DeepSDFConfig(Config):
     own (GPU) settings are the preset :data:`PAPER` (``chord config show prior.deepsdf.paper``).
     """
 
-    latent_size: int = setting(64, ge=1)
+    latent_size: int = setting(64, ge=1, le=4096)
     """Code dimension L."""
-    width: int = setting(256, ge=1)
+    width: int = setting(256, ge=1, le=8192)
     """Width of the decoder's hidden layers."""
-    layers: int = setting(8, ge=2)
+    layers: int = setting(8, ge=2, le=64)
     """Number of hidden layers of the decoder."""
-    latent_in: int = setting(4, ge=1)
+    latent_in: int = setting(4, ge=1, le=64)
     """Index (1..layers-1) of the hidden layer whose input gets [z, x] again."""
     weight_norm: bool = True
     """Weight normalisation of the hidden layers."""
     dropout: float = setting(0.0, ge=0, lt=1)
     """Dropout probability after every hidden layer during training (0: none)."""
-    epochs: int = setting(300, ge=1)
+    epochs: int = setting(300, ge=1, le=1_000_000)
     """Training epochs (each visits every shape once)."""
-    samples_per_shape: int = setting(2048, ge=1)
+    samples_per_shape: int = setting(2048, ge=1, le=1_000_000)
     """SDF samples drawn per shape per step."""
-    shapes_per_batch: int = setting(4, ge=1)
+    shapes_per_batch: int = setting(4, ge=1, le=65_536)
     """Shapes per optimiser step."""
     balanced: bool = True
     """Draw half the samples from positive and half from non-positive SDF values."""
@@ -110,7 +110,7 @@ class DeepSDFConfig(Config):
     """Initial Adam learning rate of the decoder."""
     lr_codes: float = setting(2e-3, gt=0)
     """Initial Adam learning rate of the codes."""
-    lr_interval: int = setting(100, ge=1)
+    lr_interval: int = setting(100, ge=1, le=1_000_000)
     """Both learning rates are multiplied by lr_factor every this many epochs."""
     lr_factor: float = setting(0.5, gt=0)
     """Step factor of the learning rates."""
@@ -120,19 +120,19 @@ class DeepSDFConfig(Config):
     """Standard deviation of the initial codes."""
     code_reg: float = setting(1e-4, ge=0)
     """Lambda of the code regulariser (ramped in over code_reg_ramp epochs)."""
-    code_reg_ramp: int = setting(15, ge=0)
+    code_reg_ramp: int = setting(15, ge=0, le=1_000_000)
     """Epochs over which the code regulariser ramps in."""
     code_bound: float = 1.0
     """Codes are projected into the ball of this radius after every step (<= 0: off)."""
-    mesh_resolution: int = setting(128, ge=2)
+    mesh_resolution: int = setting(128, ge=2, le=512)
     """Marching-cubes grid points per side of the prior mesh."""
-    log_every: int = setting(25, ge=1)
+    log_every: int = setting(25, ge=1, le=1_000_000)
     """A log line every this many epochs."""
-    checkpoint_every: int = setting(50, ge=1)
+    checkpoint_every: int = setting(50, ge=1, le=1_000_000)
     """With a checkpoint_dir, a checkpoint every this many epochs (and at the end)."""
     device: str = "cpu"
     """Torch device of the training ('cpu', 'cuda', 'cuda:1')."""
-    seed: int = 0
+    seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds every random choice of the build."""
 
     def check(self) -> None:

@@ -63,7 +63,7 @@ import torch
 import trimesh
 from torch import nn
 
-from chord.config import Config, ConfigError, from_dict, setting, to_dict
+from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
 from chord.prior.base import read_prior_file
 from chord.prior.data import ShapeSet
 from chord.prior.latent import (
@@ -102,25 +102,25 @@ class DITConfig(Config):
     Lengths are in normalised units unless said otherwise.
     """
 
-    latent: int = setting(64, ge=1)
+    latent: int = setting(64, ge=1, le=4096)
     """Code length."""
-    warp_hidden: int = setting(64, ge=1)
+    warp_hidden: int = setting(64, ge=1, le=4096)
     """Hidden size of the warping LSTM."""
-    warp_steps: int = setting(8, ge=1)
+    warp_steps: int = setting(8, ge=1, le=256)
     """Steps of the warping LSTM (a multiple of 4 with curriculum)."""
-    width: int = setting(128, ge=1)
+    width: int = setting(128, ge=1, le=8192)
     """Width of the template MLP."""
-    layers: int = setting(5, ge=1)
+    layers: int = setting(5, ge=1, le=64)
     """Hidden layers of the template MLP."""
     weight_norm: bool = True
     """Weight normalisation of the template MLP."""
     dropout: float = setting(0.0, ge=0, lt=1)
     """Dropout of the template MLP while training."""
-    epochs: int = setting(400, ge=0)
+    epochs: int = setting(400, ge=0, le=1_000_000)
     """Training epochs (one visit of every shape each)."""
-    samples_per_shape: int = setting(512, ge=1)
+    samples_per_shape: int = setting(512, ge=1, le=1_000_000)
     """SDF samples per shape per epoch."""
-    shapes_per_batch: int = setting(16, ge=1)
+    shapes_per_batch: int = setting(16, ge=1, le=65_536)
     """Shapes per optimiser step."""
     lr_warper: float = setting(2e-3, gt=0)
     """Initial Adam learning rate of the warper (halved every lr_step_epochs)."""
@@ -128,7 +128,7 @@ class DITConfig(Config):
     """Initial Adam learning rate of the template (halved every lr_step_epochs)."""
     lr_codes: float = setting(4e-3, gt=0)
     """Initial Adam learning rate of the codes (halved every lr_step_epochs)."""
-    lr_step_epochs: int = setting(150, ge=1)
+    lr_step_epochs: int = setting(150, ge=1, le=1_000_000)
     """Epochs between halvings of the learning rates."""
     clamp: float = setting(0.1, gt=0)
     """SDF clamping distance."""
@@ -146,25 +146,25 @@ class DITConfig(Config):
     """Weight of the point-pair (Lipschitz) warp regulariser."""
     pointpair_k: float = setting(0.5, ge=0)
     """Lipschitz slack k of the point-pair regulariser."""
-    pair_anchors: int = setting(64, ge=1)
+    pair_anchors: int = setting(64, ge=1, le=65_536)
     """Samples of a shape paired with all its other samples (fewer than samples_per_shape)."""
-    ramp_epochs: int = setting(30, ge=1)
+    ramp_epochs: int = setting(30, ge=1, le=1_000_000)
     """Warm-up length of the regularisers (DIT: 100)."""
-    checkpoint_every: int = setting(50, ge=1)
+    checkpoint_every: int = setting(50, ge=1, le=1_000_000)
     """Epochs between checkpoints (with a checkpoint_dir)."""
-    log_every: int = setting(25, ge=1)
+    log_every: int = setting(25, ge=1, le=1_000_000)
     """Epochs between log lines."""
-    mesh_resolution: int = setting(96, ge=8)
+    mesh_resolution: int = setting(96, ge=8, le=512)
     """Marching-cubes grid of the template mesh."""
-    fit_iterations: int = setting(300, ge=1)
+    fit_iterations: int = setting(300, ge=1, le=1_000_000)
     """Default Adam steps of fit_instance."""
-    fit_samples: int = setting(4096, ge=1)
+    fit_samples: int = setting(4096, ge=1, le=1_000_000)
     """Default balanced samples per step of fit_instance."""
     fit_lr: float = setting(5e-3, gt=0)
     """Default initial learning rate of fit_instance."""
     device: str = "cpu"
     """Torch device of the training ('cpu', 'cuda')."""
-    seed: int = 0
+    seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds every random choice of the build."""
 
     def check(self) -> None:

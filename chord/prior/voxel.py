@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from chord.config import Config, setting, to_dict
+from chord.config import SEED_MAX, Config, setting, to_dict
 from chord.geometry.marching import grid_points, mesh_from_grid
 from chord.objects.sdf import MeshSDF, sample_surface_points
 from chord.objects.sdf_grid import SdfGrid
@@ -36,13 +36,13 @@ from chord.prior.data import ShapeSet
 class VoxelConfig(Config):
     """Settings of the voxel-mean prior."""
 
-    resolution: int = setting(64, ge=8)
+    resolution: int = setting(64, ge=8, le=512)
     """Grid points per side of the cube of side 2 * scale around the canonical origin."""
     truncation_voxels: float = setting(4.0, gt=0)
     """Truncation of the signed distances, in voxels."""
-    surface_samples: int = setting(200_000, ge=1000)
+    surface_samples: int = setting(200_000, ge=1000, le=100_000_000)
     """Surface samples per instance that the distances are measured to."""
-    seed: int = 0
+    seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds the surface samples (instance i uses seed + i)."""
     align: str = setting("extent", choices=("extent", "none"))
     """Map each instance onto the mean bounding box before averaging (extent), or average them as they are."""

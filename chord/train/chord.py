@@ -51,12 +51,12 @@ class ChordDataConfig(Config):
     """Folder of the category priors, ``<category>_<prior_method>.prior`` (chord prior build)."""
     prior_method: str = setting("dit", choices=("voxel", "deepsdf", "dit"))
     """Which prior files to use (the paper's best: dit)."""
-    prior_resolution: int = setting(40, ge=0)
+    prior_resolution: int = setting(40, ge=0, le=256)
     """The priors are re-extracted at this many grid points per axis (0: as stored): light meshes to render
     and to ship, the same in training and reconstruction."""
-    image_size: int = setting(128, ge=16)
+    image_size: int = setting(128, ge=16, le=1024)
     """Side of the networks' images and maps (the dataset's side divided by an integer)."""
-    sdf_points: int = setting(1024, ge=1)
+    sdf_points: int = setting(1024, ge=1, le=1_000_000)
     """SDF samples per G_S training item (drawn afresh every epoch)."""
     far_fraction: float = setting(0.125, ge=0, le=1)
     """Share of each G_S item's SDF samples drawn from the far field: uniform points in the ball of radius
@@ -68,7 +68,7 @@ class ChordDataConfig(Config):
     """Radius of the far-field ball, in prior bounding-sphere radii (:func:`chord.geometry.mesh.bounding_sphere`).
     The extraction cube is axis-aligned in the camera frame, so in the prior's frame it is turned any way: its
     corners reach 1.3 x sqrt(3) = 2.25 radii. 2.4 leaves room for the prior's pose error."""
-    variants: int = setting(1, ge=1)
+    variants: int = setting(1, ge=1, le=1000)
     """Perturbation draws per sample, rendered once (epoch e uses draw e % variants)."""
     perturb: PerturbConfig = setting(factory=PerturbConfig)
     """Sizes of the pose perturbations."""

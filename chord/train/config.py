@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from chord.config import Config, ConfigError, setting
+from chord.config import SEED_MAX, Config, ConfigError, setting
 
 
 @dataclass(frozen=True)
 class TrainConfig(Config):
     """How a network is trained (the ``train`` part of every experiment config)."""
 
-    epochs: int = setting(30, ge=1)
+    epochs: int = setting(30, ge=1, le=1_000_000)
     """Training epochs."""
-    batch_size: int = setting(16, ge=1)
+    batch_size: int = setting(16, ge=1, le=65_536)
     """Samples per optimiser step on each device."""
     optimizer: str = setting("adam", choices=("adam", "adamw"))
     """Optimiser: 'adam' or 'adamw' (decoupled weight decay)."""
@@ -21,7 +21,7 @@ class TrainConfig(Config):
     """Initial learning rate."""
     weight_decay: float = setting(0.0, ge=0)
     """Weight decay (L2 for 'adam', decoupled for 'adamw')."""
-    lr_milestones: tuple[int, ...] = setting((20,), ge=1)
+    lr_milestones: tuple[int, ...] = setting((20,), ge=1, le=1_000_000)
     """Epochs after which the learning rate is multiplied by lr_factor (a step schedule)."""
     lr_factor: float = setting(0.1, gt=0, le=1)
     """Factor of each learning-rate step."""
@@ -29,21 +29,21 @@ class TrainConfig(Config):
     """Clip the gradient norm to this value (0: no clipping)."""
     accelerator: str = setting("cpu", choices=("cpu", "gpu", "cuda", "mps", "auto"))
     """Hardware: 'cpu', 'gpu' (CUDA), 'mps' or 'auto'."""
-    devices: int = setting(1, ge=1)
+    devices: int = setting(1, ge=1, le=1024)
     """Devices (GPUs, or CPU processes with a ddp strategy) per node."""
-    num_nodes: int = setting(1, ge=1)
+    num_nodes: int = setting(1, ge=1, le=1024)
     """Machines; with more than one, launch one process per device on every node (SLURM: srun)."""
     strategy: str = setting("auto", choices=("auto", "ddp", "ddp_spawn", "ddp_find_unused_parameters_true"))
     """Distribution strategy: 'auto' (one device), 'ddp' (one process per device; gloo on CPU, NCCL on GPU)."""
     precision: str = setting("32-true", choices=("32-true", "16-mixed", "bf16-mixed", "64-true"))
     """Numerical precision of the training."""
-    num_workers: int = setting(1, ge=0)
+    num_workers: int = setting(1, ge=0, le=256)
     """Data-loader worker processes per device (0: load in the main process)."""
-    seed: int = 0
+    seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds the initial weights, the sample order and every augmentation (same seed, same run)."""
-    log_every_steps: int = setting(10, ge=1)
+    log_every_steps: int = setting(10, ge=1, le=10**9)
     """Optimiser steps between logged training losses."""
-    val_every_epochs: int = setting(1, ge=1)
+    val_every_epochs: int = setting(1, ge=1, le=1_000_000)
     """Epochs between validation passes (and best-checkpoint updates)."""
     monitor: str = "val/total"
     """Logged metric that picks the best checkpoint (lower is better)."""

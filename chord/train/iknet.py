@@ -51,9 +51,9 @@ class IKNetExperiment(Config):
     train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=40, batch_size=256, lr=1e-3, lr_milestones=(30,),
                                                              num_workers=0, monitor="val/keypoints"))
     """Optimiser, schedule, hardware."""
-    hands: int = setting(32768, ge=1)
+    hands: int = setting(32768, ge=1, le=10_000_000)
     """Random hands within the joint limits in the training set."""
-    data_copies: int = setting(8, ge=0)
+    data_copies: int = setting(8, ge=0, le=1000)
     """Copies of each train-split grasp pose of --data (random global rotation, jittered fingers, random shape)."""
     data_jitter: float = setting(0.05, ge=0)
     """SD (rad) of the jitter added to the finger angles of each data-pose copy."""
@@ -61,7 +61,7 @@ class IKNetExperiment(Config):
     """Input keypoint noise: per hand and epoch, Gaussian with an SD drawn uniformly from [0, noise_mm] mm."""
     shape_clip: float = setting(2.5, gt=0)
     """Shape coefficients are standard normal, clipped to +-shape_clip."""
-    val_hands: int = setting(2048, ge=1)
+    val_hands: int = setting(2048, ge=1, le=1_000_000)
     """Held-out random hands for validation (noise of SD noise_mm/2)."""
 
 
