@@ -24,6 +24,7 @@ from pathlib import Path
 from chord.io.atomic import atomic_path
 from chord.io.checksum import sha256_file
 from chord.io.weights import BUDGET_BYTES, WEIGHTS_DIR, export_weights, read_checkpoint, read_manifest
+from chord.version import code_version
 
 
 def main() -> int:
@@ -54,7 +55,7 @@ def main() -> int:
              "data_command": args.data_command, "training": {"command": args.train_command,
                                                               "seconds": args.train_seconds,
                                                               "hardware": args.hardware},
-             "test_metrics": metrics}
+             "test_metrics": metrics, "code": code_version()}
     entries = [e for e in read_manifest() if e["name"] != args.name] + [entry]
     total = sum(e["bytes"] if e is entry else (WEIGHTS_DIR / e["file"]).stat().st_size for e in entries)
     if total > BUDGET_BYTES:

@@ -82,6 +82,7 @@ from chord.prior.base import prior_fingerprint
 from chord.recon.pipeline import ReconConfig
 from chord.train.chord import PRESETS as CHORD_PRESETS
 from chord.train.chord import ChordDataConfig, ChordExperiment, dataset_categories, stage_experiment, train_chord
+from chord.version import code_version
 
 
 @dataclass(frozen=True)
@@ -465,7 +466,7 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
         "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused[main]},
         "seeds": {"gn": e.gn.train.seed, "gs": e.gs.train.seed},
         "hardware": hardware(e.gs.train.accelerator),
-        "run": str(plan.run), "overrides": list(row.overrides), "config": to_dict(e),
+        "run": str(plan.run), "overrides": list(row.overrides), "config": to_dict(e), "code": code_version(),
     }
     write_json(record_path, record)
     return record

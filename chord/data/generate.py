@@ -628,10 +628,14 @@ def all_files(files: dict[str, list[str]]) -> list[str]:
 
 def base_manifest(config: GenerateConfig) -> dict:
     """The manifest of a dataset being generated (status ``"in progress"``); a function of the
-    config alone, so every run and every shard of a config writes the same one."""
+    config and the code (``code``: :func:`chord.version.code_version`) alone, so every run and every
+    shard of a config writes the same one."""
+    from chord.version import code_version
+
     return {
         "format": fmt.FORMAT_NAME,
         "version": fmt.FORMAT_VERSION,
+        "code": code_version(),
         "config": to_dict(config),
         "seed": config.seed,
         "splits": make_splits(config),

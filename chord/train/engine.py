@@ -3,6 +3,7 @@
 A run lives in one folder::
 
     RUN/config.yaml              the resolved experiment config (written atomically)
+    RUN/code.json                the code that ran it (chord.version.code_version: version, commit, dirty)
     RUN/checkpoints/last.ckpt    the end of the latest epoch (resume point)
     RUN/checkpoints/best.ckpt    the lowest ``train.monitor`` so far
     RUN/logs/version_K/          CSV logs (metrics.csv) of the K-th start of the run
@@ -28,6 +29,7 @@ train.strategy=ddp``. On a SLURM cluster launch one task per GPU, e.g.::
 
 from __future__ import annotations
 
+import json
 import logging
 import warnings
 from collections.abc import Callable, Iterable
@@ -43,10 +45,12 @@ from chord.io.atomic import atomic_path
 from chord.train.config import TrainConfig
 from chord.train.curves import TrainingCurves
 from chord.train.module import TaskModule
+from chord.version import code_version
 
 log = logging.getLogger(__name__)
 
 CONFIG_FILE = "config.yaml"
+CODE_FILE = "code.json"
 CHECKPOINT_KEY = "chord_config"
 RESUME_FREE = ("train.epochs", "train.num_workers")
 """Config fields that may differ when a run is resumed (they do not change the epochs already run)."""
@@ -135,6 +139,8 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / CONFIG_FILE) as tmp:
         tmp.write_text(to_yaml(config))
+    with atomic_path(out / CODE_FILE) as tmp:  # which code trained it (a resume by other code overwrites it)
+        tmp.write_text(json.dumps(code_version(), indent=1) + "\n")
     train = config if isinstance(config, TrainConfig) else getattr(config, "train", None)
     if not isinstance(train, TrainConfig):
         raise TypeError(f"{type(config).__name__} has no `train: TrainConfig` field")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field, replace
 
 import pytest
@@ -68,6 +69,9 @@ def test_fit_drives_the_loss_down_and_writes_the_run_folder(tmp_path):
     result = _run(cfg, tmp_path / "run")
     assert result.metrics["val/total"] < 0.01 * Points(16, seed=1).y.var().item()
     assert (tmp_path / "run" / "config.yaml").read_text().startswith("width: 1")
+    from chord.version import code_version
+
+    assert json.loads((tmp_path / "run" / "code.json").read_text()) == code_version()
     assert result.last.is_file() and result.best == tmp_path / "run" / "checkpoints" / "best.ckpt"
     ck = torch.load(result.last, map_location="cpu", weights_only=True)
     assert ck["chord_config"] == to_dict(cfg) and ck["epoch"] == 24
