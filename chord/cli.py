@@ -28,11 +28,14 @@ def atomic_dir(path: Path, what: str):
     return _atomic_dir(path, what)
 
 
+HAND_BACKENDS = ("open", "mano")
+
+
 def _add_hand_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--hand",
-        choices=("open", "mano"),
-        default=os.environ.get("CHORD_HAND_MODEL", "open"),
+        choices=HAND_BACKENDS,
+        default=os.environ.get("CHORD_HAND_MODEL", "open").strip().lower() or "open",
         help="hand model backend (default: $CHORD_HAND_MODEL or 'open', the shipped open hand)",
     )
     parser.add_argument(
@@ -1250,9 +1253,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser(
-        "demo", help="reconstruct freshly generated examples of every category and write report.html",
-        description="The main job on the embedded defaults: generate one image of a hand holding an unseen object "
-        "of each category (chord data generate, fast grasps), reconstruct each with CHORD (G_N, G_S, coarse-to-fine "
+        "demo", help="reconstruct example images of every category (unseen objects) and write report.html",
+        description="The main job on the embedded defaults: one image of a hand holding an unseen object of each "
+        "category (the shipped examples, chord/examples/demo, for the default settings; other settings generate "
+        "their own with chord data generate, fast grasps), reconstruct each with CHORD (G_N, G_S, coarse-to-fine "
         "marching cubes; shipped weights unless --ckpt), score it against the ground truth as `chord eval chord` "
         "does, and write OUT/report.html (input, overlay, metrics and a rotatable 3D view per example; local files "
         "only), metrics.json, samples.csv, contact_sheet.png and one folder per example. Poses: see --set pose.",
@@ -1358,6 +1362,14 @@ def join_axis_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _debug() -> bool:
+    """``$CHORD_DEBUG``: "1" shows the traceback of an error as well as its line; "", "0" or unset do not."""
+    value = os.environ.get("CHORD_DEBUG", "").strip()
+    if value not in ("", "0", "1"):
+        print(f"chord: warning: $CHORD_DEBUG must be 0 or 1, got {value!r}; taken as 0", file=sys.stderr)
+    return value == "1"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``chord`` console script; returns the exit status."""
     argv = join_axis_values(sys.argv[1:] if argv is None else list(argv))
@@ -1376,6 +1388,10 @@ def main(argv: list[str] | None = None) -> int:
         _check_common_arguments(args)
         return args.func(args)
     except (CLIError, FileNotFoundError, ValueError, PermissionError, IsADirectoryError, NotADirectoryError) as e:
+        if _debug():  # CHORD_DEBUG=1: the traceback too, to tell an internal bug from bad input
+            import traceback
+
+            traceback.print_exc()
         print(f"chord: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -1424,6 +1440,9 @@ def _check_common_arguments(args) -> None:
     ``bottle``)."""
     from chord.io.validate import check_output_path
 
+    hand = getattr(args, "hand", None)
+    if isinstance(hand, str) and hand not in HAND_BACKENDS:  # argparse checks a typed --hand, not its default
+        raise CLIError(f"$CHORD_HAND_MODEL: must be one of {', '.join(HAND_BACKENDS)}, got {hand!r}")
     out = getattr(args, "out", None)
     if isinstance(out, Path):
         check_output_path(out, getattr(args, "out_kind", "file"))

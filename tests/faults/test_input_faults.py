@@ -140,3 +140,27 @@ def test_a_corrupt_hand_landmarker_bundle_is_one_line(scene, tmp_path, capsys):
     code, _, err = run([*args, "--landmarker", bad], capsys)
     assert code == 2
     one_error(err, f"{bad}: not a usable hand landmarker bundle")
+
+
+def test_environment_variables_are_checked_like_flags(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CHORD_HAND_MODEL", "xyz")
+    code, _, err = run(["hand", "export", "--out", tmp_path / "h.obj"], capsys)
+    assert code == 2
+    one_error(err, "$CHORD_HAND_MODEL: must be one of open, mano, got 'xyz'")
+    monkeypatch.setenv("CHORD_HAND_MODEL", "MANO")  # the backend named in capitals is the backend, not the open hand
+    monkeypatch.delenv("CHORD_MANO_PATH", raising=False)
+    code, _, err = run(["hand", "export", "--out", tmp_path / "h.obj"], capsys)
+    assert code == 2
+    one_error(err, "--hand mano needs --mano-path")
+    assert not (tmp_path / "h.obj").exists()
+
+
+def test_chord_debug_shows_the_traceback_too(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("CHORD_MANO_PATH", raising=False)
+    args = ["hand", "export", "--hand", "mano", "--out", tmp_path / "h.obj"]
+    code, _, err = run(args, capsys)
+    assert code == 2 and "Traceback" not in err
+    monkeypatch.setenv("CHORD_DEBUG", "1")
+    code, _, err = run(args, capsys)
+    assert code == 2 and "Traceback (most recent call last)" in err and "_load_hand" in err
+    assert err.rstrip().splitlines()[-1].startswith("chord: error: --hand mano needs --mano-path")
