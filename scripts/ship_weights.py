@@ -23,8 +23,8 @@ from pathlib import Path
 
 from chord.io.atomic import atomic_path
 from chord.io.checksum import sha256_file
+from chord.io.version import code_version
 from chord.io.weights import BUDGET_BYTES, WEIGHTS_DIR, export_weights, read_checkpoint, read_manifest
-from chord.version import code_version
 
 
 def main() -> int:

@@ -11,7 +11,7 @@ import subprocess
 import pytest
 
 import chord
-from chord.version import REPOSITORY, code_version
+from chord.io.version import REPOSITORY, code_version
 
 
 @pytest.mark.skipif(shutil.which("git") is None or not (REPOSITORY / ".git").exists(), reason="needs a git checkout")

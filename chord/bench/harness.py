@@ -77,12 +77,12 @@ from chord.bench.report import write_json
 from chord.bench.table_report import record_poses, write_table
 from chord.bench.tables import Row, Table, row_overrides_ok
 from chord.config import Config, resolve, setting, to_dict
+from chord.io.version import code_version
 from chord.models.backbone import BackboneConfig
 from chord.prior.base import prior_fingerprint
 from chord.recon.pipeline import ReconConfig
 from chord.train.chord import PRESETS as CHORD_PRESETS
 from chord.train.chord import ChordDataConfig, ChordExperiment, dataset_categories, stage_experiment, train_chord
-from chord.version import code_version
 
 
 @dataclass(frozen=True)

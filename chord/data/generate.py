@@ -628,9 +628,9 @@ def all_files(files: dict[str, list[str]]) -> list[str]:
 
 def base_manifest(config: GenerateConfig) -> dict:
     """The manifest of a dataset being generated (status ``"in progress"``); a function of the
-    config and the code (``code``: :func:`chord.version.code_version`) alone, so every run and every
+    config and the code (``code``: :func:`chord.io.version.code_version`) alone, so every run and every
     shard of a config writes the same one."""
-    from chord.version import code_version
+    from chord.io.version import code_version
 
     return {
         "format": fmt.FORMAT_NAME,

@@ -3,7 +3,7 @@
 A run lives in one folder::
 
     RUN/config.yaml              the resolved experiment config (written atomically)
-    RUN/code.json                the code that ran it (chord.version.code_version: version, commit, dirty)
+    RUN/code.json                the code that ran it (chord.io.version.code_version: version, commit, dirty)
     RUN/checkpoints/last.ckpt    the end of the latest epoch (resume point)
     RUN/checkpoints/best.ckpt    the lowest ``train.monitor`` so far
     RUN/logs/version_K/          CSV logs (metrics.csv) of the K-th start of the run
@@ -42,10 +42,10 @@ from pytorch_lightning.loggers import CSVLogger, TensorBoardLogger
 
 from chord.config import Config, ConfigError, require_same, resolve, to_dict, to_yaml
 from chord.io.atomic import atomic_path
+from chord.io.version import code_version
 from chord.train.config import TrainConfig
 from chord.train.curves import TrainingCurves
 from chord.train.module import TaskModule
-from chord.version import code_version
 
 log = logging.getLogger(__name__)
 

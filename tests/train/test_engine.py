@@ -69,7 +69,7 @@ def test_fit_drives_the_loss_down_and_writes_the_run_folder(tmp_path):
     result = _run(cfg, tmp_path / "run")
     assert result.metrics["val/total"] < 0.01 * Points(16, seed=1).y.var().item()
     assert (tmp_path / "run" / "config.yaml").read_text().startswith("width: 1")
-    from chord.version import code_version
+    from chord.io.version import code_version
 
     assert json.loads((tmp_path / "run" / "code.json").read_text()) == code_version()
     assert result.last.is_file() and result.best == tmp_path / "run" / "checkpoints" / "best.ckpt"
