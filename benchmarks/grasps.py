@@ -155,7 +155,7 @@ def main() -> None:
         return rec, g
 
     rows, everything, by_category = [], [], {}
-    for cat in args.categories.split(","):
+    for cat in (args.categories.split(",") if args.per_category > 0 else []):  # --per-category 0: imported only
         k = args.per_instance
         recs = [rec for i in range(0, args.per_category, k)
                 for rec, _ in grasps(sample_instance(cat, i // k), list(range(i, min(i + k, args.per_category))), cat)]
