@@ -1,12 +1,12 @@
 """Dataset generation speed, end to end, beside a previous version of the generator, in one run.
 
-Usage: .venv/bin/python benchmarks/datagen.py [--baseline datagen-v1] [--no-baseline]
+Usage: .venv/bin/python benchmarks/datagen.py [--baseline REV] [--no-baseline]
        [--categories mug,bottle,box,knife,camera,trigger_sprayer] [--instances 2] [--grasps 2]
        [--views 12] [--res 256] [--workers 2] [--json PATH]
 
 For this working tree and for the ``--baseline`` revision (checked out into a temporary git
-worktree; default the tag ``datagen-v1``, the generator before batched grasps: 0.77 samples/s
-measured on 2026-12-21), in turn, with the same config (default look, default grasp settings,
+worktree; default commit 1c7c467, tagged ``datagen-v1`` where the tag was fetched: the generator
+before batched grasps, 0.77 samples/s at 4 views per grasp on 2026-12-21), in turn, with the same config (default look, default grasp settings,
 ``--instances`` per category x ``--grasps`` x ``--views`` at ``--res``):
 
 - **total**: that version's own ``chord.data.generate.generate`` with ``--workers`` processes
@@ -32,7 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_BASELINE = "datagen-v1"
+DEFAULT_BASELINE = "1c7c4673059767ed2c4765c975212d67d1c35134"  # the generator before batched grasps (tag datagen-v1)
 
 
 def _config(args):

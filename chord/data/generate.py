@@ -573,14 +573,38 @@ def _run(jobs: list, workers: int, bar) -> None:
         finally:
             torch.set_num_threads(threads)
         return
-    with _spawn_ignoring_sigint(workers) as pool:
+    pool = _spawn_ignoring_sigint(workers)
+    try:
         for n in pool.imap_unordered(_run_job, jobs):
             bar.update(n)
-        # Done: the workers leave on the queue's sentinel. (Leaving the block terminates them with SIGTERM,
-        # which is for an interrupted run; a worker that is waiting on the task queue then needs its
-        # signal handler to run, and need not.)
-        pool.close()
-        pool.join()
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    # Done: the workers leave on the queue's sentinel (no signal needed).
+    pool.close()
+    pool.join()
+
+
+STOP_GRACE_SECONDS = 10.0
+"""How long an interrupted run waits for its workers to leave on SIGTERM before it kills them."""
+
+
+def _stop_workers(pool) -> None:
+    """End an interrupted run's workers. The pool's own ``terminate`` (in a helper thread, so that its order
+    stays: take the task queue's lock, then SIGTERM the workers, each of which deletes its temporaries and
+    exits) gets :data:`STOP_GRACE_SECONDS`; a worker still alive then (its handler could not run: its main
+    thread waits in a call no signal interrupts) is killed, which lets ``terminate`` finish."""
+    import threading
+
+    workers = list(pool._pool)
+    stopper = threading.Thread(target=pool.terminate, name="chord-pool-stop", daemon=True)
+    stopper.start()
+    stopper.join(STOP_GRACE_SECONDS)
+    if stopper.is_alive():
+        for p in workers:
+            if p.exitcode is None:
+                p.kill()
+        stopper.join(STOP_GRACE_SECONDS)
 
 
 def _spawn_ignoring_sigint(workers: int):
@@ -698,9 +722,14 @@ def make_items(root: Path, config: GenerateConfig, items: list[tuple[str, int]],
     grasps, their views (the instance is built once, and its grasps optimised as one batch)."""
     todo = [(str(root), config, (c, i)) for c, i in items if not instance_complete(root, config, c, i)]
     total = len(items) * config.grasps * config.views
-    with _progress(total, "samples", progress) as bar:
-        bar.update(total - len(todo) * config.grasps * config.views)
-        _run(todo, workers, bar)
+    try:
+        with _progress(total, "samples", progress) as bar:
+            bar.update(total - len(todo) * config.grasps * config.views)
+            _run(todo, workers, bar)
+    except BaseException:
+        # A worker stopped by SIGKILL (see _stop_workers) leaves its file in progress: remove this run's.
+        fmt.remove_stale_temporaries(root, {fmt.instance_id(c, i) for c, i in items})
+        raise
 
 
 def begin_run(root: Path, config: GenerateConfig, log=print, instances: Collection[str] | None = None,

@@ -211,3 +211,40 @@ def test_pool_workers_start_with_ctrl_c_ignored_and_the_parent_handler_comes_bac
         assert signal.getsignal(signal.SIGINT) is mine
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _ignore_sigterm(ready_dir):
+    import os
+    import signal
+    from pathlib import Path
+
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    (Path(ready_dir) / str(os.getpid())).touch()
+
+
+def _sleep(seconds):
+    import time
+
+    time.sleep(seconds)
+    return seconds
+
+
+def test_an_interrupted_pool_kills_the_workers_a_sigterm_cannot_stop(monkeypatch, tmp_path):
+    """_stop_workers gives SIGTERM its grace period, then kills what is left, and returns."""
+    import multiprocessing as mp
+    import time
+
+    from chord.data import generate as G
+
+    monkeypatch.setattr(G, "STOP_GRACE_SECONDS", 1.0)
+    pool = mp.get_context("spawn").Pool(2, initializer=_ignore_sigterm, initargs=(str(tmp_path),))
+    pool.map_async(_sleep, [30, 30])
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.iterdir())) < 2:  # both workers started, deaf to SIGTERM
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    workers = list(pool._pool)
+    start = time.monotonic()
+    G._stop_workers(pool)
+    assert time.monotonic() - start < 10
+    assert [p.exitcode for p in workers] == [-9, -9]
