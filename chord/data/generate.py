@@ -585,7 +585,7 @@ def _run(jobs: list, workers: int, bar) -> None:
     pool.join()
 
 
-STOP_GRACE_SECONDS = 10.0
+STOP_GRACE_SECONDS = 5.0
 """How long an interrupted run waits for its workers to leave on SIGTERM before it kills them."""
 
 

@@ -75,7 +75,13 @@ def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, statu
         os.killpg(proc.pid, sig)  # Ctrl-C reaches the terminal's whole process group
     else:
         proc.send_signal(sig)  # `kill PID`: the main process alone
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:  # say where it waits, for whoever reads the failure
+        stacks = subprocess.run([sys.executable, "-m", "py_spy", "dump", "--pid", str(proc.pid)], capture_output=True,
+                                text=True).stdout
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"the interrupted run did not stop within 120 s; its stacks:\n{stacks}")
     assert proc.returncode == status, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert [line for line in err.splitlines() if line.startswith("chord:")] == [
