@@ -55,8 +55,10 @@ def _start(out: Path) -> subprocess.Popen:
            "--instances", "60", "--views", "1", "--res", "32", "--sdf-points", "200", "--workers", "2",
            "--no-progress"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # As from a terminal: Ctrl-C at its default, whatever this test process inherited or was left with
+    # (an ignored SIGINT is inherited across exec, and Python then installs no KeyboardInterrupt handler).
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 240
     while len(_guarded_workers(proc.pid)) < 2 or not list((out / "instances").glob("*.npz")):
         assert proc.poll() is None, proc.communicate()
@@ -77,11 +79,11 @@ def test_an_interrupt_is_one_line_and_leaves_no_temporaries(tmp_path, sig, statu
         proc.send_signal(sig)  # `kill PID`: the main process alone
     try:
         _, err = proc.communicate(timeout=120)
-    except subprocess.TimeoutExpired:  # say where it waits, for whoever reads the failure
-        stacks = subprocess.run([sys.executable, "-m", "py_spy", "dump", "--pid", str(proc.pid)], capture_output=True,
-                                text=True).stdout
+    except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail(f"the interrupted run did not stop within 120 s; its stacks:\n{stacks}")
+        out, err = proc.communicate()
+        pytest.fail(f"the interrupted run did not stop within 120 s (this process's SIGINT handler: "
+                    f"{signal.getsignal(signal.SIGINT)}); its last output: {(out + err)[-1500:]}")
     assert proc.returncode == status, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert [line for line in err.splitlines() if line.startswith("chord:")] == [
