@@ -433,7 +433,7 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
                               view.T_cam_obj, view.K, res)
         if not visibility_ok(o.mask, h.mask, maps.visible, config.view, arm_hides):
             continue
-        photo = _photo_view(config, scene, view, maps.depth, look_rng)
+        photo = _photo_view(config, scene, view, maps.depth, look_rng, arm_hides)
         if visibility_ok(o.mask, h.mask, maps.visible, config.view, photo[2]):
             break
     else:
@@ -497,17 +497,18 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
 
 
 def _photo_view(config: GenerateConfig, scene: GraspScene, view: View, near_depth: np.ndarray,
-                look_rng: np.random.Generator) -> tuple:
+                look_rng: np.random.Generator, arm_hides: np.ndarray) -> tuple:
     """The photo style's meshes, look and occlusion mask of a proposed view (``(meshes, look,
     occluded)``, see :func:`chord.data.photo_style.photo_meshes_and_look`); ``near_depth`` (H,W) is
-    the depth of the nearer of hand and object (0 where neither)."""
+    the depth of the nearer of hand and object (0 where neither), ``arm_hides`` (H,W) what the forearm
+    hides there (the occlusion mask adds the surroundings')."""
     from chord.data.photo_style import occlusion, photo_meshes_and_look
 
     R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
     obj_cam, hand_cam = scene.obj_vertices @ R.T + t, scene.hand_vertices @ R.T + t
     meshes, look, occluders = photo_meshes_and_look(look_rng, scene.arm, view.T_cam_obj, view.up, obj_cam,
                                                     scene.obj_faces, hand_cam, config.res, scene.skin_regions)
-    return meshes, look, occlusion(near_depth, occluders, view.T_cam_obj, view.K, config.res)
+    return meshes, look, arm_hides | occlusion(near_depth, occluders, view.T_cam_obj, view.K, config.res)
 
 
 def instance_complete(root: Path, config: GenerateConfig, category: str, index: int) -> bool:

@@ -150,7 +150,8 @@ def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndar
     Returns:
         ``(meshes, look, occluders)``: the :class:`chord.render.rgb.RenderMesh` list (object, hand
         and arm as one mesh, [sleeve], surroundings), its :class:`chord.render.appearance.Look`, and
-        the ``(vertices, faces)`` of what can hide the hand or object (arm, sleeve, occluders).
+        the ``(vertices, faces)`` of the surroundings, which can hide the hand or object (the forearm and
+        sleeve, which can too, are :func:`arm_occluders`).
     """
     from chord.hand.skin_regions import skin_tint
     from chord.render.appearance import (
@@ -183,13 +184,12 @@ def photo_meshes_and_look(rng: np.random.Generator, arm: Arm, T_cam_obj: np.ndar
         tint[: len(hand_cam)] = skin_tint(regions, skin.base_color, rng)
     meshes = [RenderMesh(obj_cam, obj_faces, T_obj_cam),
               RenderMesh(skin_cam, arm.skin[1], T_obj_cam, vertex_tint=tint, crease_degrees=180.0)]
-    occluders = [(skin_cam, _arm_faces(arm.skin[1], len(hand_cam)))]
+    occluders = []  # the surroundings' meshes; the forearm's are arm_occluders'
     if sleeve_cam is not None:
         cloth = sample_object_material(rng)
         cloth.roughness, cloth.specular = float(rng.uniform(0.7, 1.0)), 0.25
         materials.append(cloth)
         meshes.append(RenderMesh(*sleeve_cam, T_obj_cam, crease_degrees=180.0))
-        occluders.append(sleeve_cam)
     for item in items:
         materials.append(item.material)
         meshes.append(RenderMesh(item.vertices, item.faces, item.T_local_cam))
