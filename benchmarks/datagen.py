@@ -5,7 +5,7 @@ Usage: .venv/bin/python benchmarks/datagen.py [--baseline REV] [--no-baseline]
        [--views 12] [--res 256] [--workers 2] [--json PATH]
 
 For this working tree and for the ``--baseline`` revision (checked out into a temporary git
-worktree; default commit 1c7c467, tagged ``datagen-v1`` where the tag was fetched: the generator
+worktree; default commit 1c7c467: the generator
 before batched grasps, 0.77 samples/s at 4 views per grasp on 2026-12-21), in turn, with the same config (default look, default grasp settings,
 ``--instances`` per category x ``--grasps`` x ``--views`` at ``--res``):
 
@@ -32,7 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_BASELINE = "1c7c4673059767ed2c4765c975212d67d1c35134"  # the generator before batched grasps (tag datagen-v1)
+DEFAULT_BASELINE = "1c7c4673059767ed2c4765c975212d67d1c35134"  # the generator before batched grasps
 
 
 def _config(args):
