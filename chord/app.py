@@ -3,7 +3,7 @@
 The page takes a photo (an upload, or one of the shipped examples with its true intrinsics), the
 object's category and, optionally, the camera's intrinsics; it shows the meshes over the photo, a
 rotatable 3D view of the object (blue) and the hand (skin), downloads of both meshes (camera frame,
-metres) and a status line. Every request runs :func:`chord.recon.photo.reconstruct_photo` with the
+metres) and a status line. Every request runs :func:`chord.recon.photo.reconstruct_image` with the
 networks :func:`build_app` loaded once, one request at a time (the models are not thread-safe), each
 writing into a new temporary folder. Bad input (no image, an unreadable file, no hand, malformed
 intrinsics) is a message in the status line. Nothing is fetched from the internet: gradio's
@@ -35,12 +35,9 @@ from PIL import Image  # noqa: E402
 
 from chord.data.comic_format import read_sample  # noqa: E402
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
-from chord.hand import HandModel  # noqa: E402
-from chord.models.grasp_pose import GraspPose  # noqa: E402
-from chord.models.iknet import IKNet  # noqa: E402
 from chord.recon.landmarks import HandLandmarker  # noqa: E402
-from chord.recon.models import ChordModels  # noqa: E402
-from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, read_photo, reconstruct_photo  # noqa: E402
+from chord.recon.loading import LoadedModels  # noqa: E402
+from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, read_photo, reconstruct_image  # noqa: E402
 from chord.recon.pipeline import PRESETS, ReconConfig, Reconstructor  # noqa: E402
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction  # noqa: E402
 
@@ -142,18 +139,19 @@ def open_landmarker(path: str | Path | None) -> tuple[HandLandmarker | None, str
     return landmarker, ""
 
 
-def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landmarker_path: str | Path | None = None,
-              config: ReconConfig = PRESETS["default"], iknet: IKNet | None = None) -> gr.Blocks:
-    """The web app around networks loaded once (the object pose comes from ``grasp_pose``; ``iknet`` for
-    ``config.hand_pose.ik == "iknet"``). Without a landmarker every request says how to set it up.
+def build_app(models: LoadedModels, landmarker_path: str | Path | None = None,
+              config: ReconConfig = PRESETS["default"]) -> gr.Blocks:
+    """The web app around networks loaded once (:func:`chord.recon.loading.load_models`: G_N, G_S and the grasp
+    pose, which places the object; IKNet too for ``config.hand_pose.ik == "iknet"``). Without a landmarker every
+    request says how to set it up.
     Its API: ``/reconstruct`` (photo, category, intrinsics) -> (overlay, 3D view .glb, mesh files, status)."""
-    reconstructor = Reconstructor(models, hand, config)
+    reconstructor = Reconstructor(models.chord, models.hand, config)
     landmarker, landmarker_problem = open_landmarker(landmarker_path)
     lock = threading.Lock()
     root = tempfile.TemporaryDirectory(prefix="chord-app-")  # removed with the app (at exit at the latest)
     atexit.register(root.cleanup)  # users' meshes: removed at exit, a SIGTERM included (chord.cli stops on it)
     (Path(root.name) / "examples").mkdir()
-    examples = write_examples(Path(root.name) / "examples", models.categories)
+    examples = write_examples(Path(root.name) / "examples", models.chord.categories)
 
     def reconstruct(photo_file: dict | None, category: str, intrinsics: str) -> tuple:
         """One request: the overlay PNG, the scene .glb, the mesh files and the status line."""
@@ -171,8 +169,8 @@ def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landm
         with lock:
             start = time.perf_counter()
             try:
-                photo = reconstruct_photo(rgb, category, reconstructor, hand, landmarker, object_pose=grasp_pose,
-                                          K=K, iknet=iknet)
+                photo = reconstruct_image(rgb, category, reconstructor, models, "landmarks", "grasp", K=K,
+                                          landmarker=landmarker)
             except NoHandError:
                 return *nothing, NO_HAND
             except ValueError as e:
@@ -193,7 +191,7 @@ def build_app(models: ChordModels, hand: HandModel, grasp_pose: GraspPose, landm
                       f"{seconds}; {side}; {pose}.")
         return str(out / "overlay.png"), str(glb), files, status
 
-    categories = list(models.categories)
+    categories = list(models.chord.categories)
     with gr.Blocks(title="chord: the held object in 3D", analytics_enabled=False) as app:
         gr.Markdown("## chord: the object in a hand, in 3D, from one photo\n"
                     "Upload a photo of a hand holding an object, choose its category and press **Reconstruct**. "

@@ -37,10 +37,7 @@ from chord.bench.chord import ChordEvalConfig, evaluate_chord, mean_table, write
 from chord.config import SEED_MAX, Config, setting, to_dict
 from chord.data.generate import PRESETS as DATA_PRESETS
 from chord.data.generate import generate
-from chord.hand import HandModel
-from chord.models.iknet import IKNet
-from chord.models.preceding import PrecedingModel
-from chord.recon.models import ChordModels
+from chord.recon.loading import LoadedModels, eval_pose
 from chord.recon.pipeline import ReconConfig, Reconstructor
 from chord.viz.contact_sheet import save_image_atomic
 from chord.viz.recon import image_uint8, reconstruction_sheet, write_reconstruction
@@ -106,29 +103,34 @@ def make_examples(out: Path, config, workers: int = 2, progress: bool = True, lo
     return "generated"
 
 
-def run_demo(out: str | Path, models: ChordModels, hand: HandModel, config: DemoConfig = DemoConfig(),
-             preceding: PrecedingModel | None = None, iknet: IKNet | None = None, workers: int = 2,
+def run_demo(out: str | Path, models: LoadedModels, config: DemoConfig = DemoConfig(), workers: int = 2,
              progress: bool = True, log=print) -> dict:
-    """Run the demo into ``out`` (see the module docstring); returns ``metrics.json``'s content plus
-    ``"report"`` (the page's path) and ``"seconds"`` per step. ``workers``: processes generating the examples.
+    """Run the demo into ``out`` (see the module docstring) with ``models`` (:func:`chord.recon.loading.load_models`:
+    G_N and G_S, and the preceding network, and IKNet for ``recon.hand_pose.ik=iknet``, for the estimated poses);
+    returns ``metrics.json``'s content plus ``"report"`` (the page's path) and ``"seconds"`` per step.
+    ``workers``: processes generating the examples.
 
     Raises:
         ValueError: ``pose=est`` without a preceding model; a category the weights do not know.
     """
     out = Path(out)
-    pose = config.pose if config.pose != "auto" else ("est" if preceding is not None else "gt")
-    categories = list(config.categories) or models.categories
-    unknown = [c for c in categories if c not in models.categories]
+    pose = eval_pose(config.pose, models.preceding is not None)
+    if pose == "est" and models.preceding is None:
+        raise ValueError("pose=est needs the preceding network (load_models with 'preceding')")
+    chord, hand = models.chord, models.hand
+    categories = list(config.categories) or chord.categories
+    unknown = [c for c in categories if c not in chord.categories]
     if unknown:
-        raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(models.categories)})")
+        raise ValueError(f"the weights know no {', '.join(unknown)} (they have {', '.join(chord.categories)})")
     seconds = {}
     start = begin = time.perf_counter()
     made = make_examples(out / "examples", example_config(config, categories), workers, progress, log)
     seconds["generate"] = time.perf_counter() - start
     start = time.perf_counter()
     evaluation = ChordEvalConfig(pose=pose, recon=config.recon)
-    rows, refs, results = evaluate_chord(Reconstructor(models, hand, config.recon), hand, out / "examples", "all",
-                                         evaluation, preceding, iknet, meshes_dir=out / "meshes", progress=progress)
+    rows, refs, results = evaluate_chord(Reconstructor(chord, hand, config.recon), hand, out / "examples", "all",
+                                         evaluation, models.preceding, models.iknet, meshes_dir=out / "meshes",
+                                         progress=progress)
     seconds["reconstruct"] = time.perf_counter() - start
     start = time.perf_counter()
     metrics = write_chord_report(rows, refs, out, {"data": "examples", "split": "all",

@@ -20,13 +20,10 @@ import torch
 import trimesh
 
 from chord.demo import SHIPPED_EXAMPLES
-from chord.hand import load_hand_model
-from chord.io.weights import shipped_weights
 from chord.metrics.chamfer import surface_distances
-from chord.models.grasp_pose import load_grasp_pose
 from chord.recon.landmarks import HandLandmarker
-from chord.recon.models import load_chord
-from chord.recon.photo import image_tensor, reconstruct_photo
+from chord.recon.loading import load_models
+from chord.recon.photo import image_tensor, reconstruct_image
 from chord.recon.pipeline import Reconstructor
 from chord.viz.contact_sheet import grid_image, save_image_atomic
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, overlay, two_views
@@ -38,9 +35,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/photo_example.png"), help="output PNG")
     args = ap.parse_args()
-    hand = load_hand_model()
-    reconstructor = Reconstructor(load_chord(shipped_weights("chord-gn"), shipped_weights("chord-gs")), hand)
-    grasp = load_grasp_pose(shipped_weights("grasp-pose"))
+    models = load_models({"chord", "grasp-pose"})  # the shipped G_N, G_S and grasp pose
+    reconstructor = Reconstructor(models.chord, models.hand)
     tiles, labels = [], []
     with HandLandmarker() as landmarker:
         for category, mirror in (("bottle", False), ("bottle", True), ("trigger_sprayer", False)):
@@ -53,7 +49,7 @@ def main() -> None:
                 rgb, K[0, 2] = rgb[:, ::-1], rgb.shape[1] - K[0, 2]
                 target = trimesh.Trimesh(target.vertices * [-1, 1, 1], target.faces[:, ::-1], process=False)
                 true_hand = true_hand * [-1, 1, 1]
-            r = reconstruct_photo(rgb, category, reconstructor, hand, landmarker, grasp, K=K)
+            r = reconstruct_image(rgb, category, reconstructor, models, K=K, landmarker=landmarker)
             s = surface_distances(r.mesh, target)
             hand_mm = np.linalg.norm(r.hand_mesh.vertices - true_hand, axis=1).mean() * 1000
             centre_mm = np.linalg.norm(r.mesh.bounds.mean(0) - target.bounds.mean(0)) * 1000

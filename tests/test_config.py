@@ -124,7 +124,7 @@ def test_dicts_round_trip_and_differences_are_dotted():
 
 
 def test_every_registered_config_documents_every_field_and_round_trips_as_yaml(tmp_path):
-    from chord.cli import all_presets
+    from chord.cli.registry import all_presets
 
     presets = all_presets()
     assert {"data.default", "data.fast", "grasp.default", "grasp.fast", "prior.voxel.cpu", "prior.deepsdf.cpu",

@@ -1,13 +1,14 @@
 """CHORD on a photo: hand landmarks -> hand model -> object pose -> the hand-centred crop -> G_N, G_S.
 
-:func:`reconstruct_photo` runs, for one RGB photo of a hand holding an object of a known
+:func:`reconstruct_image` runs, for one RGB photo of a hand holding an object of a known
 category (camera frame of the photo, metres):
 
 1. the hand: MediaPipe's landmarks lifted to camera-frame keypoints and fitted by the IK
-   (:mod:`chord.recon.landmarks`); a left hand is handled in the mirrored photo (chord's hand
-   model is a right hand) and its meshes mirrored back at the end;
-2. the object's pose: the preceding network's when one is given, else the category's typical
-   grasp relative to the fitted wrist (:class:`chord.models.grasp_pose.GraspPose`);
+   (:mod:`chord.recon.landmarks`; a left hand is handled in the mirrored photo, chord's hand
+   model being a right hand, and its meshes mirrored back at the end), or the preceding
+   network's keypoints fitted by the IK, or given hand parameters (:class:`GivenHand`);
+2. the object's pose: given, the preceding network's, or the category's typical grasp relative
+   to the fitted wrist (:class:`chord.models.grasp_pose.GraspPose`);
 3. the crop the networks were trained on: the square around the hand that holds the posed
    prior (:func:`chord.geometry.camera.hand_centred_box`), resampled to their image size;
 4. G_N and G_S on the crop (:class:`chord.recon.pipeline.Reconstructor`).
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -31,10 +33,9 @@ from chord.data.augment import warp_image
 from chord.geometry.camera import crop_intrinsics, hand_centred_box, project
 from chord.hand import HandModel
 from chord.io.validate import check_intrinsics, read_image
-from chord.models.grasp_pose import GraspPose
 from chord.models.iknet import IKNet, keypoints_to_hand
-from chord.models.preceding import PrecedingModel
 from chord.recon.landmarks import HandLandmarker, HandLandmarks, bone_length_sum, lift_landmarks, mirror_landmarks
+from chord.recon.loading import LoadedModels, networks_needed
 from chord.recon.pipeline import Estimate, Reconstruction, Reconstructor, estimate_from_image, hand_estimate
 
 DEFAULT_FOCAL = 0.9
@@ -130,17 +131,35 @@ def reconstruct_crop(reconstructor: Reconstructor, image: torch.Tensor, K: np.nd
     return reconstructor.reconstruct(crop, torch.from_numpy(K_crop).float(), estimate), box
 
 
+@dataclass(frozen=True)
+class GivenHand:
+    """Hand model parameters the caller knows: ``pose`` (16,3) axis-angle, ``shape`` (num_betas,), ``transl``
+    (3,) metres, camera frame (as :func:`chord.recon.pipeline.hand_estimate` takes them)."""
+
+    pose: np.ndarray
+    shape: np.ndarray
+    transl: np.ndarray
+
+
+HAND_SOURCES = ("landmarks", "preceding")
+"""Where :func:`reconstruct_image` takes the hand from, when no :class:`GivenHand` is given."""
+OBJECT_SOURCES = ("grasp", "preceding")
+"""Where :func:`reconstruct_image` takes the object's pose from, when no (4,4) pose is given."""
+GRASP_SOURCE = "grasp pose (the category's typical grasp relative to the fitted hand)"
+_HAND_FIELDS = ("hand_vertices", "hand_transforms", "joints_cam", "hand_pose", "hand_shape", "hand_transl")
+
+
 @dataclass
 class PhotoReconstruction:
-    """One photo's result, camera frame of the photo as given: ``mesh`` (None when no surface was found),
-    ``hand_mesh``, ``K`` (3,3), the ``landmarks`` used, whether the hand was ``left`` (mirrored), the crop
-    ``box`` (x0, y0, x1, y1) in the (mirrored, for a left hand) photo, where the object pose came from
-    (``object_pose_source``), timings and a ``message`` when no surface was found."""
+    """One image's result, camera frame of the image as given: ``mesh`` (None when no surface was found),
+    ``hand_mesh``, ``K`` (3,3), the ``landmarks`` used (None where the hand did not come from them), whether the
+    hand was ``left`` (mirrored), the crop ``box`` (x0, y0, x1, y1) in the (mirrored, for a left hand) image,
+    where the object pose came from (``object_pose_source``), timings and a ``message`` when no surface was found."""
 
     mesh: trimesh.Trimesh | None
     hand_mesh: trimesh.Trimesh
     K: np.ndarray
-    landmarks: HandLandmarks
+    landmarks: HandLandmarks | None
     left: bool
     box: np.ndarray
     object_pose_source: str
@@ -149,54 +168,110 @@ class PhotoReconstruction:
     message: str = ""
 
 
-def reconstruct_photo(rgb: np.ndarray, category: str, reconstructor: Reconstructor, hand: HandModel,
-                      landmarker: HandLandmarker, object_pose: GraspPose | None = None,
-                      preceding: PrecedingModel | None = None, K: np.ndarray | None = None,
-                      iknet: IKNet | None = None, T_cam_obj: np.ndarray | None = None) -> PhotoReconstruction:
-    """Reconstruct the held object of an (H,W,3) uint8 RGB photo (see the module docstring).
+def source_names(hand_from: str | GivenHand, object_from: str | np.ndarray) -> tuple[str, str]:
+    """``(hand source, object source)`` as :func:`chord.recon.loading.networks_needed` names them (``"given"``
+    for given parameters or a given pose).
 
-    Args:
-        object_pose / preceding / T_cam_obj: where the object's pose comes from: the given (4,4) pose (right
-            hands only), else the preceding network when given, else the grasp pose (one is required).
-        K: (3,3) intrinsics (default :func:`default_intrinsics`).
     Raises:
-        NoHandError: no hand in the photo. ValueError: a category the weights do not know; no pose source.
+        ValueError: a source that is neither given nor one of :data:`HAND_SOURCES` / :data:`OBJECT_SOURCES`.
     """
-    models = reconstructor.models
-    if category not in models.priors:
-        raise ValueError(f"the weights know no {category!r} (they have {', '.join(models.categories)})")
-    if preceding is None and object_pose is None and T_cam_obj is None:
-        raise ValueError("reconstruct_photo needs an object pose source: a GraspPose or a preceding network")
-    H, W = rgb.shape[:2]
-    K = default_intrinsics(W, H) if K is None else np.asarray(K, np.float64)
-    start = time.perf_counter()
-    hands = landmarker.detect(rgb)
+    hand = "given" if isinstance(hand_from, GivenHand) else hand_from
+    obj = object_from if isinstance(object_from, str) else "given"
+    if hand not in ("given", *HAND_SOURCES):
+        raise ValueError(f"the hand comes from {' or '.join(HAND_SOURCES)} or given parameters, not {hand!r}")
+    if obj not in ("given", *OBJECT_SOURCES):
+        raise ValueError(f"the object pose comes from {' or '.join(OBJECT_SOURCES)} or a given pose, not {obj!r}")
+    return hand, obj
+
+
+def _detect(rgb: np.ndarray, landmarker: HandLandmarker | str | Path | None) -> HandLandmarks:
+    """The first hand MediaPipe finds (a landmarker, or the path of its bundle, opened for this image only).
+
+    Raises:
+        NoHandError: no hand. FileNotFoundError / ImportError / ValueError: no bundle, no mediapipe, a bad bundle.
+    """
+    if isinstance(landmarker, HandLandmarker):
+        hands = landmarker.detect(rgb)
+    else:
+        with HandLandmarker(landmarker) as opened:
+            hands = opened.detect(rgb)
     if not hands:
         raise NoHandError("no hand found in the photo (MediaPipe's hand landmarker saw none)")
-    seconds = {"landmarks": time.perf_counter() - start}
-    landmarks, left = hands[0], not hands[0].right
-    if left:
-        rgb, K_work, work_landmarks = rgb[:, ::-1], mirror_intrinsics(K, W), mirror_landmarks(landmarks, W)
-    else:
-        K_work, work_landmarks = K, landmarks
+    return hands[0]
+
+
+def _preceding_estimate(models: LoadedModels, image: torch.Tensor, K: np.ndarray, category: str,
+                        config) -> Estimate:
+    """The preceding network's estimate on the (3,H,W) image padded to a square (its crops are square)."""
+    H, W = image.shape[-2:]
+    side = max(H, W)
+    square = torch.zeros(3, side, side)
+    square[:, :H, :W] = image
+    return estimate_from_image(models.preceding, square, torch.from_numpy(K).float(), category, models.hand, config,
+                               models.iknet)
+
+
+def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstructor, models: LoadedModels,
+                      hand_from: str | GivenHand = "landmarks", object_from: str | np.ndarray = "grasp",
+                      K: np.ndarray | None = None,
+                      landmarker: HandLandmarker | str | Path | None = None) -> PhotoReconstruction:
+    """Reconstruct the held object of an (H,W,3) uint8 RGB image (see the module docstring).
+
+    Args:
+        reconstructor: G_N and G_S with the extraction and IK settings (``reconstructor.config``).
+        models: the hand model and the networks the sources need (:func:`chord.recon.loading.load_models`,
+            :func:`chord.recon.loading.networks_needed`).
+        hand_from: ``"landmarks"`` (MediaPipe's, fitted by the IK; a left hand is reconstructed mirrored),
+            ``"preceding"`` (the preceding network's keypoints) or a :class:`GivenHand`.
+        object_from: ``"grasp"`` (the category's typical grasp relative to the hand), ``"preceding"`` or a given
+            (4,4) ``T_cam_obj`` (right hands only).
+        K: (3,3) intrinsics (default :func:`default_intrinsics`).
+        landmarker: for ``hand_from="landmarks"``: an open :class:`HandLandmarker`, or its bundle's path (None:
+            the default bundle), opened for this image.
+    Raises:
+        NoHandError: no hand in the photo. ValueError: a category the weights do not know; an unknown source, or
+        one whose network ``models`` lacks; a given pose with a left hand.
+    """
+    if category not in reconstructor.models.priors:
+        m = reconstructor.models
+        raise ValueError(f"the weights know no {category!r} (they have {', '.join(m.categories)})")
+    hand_source, object_source = source_names(hand_from, object_from)
+    config = reconstructor.config
+    for name in sorted(networks_needed(hand_source, object_source, config.hand_pose.ik) - {"chord"}):
+        if getattr(models, name.replace("-", "_")) is None:
+            raise ValueError(f"the hand from {hand_source} and the object pose from {object_source} need the "
+                             f"{name} network, which was not loaded")
+    H, W = rgb.shape[:2]
+    K = default_intrinsics(W, H) if K is None else np.asarray(K, np.float64)
+    seconds, landmarks, left, K_work = {}, None, False, K
+    start = time.perf_counter()
+    if hand_source == "landmarks":
+        landmarks = work_landmarks = _detect(rgb, landmarker)
+        seconds["landmarks"] = time.perf_counter() - start
+        left = not landmarks.right
+        if left and object_source == "given":
+            raise ValueError("a given object pose needs a right hand in the photo (a left one is reconstructed mirrored)")
+        if left:
+            rgb, K_work, work_landmarks = rgb[:, ::-1], mirror_intrinsics(K, W), mirror_landmarks(landmarks, W)
     image = image_tensor(rgb)
     start = time.perf_counter()
-    config = reconstructor.config
-    fields = hand_from_landmarks(work_landmarks, K_work, hand, config, iknet)
-    if T_cam_obj is not None:
-        if left:
-            raise ValueError("a given object pose needs a right hand in the photo (a left one is reconstructed mirrored)")
-        T, source = np.asarray(T_cam_obj, np.float64), "given"
-    elif preceding is not None:
-        side = max(H, W)
-        square = torch.zeros(3, side, side)
-        square[:, :H, :W] = image
-        T = estimate_from_image(preceding, square, torch.from_numpy(K_work).float(), category, hand, config,
-                                iknet).T_cam_prior
+    preceding = None
+    if hand_source == "landmarks":
+        fields = hand_from_landmarks(work_landmarks, K_work, models.hand, config, models.iknet)
+    elif hand_source == "preceding":
+        preceding = _preceding_estimate(models, image, K_work, category, config)
+        fields = {k: getattr(preceding, k) for k in _HAND_FIELDS}
+    else:
+        fields = hand_estimate(models.hand, hand_from.pose, hand_from.shape, hand_from.transl)
+    if object_source == "given":
+        T, source = np.asarray(object_from, np.float64), "given"
+    elif object_source == "preceding":
+        if preceding is None:
+            preceding = _preceding_estimate(models, image, K_work, category, config)
+        T = preceding.T_cam_prior
         source = "preceding network"
     else:
-        T = object_pose.predict(fields["hand_transforms"][0], category)
-        source = "grasp pose (the category's typical grasp relative to the fitted hand)"
+        T, source = models.grasp_pose.predict(fields["hand_transforms"][0], category), GRASP_SOURCE
     estimate = Estimate(category=category, T_cam_prior=T, **fields)
     seconds["estimate"] = time.perf_counter() - start
     rec, box = reconstruct_crop(reconstructor, image, K_work, estimate)

@@ -24,7 +24,7 @@ def scene(fault_dataset, tmp_path):
     (tmp_path / "pose.json").write_text(json.dumps({"T_cam_obj": d["T_cam_obj"].tolist()}))
     K = d["K"]
     return {"image": tmp_path / "image.png", "K": f"{K[0, 0]},{K[1, 1]},{K[0, 2]},{K[1, 2]}", "d": d,
-            "args": ["reconstruct", tmp_path / "image.png", "--category", "box", "--hand", tmp_path / "hand.json",
+            "args": ["reconstruct", tmp_path / "image.png", "--category", "box", "--hand-json", tmp_path / "hand.json",
                      "--object-pose", tmp_path / "pose.json", "--out", tmp_path / "out"]}
 
 
@@ -136,7 +136,7 @@ def test_a_corrupt_hand_landmarker_bundle_is_one_line(scene, tmp_path, capsys):
     pytest.importorskip("mediapipe")
     bad = tmp_path / "bad.task"
     bad.write_bytes(b"PK\x03\x04 not really a bundle" * 100)
-    args = [a for a in scene["args"] if a not in ("--hand", tmp_path / "hand.json")]
+    args = [a for a in scene["args"] if a not in ("--hand-json", tmp_path / "hand.json")]
     code, _, err = run([*args, "--landmarker", bad], capsys)
     assert code == 2
     one_error(err, f"{bad}: not a usable hand landmarker bundle")
@@ -162,5 +162,5 @@ def test_chord_debug_shows_the_traceback_too(tmp_path, capsys, monkeypatch):
     assert code == 2 and "Traceback" not in err
     monkeypatch.setenv("CHORD_DEBUG", "1")
     code, _, err = run(args, capsys)
-    assert code == 2 and "Traceback (most recent call last)" in err and "_load_hand" in err
+    assert code == 2 and "Traceback (most recent call last)" in err and "load_hand_backend" in err
     assert err.rstrip().splitlines()[-1].startswith("chord: error: --hand mano needs --mano-path")

@@ -210,7 +210,8 @@ def test_units_and_axis_helpers():
 
 
 def test_the_import_command_takes_signed_axes_and_names_its_flags(tmp_path, capsys):
-    from chord.cli import join_axis_values, main
+    from chord.cli import main
+    from chord.cli.entry import join_axis_values
 
     assert join_axis_values(["objects", "import", "m.obj", "--up", "-x", "--front=+z", "--out", "o.obj"]) == [
         "objects", "import", "m.obj", "--up=-x", "--front=+z", "--out", "o.obj"]

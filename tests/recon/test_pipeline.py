@@ -101,7 +101,7 @@ def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, 
     (tmp_path / "obj.json").write_text(json.dumps({"T_cam_obj": sample["T_cam_obj"].tolist()}))
     K = sample["K"]
     k = f"{K[0, 0]:.6f},{K[1, 1]:.6f},{K[0, 2]:.6f},{K[1, 2]:.6f}"
-    args = ["reconstruct", str(image), "--category", sample["category"], "--K", k, "--hand", str(tmp_path / "hand.json"),
+    args = ["reconstruct", str(image), "--category", sample["category"], "--K", k, "--hand-json", str(tmp_path / "hand.json"),
             "--object-pose", str(tmp_path / "obj.json"), "--ckpt", str(run), "--out", str(tmp_path / "out")]
     assert main(args) == 0
     for name in ("object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png"):

@@ -1,0 +1,212 @@
+"""``chord objects`` (procedural categories: sample instances, import real meshes) and ``chord grasp``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from chord.cli.options import add_hand_options, load_hand_backend, write_json
+from chord.cli.registry import CLIError, Settings, command, group, resolve_config
+
+group("objects", "procedural object categories: sample instances, import real meshes")
+
+
+def category_help() -> str:
+    """``--category``'s help: the category names."""
+    from chord.objects.categories import category_names
+
+    return f"one of: {', '.join(category_names())}"
+
+
+def _sample_arguments(p) -> None:
+    p.add_argument("--category", required=True, help=category_help())
+    p.add_argument("-n", type=int, default=16, help="number of instances (default: 16)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first instance; instance i uses seed+i (default: 0)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--tile", type=int, default=200, help="contact-sheet tile size in pixels (default: 200)")
+
+
+@command("objects sample", help="generate instances of a category: OBJ meshes, parameters, contact sheet",
+         arguments=_sample_arguments)
+def cmd_objects_sample(args) -> int:
+    """``chord objects sample``: generate instances of a category, write meshes, parameters
+    and a contact sheet."""
+    from chord.io.mesh import write_obj
+    from chord.objects import get_category, sample_instance
+    from chord.viz.contact_sheet import object_contact_sheet, save_image_atomic
+
+    cat = get_category(args.category)
+    if args.n < 1:
+        raise CLIError(f"-n must be at least 1, got {args.n}")
+    instances, records = [], []
+    for i in range(args.n):
+        seed = args.seed + i
+        inst = sample_instance(cat.name, seed)
+        name = f"{cat.name}_{seed:05d}"
+        write_obj(args.out / f"{name}.obj", inst.mesh.vertices, inst.mesh.faces)
+        records.append({"file": f"{name}.obj", "seed": seed, "extents_m": inst.mesh.extents.tolist(),
+                        "volume_cm3": inst.mesh.volume * 1e6, "watertight": bool(inst.mesh.is_watertight),
+                        "params": inst.params})
+        instances.append(inst)
+        print(f"[{i + 1}/{args.n}] {name}.obj  {' x '.join(f'{e * 100:.1f}' for e in inst.mesh.extents)} cm", flush=True)
+    write_json(args.out / "instances.json", {"category": cat.name, "symmetry": cat.symmetry.kind,
+                                             "frame": cat.frame, "instances": records})
+    sheet = object_contact_sheet(instances, tile=args.tile)
+    save_image_atomic(sheet, args.out / "contact_sheet.png")
+    print(f"wrote {args.n} meshes, instances.json and contact_sheet.png to {args.out}")
+    return 0
+
+
+def _add_axes_options(p, prefix: str = "") -> None:
+    """``--up``, ``--front`` and ``--units`` of an imported mesh."""
+    p.add_argument("--up", default=None, help=f"{prefix}source axis that becomes canonical +y, e.g. '+z' "
+                   "(default: estimated)")
+    p.add_argument("--front", default=None, help=f"{prefix}source axis that becomes canonical +x, e.g. '-y' "
+                   "(default: estimated)")
+    p.add_argument("--units", choices=("auto", "m", "cm", "mm"), default="auto",
+                   help=f"{prefix}units of the input (default: auto, from the category's size range)")
+
+
+def _import_arguments(p) -> None:
+    p.add_argument("mesh", type=Path, help="input mesh file")
+    p.add_argument("--category", required=True, help=category_help())
+    _add_axes_options(p)
+    p.add_argument("--out", type=Path, required=True, help="output .obj")
+
+
+@command("objects import", help="put a real mesh (.obj/.ply/.stl) into a category's canonical frame",
+         arguments=_import_arguments)
+def cmd_objects_import(args) -> int:
+    """``chord objects import``: put a real mesh into a category's canonical frame."""
+    from chord.io.mesh import write_obj
+    from chord.objects.canonical import import_mesh
+
+    imported = import_mesh(args.mesh, args.category, up=args.up, front=args.front, units=args.units)
+    write_obj(args.out, imported.mesh.vertices, imported.mesh.faces)
+    for line in imported.report:
+        print(f"  {line}")
+    print(f"wrote {args.out}: units {imported.units}, extents "
+          f"{' x '.join(f'{e * 100:.1f}' for e in imported.mesh.extents)} cm, watertight {imported.watertight}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- chord grasp
+
+
+def _grasp_arguments(p) -> None:
+    p.add_argument("--category", required=True, help=category_help())
+    p.add_argument("-n", type=int, default=8, help="number of grasps: one per generated instance, or of the --mesh "
+                   "(default: 8)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first instance and grasp (default: 0)")
+    p.add_argument("--mesh", type=Path, default=None,
+                   help="grasp this mesh (.obj/.ply/.stl) instead of generated instances; imported as `chord objects "
+                   "import` does (--up, --front, --units)")
+    _add_axes_options(p, "with --mesh: ")
+    p.add_argument("--no-sim", action="store_true",
+                   help="skip the physics simulation (faster; 'plausible' then omits the stability test)")
+    p.add_argument("--template", default=None, help="force one of the category's grasp templates by name")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    add_hand_options(p)
+
+
+def _grasp_presets():
+    from chord.grasp.synthesis import PRESETS
+
+    return PRESETS
+
+
+def _imported(args, category: str):
+    """The ``--mesh`` as an instance with grasp anchors (None without ``--mesh``), its anchor notes printed."""
+    if args.mesh is None:
+        if args.up or args.front or args.units != "auto":
+            raise CLIError("--up, --front and --units apply to --mesh only")
+        return None
+    from chord.objects.anchors import imported_instance
+    from chord.objects.canonical import import_mesh
+
+    try:
+        imported = imported_instance(import_mesh(args.mesh, category, up=args.up, front=args.front, units=args.units))
+    except (OSError, ValueError) as e:
+        raise CLIError(str(e)) from None
+    for line in imported.params["anchor_notes"]:
+        print(f"{args.mesh.name}: {line}")
+    return imported
+
+
+def _grasp_record(grasp, hand, seed: int, name: str, object_file: str, sim) -> tuple[dict, str, str]:
+    """One grasp's ``grasps.json`` record, its printed line and its contact-sheet note (``sim``: the
+    simulation's result, None with ``--no-sim``)."""
+    q = grasp.quality
+    record = {"object": object_file, "hand": f"{name}_hand.obj", "seed": seed,
+              "template": grasp.template, "hand_model": hand.backend,
+              "pose": grasp.pose.tolist(), "shape": grasp.shape.tolist(), "transl": grasp.transl.tolist(),
+              "quality": q.to_dict(), "plausible": q.plausible}
+    line = (f"{name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
+            f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
+            f"{', '.join(q.contact_fingers) or 'none'}, thumb opposition {q.opposition_deg:.0f} deg")
+    note = f"opp {q.opposition_deg:.0f}"
+    if sim is not None:
+        record["simulation"] = {"displacement_cm": sim.displacement_cm, "rotation_deg": sim.rotation_deg,
+                                "stable": sim.stable, "object_parts": sim.object_parts}
+        record["plausible"] = q.plausible and sim.stable
+        line += f", simulation displacement {sim.displacement_cm:.1f} cm"
+        note += f" sim {sim.displacement_cm:.1f}cm"
+    return record, f"{line}; plausible {record['plausible']}", note
+
+
+@command("grasp", help="synthesise hand grasps of generated instances of a category, or of your mesh",
+         description="Synthesise grasps: of N generated instances (one each), or N grasps of one imported mesh "
+         "(--mesh), whose grasp anchors are estimated from its geometry. Each grasp is scored (penetration, "
+         "intersection, contacts, thumb opposition) and simulated (the object under gravity in the fixed hand, "
+         "MuJoCo); 'plausible' needs all of them.",
+         arguments=_grasp_arguments,
+         settings=Settings(_grasp_presets, "default", "grasp", what="the grasp optimisation (GraspSettings)",
+                           example="close_iters=60 w_contact=3"))
+def cmd_grasp(args) -> int:
+    """``chord grasp``: synthesise grasps of generated instances or of an imported mesh; write
+    meshes, quality and stability figures, a contact sheet."""
+    import torch
+
+    from chord.config import to_dict
+    from chord.grasp.physics import SIM_MAX_DISPLACEMENT_CM, simulate_instance_grasp
+    from chord.grasp.quality import hand_part_labels
+    from chord.grasp.synthesis import HandGeometry, synthesize_grasp
+    from chord.io.mesh import write_obj
+    from chord.objects import get_category, sample_instance
+    from chord.viz.contact_sheet import grasp_contact_sheet, save_image_atomic
+
+    cat = get_category(args.category)
+    if args.n < 1:
+        raise CLIError(f"-n must be at least 1, got {args.n}")
+    settings = resolve_config(args)
+    imported = _imported(args, cat.name)
+    hand = load_hand_backend(args)
+    geo, faces = HandGeometry(hand), hand.faces.cpu().numpy()
+    labels = hand_part_labels(hand.weights.detach().cpu().numpy())
+    items, records, names, notes = [], [], [], []
+    for i in range(args.n):
+        seed = args.seed + i
+        inst = imported if imported is not None else sample_instance(cat.name, seed)
+        grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, settings=settings, geometry=geo)
+        name = f"{args.mesh.stem}_g{seed:03d}" if imported is not None else f"{cat.name}_{seed:05d}"
+        if imported is None or i == 0:
+            object_file = f"{args.mesh.stem}_object.obj" if imported is not None else f"{name}_object.obj"
+            write_obj(args.out / object_file, inst.mesh.vertices, inst.mesh.faces)
+        write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
+        sim = None if args.no_sim else simulate_instance_grasp(grasp.vertices, labels, inst)
+        record, line, note = _grasp_record(grasp, hand, seed, name, object_file, sim)
+        records.append(record)
+        items.append((inst, grasp))
+        names.append(f"{name} {grasp.template}")
+        notes.append(note)
+        print(f"[{i + 1}/{args.n}] {line}", flush=True)
+    out = {"category": cat.name, "frame": "object canonical (m)", "settings": to_dict(settings),
+           "plausible_rule": "penetration <= 5 mm, intersection <= 2 cm3, >= 3 fingers in contact, thumb opposition "
+           f">= 90 deg{'' if args.no_sim else f', simulation displacement <= {SIM_MAX_DISPLACEMENT_CM} cm'}",
+           "grasps": records}
+    if imported is not None:
+        out["mesh"] = {"file": str(args.mesh), "anchor_notes": imported.params["anchor_notes"]}
+    write_json(args.out / "grasps.json", out)
+    with torch.no_grad():
+        save_image_atomic(grasp_contact_sheet(items, faces, names=names, notes=notes), args.out / "contact_sheet.png")
+    print(f"wrote {args.n} grasps (hand + object OBJ), grasps.json and contact_sheet.png to {args.out}")
+    return 0
