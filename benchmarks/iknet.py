@@ -27,8 +27,8 @@ from chord.hand.limits import joint_limits, sample_plausible_poses
 from chord.models.iknet import HandPoseConfig, hand_keypoints, keypoints_to_hand, load_iknet
 
 
-def test_hands(hand, n: int, data: Path | None) -> dict[str, dict[str, torch.Tensor]]:
-    """``{"random": {...}, "data-test": {...}}``: wrist-relative keypoints of the test hands."""
+def test_hands(hand, n: int, data: Path | None) -> dict[str, torch.Tensor]:
+    """``{"random": (N,21,3), "data-test": (M,21,3)}``: wrist-relative keypoints of the test hands."""
     from chord.geometry.rotations import matrix_to_axis_angle, random_rotations
 
     g = torch.Generator().manual_seed(20261216)
@@ -70,7 +70,7 @@ def main() -> None:
           "|---|---|---|---|---|")
     results = []
     for name, hands in test_hands(hand, args.test, args.data).items():
-        clean = hands["joints_cam"].double()
+        clean = hands.double()
         for noise in args.noise_mm:
             g = torch.Generator().manual_seed(7)
             target = clean + torch.randn(clean.shape, generator=g, dtype=torch.float64) * noise / 1000.0

@@ -18,6 +18,7 @@ import time
 import torch
 
 from chord.config import resolve
+from chord.models.batches import collate
 from chord.models.preceding import PrecedingModel, normalise, preceding_loss
 from chord.train.preceding import PRESETS, PrecedingSamples
 
@@ -39,9 +40,9 @@ def main() -> None:
     stride = max(1, len(train) // args.samples)
     ids = list(range(0, len(train), stride))[: args.samples]
     val = PrecedingSamples(args.data, "val", crop=crop)
-    val_batch = torch.utils.data.default_collate([val[i] for i in range(0, len(val), max(1, len(val) // 64))][:64])
-    t = val_batch["joints_cam"]
-    target = normalise(torch.cat([t, val_batch["T_cam_obj"][:, None, :3, 3]], 1), t[:, 0, 2], val_batch["K"],
+    val_batch = collate([val[i] for i in range(0, len(val), max(1, len(val) // 64))][:64])
+    t = val_batch.joints_cam
+    target = normalise(torch.cat([t, val_batch.T_cam_obj[:, None, :3, 3]], 1), t[:, 0, 2], val_batch.K,
                        (crop[0], crop[0]), base.model.depth_range).clamp(0, 1)
     print(f"{len(ids)} training samples, {args.steps} steps; centre: val uv {(target[..., :2] - 0.5).abs().mean():.4f}")
     for name, overrides in variants:
@@ -53,7 +54,7 @@ def main() -> None:
         start, tail = time.time(), {}
         for step in range(args.steps):
             picks = torch.randint(0, len(ids), (e.train.batch_size,), generator=g).tolist()
-            batch = torch.utils.data.default_collate([train[step * len(train) + ids[i]] for i in picks])
+            batch = collate([train[step * len(train) + ids[i]] for i in picks])
             model.train()
             terms = preceding_loss(model(batch), batch, e.model)
             opt.zero_grad()

@@ -61,8 +61,8 @@ def tiny_priors(tmp_path_factory):
 
 
 def tiny_chord_experiment(priors, epochs: int = 1):
-    """CHORD's cpu experiment shrunk to seconds: 32^2 images, tiny G_N and G_S, batch 2; G_S predicts the SDF
-    alone (no prior residual), so tests can set its decoder to a known function."""
+    """CHORD's cpu experiment shrunk to seconds: 32^2 images, tiny G_N and G_S, batch 2. G_S has the shipped
+    form: its decoder predicts a correction to the posed prior's SDF (``prior_residual``; a 24^3 prior grid)."""
     from chord.train.chord import PRESETS, ChordExperiment
 
     e = PRESETS["cpu"]
@@ -71,4 +71,4 @@ def tiny_chord_experiment(priors, epochs: int = 1):
         data=replace(e.data, priors=str(priors), image_size=32, sdf_points=64),
         gn=replace(e.gn, model=replace(e.gn.model, input_size=32, channels=4, downsamples=2, blocks=1), train=t),
         gs=replace(e.gs, model=replace(e.gs.model, input_size=32, width=16, anchors=16, shape_resolution=8,
-                                       shape_channels=4, prior_residual=False, prior_grid=8), train=t))
+                                       shape_channels=4, prior_residual=True, prior_grid=24), train=t))

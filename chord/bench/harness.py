@@ -47,8 +47,8 @@ not override ``*.train.*``). Presets (:data:`PRESETS`):
   its final value by then), evaluated on 64 test samples spread evenly over the test split
   (about 11 per category on comic6). Measured on comic6 with the machine to itself
   (2026-12-17): preparing G_S's samples (rendering the perturbed poses, G_N over every image)
-  ~5 min once per process (:data:`chord.train.chord._PREPARED`; name several tables in one
-  ``chord bench --table B,A,F`` to share it), a G_S epoch 1.1-1.5 min (0.75-1.05 s a step,
+  ~5 min once per table run (:func:`run_table` keeps them in one :class:`chord.train.chord.SampleCache`
+  for all its rows; name several tables in one ``chord bench --table B,A,F`` to share it), a G_S epoch 1.1-1.5 min (0.75-1.05 s a step,
   84 steps), ~3 s a test sample. Table B: 24 + 5 + 8 x (15 + 3.3) = ~175 min; Table C (two
   more G_N, one per prior method) ~100 min. Anything else on the 2 cores slows a row by 2-4x.
   With 5 G_S epochs (measured first) every row's mesh was worse than the undeformed prior
@@ -82,7 +82,14 @@ from chord.models.backbone import BackboneConfig
 from chord.prior.base import prior_fingerprint
 from chord.recon.pipeline import ReconConfig
 from chord.train.chord import PRESETS as CHORD_PRESETS
-from chord.train.chord import ChordDataConfig, ChordExperiment, dataset_categories, stage_experiment, train_chord
+from chord.train.chord import (
+    ChordDataConfig,
+    ChordExperiment,
+    SampleCache,
+    dataset_categories,
+    stage_experiment,
+    train_chord,
+)
 
 
 @dataclass(frozen=True)
@@ -269,7 +276,7 @@ def plan_row(base: ChordExperiment, row: Row, data: str | Path, out: Path, prior
 
 def stage_done(stage_dir: Path, epochs: int) -> bool:
     """Whether the run folder ``stage_dir`` holds a last checkpoint of its final epoch (``epochs``)."""
-    from chord.train.engine import read_resume_epoch
+    from chord.engine.trainer import read_resume_epoch
 
     last = Path(stage_dir) / "checkpoints" / "last.ckpt"
     if not last.is_file():
@@ -283,8 +290,9 @@ def _timing(run: Path) -> dict:
 
 
 def _train(data: str | Path, run: Path, experiment: ChordExperiment, stage: str, progress: bool,
-           log: Callable[[str], None], what: str) -> dict:
-    """Train (or resume, or reuse) one stage in ``run/<stage>``; returns ``{"seconds", "reused", "resumed"}``."""
+           log: Callable[[str], None], what: str, cache: SampleCache) -> dict:
+    """Train (or resume, or reuse) one stage in ``run/<stage>`` (prepared samples from and into ``cache``); returns
+    ``{"seconds", "reused", "resumed"}``."""
     folder = run / stage
     epochs = (experiment.gn if stage == "gn" else experiment.gs).train.epochs
     if stage_done(folder, epochs):
@@ -293,7 +301,7 @@ def _train(data: str | Path, run: Path, experiment: ChordExperiment, stage: str,
     resume = (folder / "config.yaml").is_file()
     log(f"  {what}: {'resuming' if resume else 'training'} in {folder}")
     t = time.perf_counter()
-    train_chord(data, run, experiment, stage=stage, resume=resume, progress=progress)
+    train_chord(data, run, experiment, stage=stage, resume=resume, progress=progress, cache=cache)
     seconds = time.perf_counter() - t
     write_json(run / "timing.json", {**_timing(run), stage: seconds})
     return {"seconds": seconds, "reused": False, "resumed": resume}
@@ -408,16 +416,21 @@ def sample_scores(folder: Path) -> list[dict]:
              "ref_cd_mm2": number(r["ref_cd_mm2"])} for r in rows]
 
 
-def final_val_loss(stage_dir: Path) -> float:
-    """The last logged ``val/total`` of a stage's run folder (NaN when it has none): G_S's clamped SDF loss on the
-    validation split, what the row learned independently of the mesh extraction."""
-    from chord.train.curves import read_metrics
+def final_val_loss(stage_dir: Path, log: Callable[[str], None]) -> float:
+    """The last logged ``val/total`` of a stage's run folder: G_S's clamped SDF loss on the validation split, what
+    the row learned independently of the mesh extraction. NaN when the run has none, with a warning line through
+    ``log`` naming the reason (no training logs, or no validation logged)."""
+    from chord.engine.curves import read_metrics
 
     try:
         metrics = read_metrics(stage_dir)[0]
-    except ValueError:
+    except ValueError as e:
+        log(f"  warning: no validation loss for the record: {e}")
         return float("nan")
-    return float(metrics["val/total"][1][-1]) if "val/total" in metrics else float("nan")
+    if "val/total" not in metrics:
+        log(f"  warning: no validation loss for the record: {stage_dir} logged no val/total (no val split?)")
+        return float("nan")
+    return float(metrics["val/total"][1][-1])
 
 
 def _means(summary: dict) -> dict:
@@ -434,18 +447,20 @@ def _record_metrics(metrics: dict) -> dict:
 
 def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path: Path, preset: str,
             config: BenchPreset, data_sha: str, progress: bool, log: Callable[[str], None],
-            eval_data: EvalData = EvalData()) -> dict:
+            eval_data: EvalData = EvalData(), cache: SampleCache | None = None) -> dict:
     """Train (or reuse) and evaluate one row under each of ``table.poses``; writes its record to
-    ``record_path`` (:func:`row_record_path`) and returns it."""
+    ``record_path`` (:func:`row_record_path`) and returns it. ``cache``: the prepared training samples shared with
+    the table's other rows (a fresh one by default)."""
+    cache = cache if cache is not None else SampleCache()
     e = plan.experiment
     uses_gn = reads_gn(e, config.eval)
     if uses_gn:
-        gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}")
+        gn = _train(data, plan.gn_run, gn_experiment(e), "gn", progress, log, f"G_N gn-{plan.gn_key}", cache)
         _link_gn(plan)
     else:
         log("  G_N: not needed (this G_S reads no G_N maps)")
         gn = {"seconds": None, "reused": True}
-    gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}")
+    gs = _train(data, plan.run, e, "gs", progress, log, f"G_S row-{plan.key}", cache)
     by_pose, samples, eval_s, eval_reused = {}, {}, {}, {}
     for pose in table.poses:
         metrics, eval_s[pose], eval_reused[pose], folder = evaluate_run(plan.run, data, replace(config.eval, pose=pose),
@@ -460,7 +475,7 @@ def run_row(table: Table, row: Row, plan: RowPlan, data: str | Path, record_path
         "data_sha256sums": data_sha,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "metrics": by_pose[main], "by_pose": by_pose, "samples": samples,
-        "val_loss": {"gs": final_val_loss(plan.run / "gs")},
+        "val_loss": {"gs": final_val_loss(plan.run / "gs", log)},
         "seconds": {"train_gn": gn["seconds"], "train_gs": gs["seconds"], "eval": eval_s[main],
                     **{f"eval_{p}": eval_s[p] for p in table.poses[1:]}},
         "trained": {"gn": not gn["reused"], "gs": not gs["reused"], "eval": not eval_reused[main]},
@@ -502,7 +517,8 @@ def finished_record(path: Path, key: str, config: BenchPreset, poses: Sequence[s
 
 def run_table(table: Table, data: str | Path, out: str | Path, preset: str | BenchPreset = "cpu",
               priors: str | Path | None = None, progress: bool = True, log: Callable[[str], None] = print,
-              rows: Sequence[str] | None = None, seed: int | None = None, eval_data: EvalData = EvalData()) -> list[dict]:
+              rows: Sequence[str] | None = None, seed: int | None = None, eval_data: EvalData = EvalData(),
+              cache: SampleCache | None = None) -> list[dict]:
     """Train, evaluate and report the rows of ``table`` (all, or those named in ``rows``) on dataset ``data``.
 
     Args:
@@ -517,6 +533,8 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
             outputs go to ``OUT/<table>-seed<S>/`` and its records to ``OUT/rows/<table>-seed<S>-<row>.json``.
         eval_data: evaluate on a public dataset's test split instead of ``data``'s (Table F only; the rows still
             train on ``data``); outputs ``OUT/F-<dataset>/``.
+        cache: the prepared training samples to share with other tables run in this process (a fresh one by
+            default; the table's rows share it either way).
     Returns:
         The selected rows' records (those of ``OUT/rows/*.json``), in the table's order.
     Raises:
@@ -542,9 +560,9 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
     out, selected, tag = Path(out), table.select(rows), table_tag(table, seed, eval_data)
     data_sha = data_fingerprint(data)
     plans = {r.name: plan_row(config.experiment, r, data, out, priors, data_sha) for r in selected}
-    records = {}
+    records, cache = {}, cache if cache is not None else SampleCache()
     # the rows without G_N first, then those with it: G_S's prepared training samples (which hold G_N's maps where
-    # it reads them) are made once per group instead of at every switch (chord.train.chord._PREPARED)
+    # it reads them; one set at a time in ``cache``) are made once per group instead of at every switch
     for i, row in enumerate(sorted(selected, key=lambda r: reads_gn(plans[r.name].experiment, config.eval)), 1):
         path = row_record_path(out, table, row, seed, eval_data)
         record = finished_record(path, plans[row.name].key, config, table.poses, eval_data)
@@ -553,7 +571,7 @@ def run_table(table: Table, data: str | Path, out: str | Path, preset: str | Ben
         else:
             log(f"[table {tag}] row {i}/{len(selected)} {row.name} ({', '.join(row.overrides) or 'defaults'})")
             record = run_row(table, row, plans[row.name], data, path, name, config, data_sha, progress, log,
-                             eval_data)
+                             eval_data, cache)
         records[row.name] = record
 
     def finished(row: Row) -> dict | None:  # an unselected row's record, if it is finished and current

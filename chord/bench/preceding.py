@@ -33,9 +33,10 @@ from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
 from chord.io.atomic import atomic_path
 from chord.metrics.pose import mpjpe_mm, rotation_error_deg
+from chord.models.batches import collate, preceding_sample
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
-from chord.objects.categories import category_names, get_category
+from chord.objects.categories import get_category
 
 METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg", "transl_err_mm")
 
@@ -98,7 +99,6 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
     splits = ("train", "val", "test") if split == "all" else (split,)
     refs = training_references(root)
     hand = load_hand_model()
-    names = category_names()
     rows, ref_rows = [], []
     ik_seconds = 0.0
     for sp in splits:
@@ -111,9 +111,9 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
                                                                                   batch["joints_cam"], strict=True)]
                 batch["image"] = torch.stack([c["image"] for c in crops])
                 batch["K"] = torch.stack([c["K"] for c in crops])
-            batch["category_index"] = torch.tensor([names.index(c) for c in batch["category"]])
             with torch.no_grad():
-                out = model(batch)
+                out = model(collate([preceding_sample(im, k, c) for im, k, c in zip(batch["image"], batch["K"],
+                                                                                   batch["category"], strict=True)]))
             gt_joints, T = batch["joints_cam"], batch["T_cam_obj"]
             start = time.perf_counter()
             fit = keypoints_to_hand(out.joints_cam.double(), hand, config.hand_pose, iknet)

@@ -17,9 +17,8 @@ Loss: L1 on both maps plus ``w_perceptual`` (the paper's 0.5) times a perceptual
 perceptual network is read from a local torchvision ``vgg19`` state dict named by
 ``perceptual_weights`` (``torch.load(..., weights_only=True)``) and is off when none is named.
 
-Batches carry the image frame's ``image`` (B,3,H,W), ``hand_depth``/``prior_depth`` (B,H,W)
-metres, ``hand_normal``/``prior_normal`` (B,3,H,W), ``z_ref`` (B,) metres, and for the loss
-``obj_depth`` (B,H,W) and ``obj_normal`` (B,3,H,W).
+Its input is a :class:`chord.models.batches.GNBatch` (the image, the hand's and the prior's maps, ``z_ref``;
+for the loss the object's true maps).
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ from torch import nn
 
 from chord.config import Config, ConfigError, setting
 from chord.io.torch_file import read_torch_file
+from chord.models.batches import GNBatch
 from chord.models.features import DEPTH_SCALE
 
 IN_CHANNELS = 3 + 4 + 4
@@ -121,7 +121,7 @@ class GlobalGenerator(nn.Module):
 
 
 class NormalDepthNet(nn.Module):
-    """G_N (see the module docstring). ``forward(batch) -> GNOutput`` at the batch's image size."""
+    """G_N (see the module docstring). ``forward(batch: GNBatch) -> GNOutput`` at the batch's image size."""
 
     def __init__(self, config: GNConfig = GNConfig()):
         super().__init__()
@@ -129,23 +129,23 @@ class NormalDepthNet(nn.Module):
         self.generator = GlobalGenerator(IN_CHANNELS, 4, config.channels, config.downsamples, config.blocks,
                                          config.norm)
 
-    def inputs(self, batch: dict) -> torch.Tensor:
+    def inputs(self, batch: GNBatch) -> torch.Tensor:
         """(B,11,s,s) the network's input at ``input_size`` s."""
-        z = batch["z_ref"]
-        x = torch.cat([batch["image"], encode_depth(batch["hand_depth"], z), batch["hand_normal"],
-                       encode_depth(batch["prior_depth"], z), batch["prior_normal"]], dim=1)
+        z = batch.z_ref
+        x = torch.cat([batch.image, encode_depth(batch.hand_depth, z), batch.hand_normal,
+                       encode_depth(batch.prior_depth, z), batch.prior_normal], dim=1)
         s = self.config.input_size
         return x if x.shape[-1] == s and x.shape[-2] == s else F.interpolate(x, size=(s, s), mode="nearest")
 
-    def forward(self, batch: dict) -> GNOutput:
-        H, W = batch["image"].shape[-2:]
+    def forward(self, batch: GNBatch) -> GNOutput:
+        H, W = batch.image.shape[-2:]
         raw = self.generator(self.inputs(batch))
         if raw.shape[-2:] != (H, W):
             raw = F.interpolate(raw, size=(H, W), mode="bilinear", align_corners=False)
         normal = raw[:, 1:]
         length = normal.norm(dim=1)
         mask = length > 0.5
-        depth = torch.where(mask, batch["z_ref"][:, None, None] + raw[:, 0] * DEPTH_SCALE, torch.zeros_like(length))
+        depth = torch.where(mask, batch.z_ref[:, None, None] + raw[:, 0] * DEPTH_SCALE, torch.zeros_like(length))
         unit = torch.where(mask[:, None], normal / length.clamp_min(1e-6)[:, None], torch.zeros_like(normal))
         return GNOutput(raw, depth, unit)
 
@@ -196,12 +196,13 @@ class PerceptualLoss(nn.Module):
         return loss
 
 
-def gn_targets(batch: dict) -> torch.Tensor:
+def gn_targets(batch: GNBatch) -> torch.Tensor:
     """(B,4,H,W) the encoded ground-truth object depth and normal maps."""
-    return torch.cat([encode_depth(batch["obj_depth"], batch["z_ref"]), batch["obj_normal"]], dim=1)
+    return torch.cat([encode_depth(batch.require("obj_depth", "G_N's loss"), batch.z_ref),
+                      batch.require("obj_normal", "G_N's loss")], dim=1)
 
 
-def gn_loss(out: GNOutput, batch: dict, config: GNConfig, perceptual: PerceptualLoss | None = None) -> dict[str, torch.Tensor]:
+def gn_loss(out: GNOutput, batch: GNBatch, config: GNConfig, perceptual: PerceptualLoss | None = None) -> dict[str, torch.Tensor]:
     """The weighted terms (``"total"``, ``"depth"``, ``"normal"``, and ``"perceptual"`` when a VGG is given)."""
     target = gn_targets(batch)
     terms = {"depth": (out.raw[:, :1] - target[:, :1]).abs().mean(), "normal": (out.raw[:, 1:] - target[:, 1:]).abs().mean()}

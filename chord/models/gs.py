@@ -21,11 +21,8 @@ switched off is absent: the decoder's input is the sum of the enabled widths (94
 on). AlignSDF_C is points + image, iHOI_C adds pose, CHORD adds appearance and shape (the
 presets in :data:`VARIANTS`).
 
-Batches carry (camera frame, metres): ``image`` (B,3,H,W) in [0,1] and its ``K`` (B,3,3),
-``T_cam_prior`` (B,4,4) the prior's pose, ``hand_transforms`` (B,16,4,4) ``T_cam_joint`` of
-the hand (MANO joint order), the maps ``hand_depth``/``obj_depth`` (B,H,W) and
-``hand_normal``/``obj_normal`` (B,3,H,W) in the image's frame, ``category_index`` (B,), and
-``points_cam`` (B,N,3) the queries (``sdf`` (B,N) their targets, for the loss).
+Its input is a :class:`chord.models.batches.GSBatch` (the image, its K, the estimated prior pose and hand,
+the hand and object maps, the category, the query points; camera frame, metres).
 """
 
 from __future__ import annotations
@@ -42,6 +39,7 @@ from chord.config import Config, setting
 from chord.geometry import invert_transform
 from chord.hand.pose_features import POSE_FEATURES, pose_feature
 from chord.models.backbone import BackboneConfig, ResNetBackbone
+from chord.models.batches import GSBatch
 from chord.models.features import APPEARANCE_MAPS, appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
@@ -270,7 +268,7 @@ def stack_contexts(contexts: list[GSContext]) -> GSContext:
 
 
 class ChordSDF(nn.Module):
-    """G_S (see the module docstring). ``forward(batch) -> (B,N)`` signed distances (m)."""
+    """G_S (see the module docstring). ``forward(batch: GSBatch) -> (B,N)`` signed distances (m)."""
 
     def __init__(self, config: GSConfig, frames: PriorFrames):
         super().__init__()
@@ -304,21 +302,23 @@ class ChordSDF(nn.Module):
                                             self.prior_faces[i, :nf].long().numpy(), process=False)
         return out
 
-    def encode(self, batch: dict) -> GSContext:
-        """The per-image part: pyramid features, shape volumes, frames (call once, query many points)."""
-        c, K, image = self.config, batch["K"], batch["image"]
-        T_cam_prior = batch["T_cam_prior"]
+    def encode(self, batch: GSBatch) -> GSContext:
+        """The per-image part: pyramid features, shape volumes, frames (call once, query many points; the batch's
+        ``points_cam`` are not read)."""
+        c, K, image = self.config, batch.K, batch.image
+        T_cam_prior = batch.T_cam_prior
         ctx = GSContext(K=K, size=tuple(image.shape[-2:]), T_prior_cam=invert_transform(T_cam_prior),
-                        prior_centre=T_cam_prior[:, :3, 3], category_index=batch["category_index"])
+                        prior_centre=T_cam_prior[:, :3, 3], category_index=batch.category_index)
         if c.use_image:
             ctx.pyramid = map_pyramid(self.backbone.encode_image(image, c.input_size), self.image_map.weight)
         if c.use_pose:
-            ctx.hand_transforms = batch["hand_transforms"]
+            ctx.hand_transforms = batch.hand_transforms
             if c.pose_feature in ("contactpose23", "hand_sdf1"):
-                ctx.hand_keypoints = batch["hand_keypoints"]
-                ctx.hand_surface = (batch["hand_surface"], batch["hand_surface_normals"])
+                ctx.hand_keypoints = batch.hand_keypoints
+                ctx.hand_surface = (batch.hand_surface, batch.hand_surface_normals)
         if c.use_appearance:
-            ctx.maps = (batch["hand_depth"], batch["hand_normal"], batch["obj_depth"], batch["obj_normal"])
+            ctx.maps = (batch.hand_depth, batch.hand_normal, batch.require("obj_depth", "G_S's appearance stream"),
+                        batch.require("obj_normal", "G_S's appearance stream"))
         if c.use_shape:
             present, inverse = torch.unique(ctx.category_index, return_inverse=True)
             ctx.volumes = self.shape.volumes(present)[inverse]
@@ -361,12 +361,13 @@ class ChordSDF(nn.Module):
         out = self.decoder(self.features(ctx, points_cam)) * self.config.point_scale
         return out + self.prior_distance(ctx, points_cam) if self.config.prior_residual else out
 
-    def forward(self, batch: dict) -> torch.Tensor:
-        return self.query(self.encode(batch), batch["points_cam"])
+    def forward(self, batch: GSBatch) -> torch.Tensor:
+        """(B,N) signed distances (m) at the batch's ``points_cam``."""
+        return self.query(self.encode(batch), batch.require("points_cam", "G_S's forward"))
 
 
-def gs_loss(pred: torch.Tensor, batch: dict, config: GSConfig) -> dict[str, torch.Tensor]:
+def gs_loss(pred: torch.Tensor, batch: GSBatch, config: GSConfig) -> dict[str, torch.Tensor]:
     """DeepSDF's clamped L1, in units of the clamp: ``mean |clamp(pred) - clamp(sdf)| / clamp`` (``"total"``, ``"sdf"``)."""
     d = config.clamp
-    loss = (pred.clamp(-d, d) - batch["sdf"].clamp(-d, d)).abs().mean() / d
+    loss = (pred.clamp(-d, d) - batch.require("sdf", "G_S's loss").clamp(-d, d)).abs().mean() / d
     return {"total": loss, "sdf": loss}

@@ -16,7 +16,7 @@ starting from nothing, which is what makes a small MLP accurate:
    every output is a plausible hand.
 
 :func:`iknet_loss` poses the hand model with the prediction and compares its wrist-relative
-keypoints with the TRUE ones (``batch["joints_true"]`` when the input is noisy), plus an
+keypoints with the TRUE ones (``batch.joints_true`` when the input is noisy), plus an
 optional supervision of the anatomical angles (which fixes the bone twists keypoints cannot
 see) and a light shape prior. :func:`keypoints_to_hand` is the one entry point that turns
 estimated keypoints into hand parameters with either IK (``hand_pose.ik=optim|iknet``).
@@ -34,6 +34,7 @@ from chord.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle,
 from chord.hand.ik import IKResult, fit_keypoints, initial_guess, rest_keypoints
 from chord.hand.joints import OPENPOSE_NAMES
 from chord.hand.limits import JointLimits, anatomical_to_pose, joint_limits, pose_to_anatomical
+from chord.models.batches import IKBatch
 
 _WRIST, _MIDDLE_MCP = OPENPOSE_NAMES.index("wrist"), OPENPOSE_NAMES.index("middle_mcp")
 
@@ -83,7 +84,7 @@ def normalise_keypoints(joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tenso
 
 
 class IKNet(nn.Module):
-    """``forward(batch with "joints_cam" (B,21,3)) -> IKOutput`` (see the module docstring).
+    """``forward(batch: IKBatch) -> IKOutput`` from its ``joints_cam`` (B,21,3) (see the module docstring).
 
     Args:
         config: widths and loss weights.
@@ -115,8 +116,8 @@ class IKNet(nn.Module):
     def limits(self) -> JointLimits:
         return JointLimits(self.frames, self.lower, self.upper)
 
-    def forward(self, batch: dict) -> IKOutput:
-        joints = batch["joints_cam"].float()
+    def forward(self, batch: IKBatch) -> IKOutput:
+        joints = batch.joints_cam.float()
         rel = joints - joints[:, _WRIST : _WRIST + 1]
         limits = self.limits
         with torch.no_grad():
@@ -153,22 +154,22 @@ def check_hand(net: IKNet, hand) -> None:
                          "train one for this hand (chord train iknet) or use hand_pose.ik=optim")
 
 
-def iknet_loss(out: IKOutput, batch: dict, hand, config: IKNetConfig) -> dict[str, torch.Tensor]:
+def iknet_loss(out: IKOutput, batch: IKBatch, hand, config: IKNetConfig) -> dict[str, torch.Tensor]:
     """Keypoint distance (m) of the hand posed by ``out`` to the true keypoints (both wrist-relative).
 
-    The truth is ``batch["joints_true"]`` if present (noisy inputs), else ``batch["joints_cam"]``;
-    with ``batch["pose"]`` (B,16,3) the finger angles are supervised too.
+    The truth is ``batch.joints_true`` if set (noisy inputs), else ``batch.joints_cam``;
+    with ``batch.pose`` (B,16,3) the finger angles are supervised too.
     """
     hand = hand.to(out.pose.device)
     posed = posed_keypoints(hand, out.rotations, out.shape)
-    target = batch.get("joints_true", batch["joints_cam"])
+    target = batch.joints_true if batch.joints_true is not None else batch.joints_cam
     pred = posed - posed[:, _WRIST : _WRIST + 1]
     rel = target - target[:, _WRIST : _WRIST + 1]
     terms = {"keypoints": (pred.to(rel.dtype) - rel).norm(dim=-1).mean(), "shape": out.shape.pow(2).mean()}
     total = config.w_keypoints * terms["keypoints"] + config.w_shape * terms["shape"]
-    if "pose" in batch and config.w_angles > 0:
+    if batch.pose is not None and config.w_angles > 0:
         limits = joint_limits(hand).to(out.angles.device)
-        true_angles = pose_to_anatomical(batch["pose"].to(out.angles.dtype), limits)[:, 1:]
+        true_angles = pose_to_anatomical(batch.pose.to(out.angles.dtype), limits)[:, 1:]
         terms["angles"] = (out.angles - true_angles).pow(2).mean()
         total = total + config.w_angles * terms["angles"]
     terms["total"] = total
@@ -193,7 +194,7 @@ def keypoints_to_hand(joints: torch.Tensor, hand, config: HandPoseConfig = HandP
         raise ValueError("hand_pose.ik=iknet needs an IKNet (chord train iknet, or the shipped one)")
     check_hand(iknet, hand)
     with torch.no_grad():
-        out = iknet({"joints_cam": joints.float()})
+        out = iknet(IKBatch(joints_cam=joints.float()))
         dtype = hand.v_template.dtype
         shape = out.shape.to(dtype)
         posed = posed_keypoints(hand, out.rotations, shape)
@@ -207,23 +208,23 @@ def keypoints_to_hand(joints: torch.Tensor, hand, config: HandPoseConfig = HandP
     return IKResult(pose=c(pose), shape=c(shape), transl=c(transl), full_pose=c(full), residual=c(residual), iterations=0)
 
 
-def synthetic_hands(hand, n: int, generator: torch.Generator, shape_clip: float = 2.5) -> dict[str, torch.Tensor]:
-    """``n`` random hands within the joint limits: ``{"joints_cam", "pose", "shape"}`` (wrist at the origin)."""
+def synthetic_hands(hand, n: int, generator: torch.Generator, shape_clip: float = 2.5) -> IKBatch:
+    """``n`` random hands within the joint limits: their keypoints (wrist at the origin), poses and shapes."""
     from chord.hand.limits import sample_plausible_poses
 
     pose = sample_plausible_poses(n, joint_limits(hand), generator=generator).to(hand.v_template.dtype)
     shape = torch.randn(n, hand.num_betas, generator=generator, dtype=pose.dtype).clamp(-shape_clip, shape_clip)
-    return {**hand_keypoints(hand, pose, shape), "pose": pose.float(), "shape": shape.float()}
+    return IKBatch(joints_cam=hand_keypoints(hand, pose, shape), pose=pose.float(), shape=shape.float())
 
 
-def hand_keypoints(hand, pose: torch.Tensor, shape: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Wrist-relative keypoints ``{"joints_cam": (N,21,3)}`` of full poses (N,16,3) and shapes (N,10), in chunks."""
+def hand_keypoints(hand, pose: torch.Tensor, shape: torch.Tensor) -> torch.Tensor:
+    """(N,21,3) float32 wrist-relative keypoints of full poses (N,16,3) and shapes (N,10), in chunks."""
     out = []
     with torch.no_grad():
         for i in range(0, len(pose), 4096):
             kp = posed_keypoints(hand, axis_angle_to_matrix(pose[i : i + 4096]), shape[i : i + 4096])
             out.append(kp - kp[:, :1])
-    return {"joints_cam": torch.cat(out).float()}
+    return torch.cat(out).float()
 
 
 def load_iknet(path, hand) -> IKNet:

@@ -15,9 +15,8 @@ One shared ResNet encodes the hand-centred crop; two heads read it:
   ``R_cam_obj`` by :func:`chord.geometry.rotations.rotation_from_axes` (``y``, the symmetry
   axis, first). One model serves the six categories; the category is an input.
 
-Batches carry ``image`` (B,3,H,W) in [0,1], ``K`` (B,3,3) of that crop, ``category_index`` (B,)
-(the index in :func:`chord.objects.categories.category_names`), and for the loss
-``joints_cam`` (B,21,3) and ``T_cam_obj`` (B,4,4), metres, OpenCV camera frame.
+Its input is a :class:`chord.models.batches.PrecedingBatch` (the crop, its K, the category; for the loss the
+true keypoints and object pose; metres, OpenCV camera frame).
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ from torch import nn
 from chord.config import Config, ConfigError, setting
 from chord.geometry.rotations import rotation_from_axes
 from chord.models.backbone import BackboneConfig, ResNetBackbone
+from chord.models.batches import PrecedingBatch
 from chord.models.integral import VolumetricHead, heatmap_divergence, integrate
 from chord.objects.categories import category_names, get_category
 
@@ -157,8 +157,8 @@ class PrecedingModel(nn.Module):
             self.root[-1].bias.zero_()
             self.rotation[-1].bias.copy_(torch.tensor([0.0, 1.0, 0.0, 1.0, 0.0, 0.0]))
 
-    def forward(self, batch: dict) -> PrecedingOutput:
-        image, K = batch["image"], batch["K"]
+    def forward(self, batch: PrecedingBatch) -> PrecedingOutput:
+        image, K = batch.image, batch.K
         size = tuple(image.shape[-2:])
         stages = self.backbone.encode_image(image, self.config.input_size)
         c5 = stages[-1]
@@ -166,7 +166,7 @@ class PrecedingModel(nn.Module):
         pooled = c5.mean(dim=(2, 3))
         log_root = torch.log(reference_depth(K, size, self.config.root_extent)) + self.root(pooled).squeeze(-1)
         points = lift(uvz, log_root.exp(), K, size, self.config.depth_range)
-        axes = self.rotation(torch.cat([pooled, self.categories(batch["category_index"])], dim=-1)).view(-1, 2, 3)
+        axes = self.rotation(torch.cat([pooled, self.categories(batch.category_index)], dim=-1)).view(-1, 2, 3)
         return PrecedingOutput(uvz, log_root, points[:, :N_JOINTS], points[:, N_JOINTS],
                                axes, rotation_from_axes(axes[:, 0], axes[:, 1]), p_xy, p_z)
 
@@ -199,10 +199,11 @@ def rotation_loss(axes: torch.Tensor, R_gt: torch.Tensor, category_index: torch.
     return (err_y + use_x[:, None] * err_x).min(dim=1).values
 
 
-def preceding_loss(out: PrecedingOutput, batch: dict, config: PrecedingConfig) -> dict[str, torch.Tensor]:
+def preceding_loss(out: PrecedingOutput, batch: PrecedingBatch, config: PrecedingConfig) -> dict[str, torch.Tensor]:
     """The weighted loss terms (``"total"`` and each term) of a batch."""
-    K, joints, T = batch["K"], batch["joints_cam"], batch["T_cam_obj"]
-    size = tuple(batch["image"].shape[-2:])
+    what = "the preceding model's loss"
+    K, joints, T = batch.K, batch.require("joints_cam", what), batch.require("T_cam_obj", what)
+    size = tuple(batch.image.shape[-2:])
     root = joints[:, 0, 2]
     points = torch.cat([joints, T[:, None, :3, 3]], dim=1)
     target = normalise(points, root, K, size, config.depth_range).clamp(0.0, 1.0)
@@ -210,7 +211,7 @@ def preceding_loss(out: PrecedingOutput, batch: dict, config: PrecedingConfig) -
         "uv": (out.uvz[..., :2] - target[..., :2]).abs().mean(),
         "depth": (out.uvz[..., 2] - target[..., 2]).abs().mean(),
         "root": (out.log_root_depth - torch.log(root)).abs().mean(),
-        "rotation": rotation_loss(out.axes, T[:, :3, :3], batch["category_index"]).mean(),
+        "rotation": rotation_loss(out.axes, T[:, :3, :3], batch.category_index).mean(),
     }
     weights = {"uv": config.w_uv, "depth": config.w_depth, "root": config.w_root, "rotation": config.w_rotation}
     if config.w_heatmap > 0 and out.p_xy is not None:

@@ -32,6 +32,7 @@ from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
 from chord.io.validate import check_pose, require_finite
+from chord.models.batches import gn_sample, gs_sample, preceding_sample
 from chord.models.gs import stack_contexts
 from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
@@ -125,7 +126,6 @@ def estimate_from_image(preceding: PrecedingModel, image: torch.Tensor, K: torch
     H, W = image.shape[-2:]
     boxes = [box] if box is not None else [np.array([0.0, 0.0, float(max(H, W))])]
     passes = 1 if box is not None else config.crop_passes
-    cat = torch.tensor([category_names().index(category)])
     out = None
     for p in range(passes):
         x0, y0, side = boxes[-1]
@@ -134,7 +134,7 @@ def estimate_from_image(preceding: PrecedingModel, image: torch.Tensor, K: torch
         crop = warp_image(image, S, (c.input_size, c.input_size))
         K_crop = torch.from_numpy(S @ K.double().numpy()).float()
         with torch.no_grad():
-            out = preceding({"image": crop[None], "K": K_crop[None], "category_index": cat})
+            out = preceding(preceding_sample(crop, K_crop, category).batched())
         if p + 1 < passes:
             boxes.append(hand_box(out.joints_cam[0], K.float(), c.crop_expand or 1.5))
     T = np.eye(4)
@@ -192,7 +192,6 @@ class Reconstructor:
         models.gs.to(self.device)
         self.hand_faces = hand.faces.numpy()
         self.renderer = PriorRenderer(models.priors)
-        self.names = category_names()
 
     def cube(self, estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
         """The grid's cube (lo, hi) around the posed prior, camera frame."""
@@ -219,17 +218,14 @@ class Reconstructor:
         img, K_s = resize_image(image, K, m.image_size)
         maps = render_pose_maps(estimate.hand_vertices, self.hand_faces, self.renderer, estimate.category,
                                 estimate.T_cam_prior, K_s.double().numpy(), (m.image_size, m.image_size))
-        t = lambda a: torch.as_tensor(np.asarray(a, np.float32), device=self.device)[None]  # noqa: E731
-        img, K_s = img.to(self.device), K_s.to(self.device)
         seconds["render"] = time.perf_counter() - start
         start = time.perf_counter()
         gn = obj_depth = obj_normal = None
         if m.gn is not None:
             with torch.no_grad():
-                gn = m.gn({"image": img[None], "hand_depth": t(maps.hand_depth), "hand_normal": t(maps.hand_normal),
-                           "prior_depth": t(maps.prior_depth), "prior_normal": t(maps.prior_normal),
-                           "z_ref": torch.tensor([float(estimate.T_cam_prior[2, 3])], device=self.device)})
-            obj_depth, obj_normal = gn.obj_depth, gn.obj_normal
+                gn = m.gn(gn_sample(img, maps.hand_depth, maps.hand_normal, maps.prior_depth, maps.prior_normal,
+                                    estimate.T_cam_prior).batched().to(self.device))
+            obj_depth, obj_normal = gn.obj_depth[0], gn.obj_normal[0]
         seconds["gn"] = time.perf_counter() - start
         start = time.perf_counter()
         if estimate.obj_maps is not None:
@@ -237,17 +233,15 @@ class Reconstructor:
             if factor * m.image_size != image.shape[-1]:
                 raise ValueError(f"true object maps need an image side ({image.shape[-1]}) that is a multiple of "
                                  f"the networks' {m.image_size}")
-            d, n = downsample_maps(*(torch.as_tensor(np.asarray(a, np.float32)) for a in estimate.obj_maps), factor)
-            obj_depth, obj_normal = d[None].to(self.device), n[None].to(self.device)
+            obj_depth, obj_normal = downsample_maps(*(torch.as_tensor(np.asarray(a, np.float32))
+                                                      for a in estimate.obj_maps), factor)
         with torch.no_grad():
-            surface, surface_normals = hand_surface(t(estimate.hand_vertices), self.hand_faces)
-            ctx = m.gs.encode({"image": img[None], "K": K_s[None], "T_cam_prior": t(estimate.T_cam_prior),
-                               "hand_transforms": t(estimate.hand_transforms), "hand_keypoints": t(estimate.joints_cam),
-                               "hand_surface": surface, "hand_surface_normals": surface_normals,
-                               "hand_depth": t(maps.hand_depth),
-                               "hand_normal": t(maps.hand_normal), "obj_depth": obj_depth,
-                               "obj_normal": obj_normal,
-                               "category_index": torch.tensor([self.names.index(estimate.category)], device=self.device)})
+            surface, surface_normals = hand_surface(torch.as_tensor(estimate.hand_vertices).float()[None],
+                                                    self.hand_faces)
+            batch = gs_sample(img, K_s, estimate.T_cam_prior, estimate.hand_transforms, estimate.joints_cam,
+                              surface[0], surface_normals[0], maps.hand_depth, maps.hand_normal, estimate.category,
+                              obj_depth, obj_normal)
+            ctx = m.gs.encode(batch.batched().to(self.device))
         seconds["gs_encode"] = time.perf_counter() - start
         return ctx, gn, seconds
 

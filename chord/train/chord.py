@@ -18,27 +18,31 @@ from __future__ import annotations
 
 import functools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from torch import nn
+from torch.utils.data import Dataset
 
 from chord.config import Config, setting, to_dict
 from chord.data.augment import AugmentConfig
+from chord.engine.config import PAPER as PAPER_TRAIN
+from chord.engine.config import TrainConfig
+from chord.engine.datamodule import DataModule
+from chord.engine.module import TaskModule
+from chord.engine.trainer import FitResult, fit
 from chord.hand import load_hand_model
 from chord.models.backbone import BackboneConfig
+from chord.models.batches import collate
 from chord.models.gn import GNConfig, NormalDepthNet, PerceptualLoss, gn_loss
 from chord.models.gs import ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
 from chord.recon.models import load_gn, stage_checkpoint
 from chord.train.chord_data import ChordSamples
-from chord.train.config import PAPER as PAPER_TRAIN
-from chord.train.config import TrainConfig
-from chord.train.datamodule import DataModule
-from chord.train.engine import FitResult, fit
-from chord.train.module import TaskModule
 from chord.train.perturb import PerturbConfig
+from chord.train.validation import validation_samples
 
 STAGES = ("gn", "gs")
 
@@ -201,14 +205,31 @@ def _trained_gn(run: Path) -> NormalDepthNet:
     return load_gn(path)[0]
 
 
-_PREPARED: dict = {}
-"""The last stage's prepared samples, keyed by everything they are made from (the dataset, the data settings,
-the stage, the seed and the G_N checkpoint whose maps they hold). Preparing renders and runs G_N over every
-sample (~10 minutes on comic6 with 2 cores); a ``chord bench`` table trains one G_S per row on the same samples."""
+class SampleCache:
+    """Prepared training samples kept for the next stage run with the same inputs (one set at a time).
+
+    Preparing renders and runs G_N over every sample (~10 minutes on comic6 with 2 cores); a ``chord bench``
+    table trains one G_S per row on the same samples, so its harness makes one cache and passes it to every
+    :func:`train_chord` call. The key is everything the samples are made from (:func:`samples_key`); a new key
+    replaces the set held.
+    """
+
+    def __init__(self):
+        self.key: str | None = None
+        self.samples: tuple[Dataset, Dataset | None] | None = None
+
+    def get(self, key: str, prepare: Callable[[], tuple[Dataset, Dataset | None]]) -> tuple[Dataset, Dataset | None]:
+        """The (train, val) samples of ``key``: those held, else ``prepare()``'s (which then replace them)."""
+        if self.key != key:
+            self.key, self.samples = None, None  # free the old set before preparing the new one
+            self.samples, self.key = prepare(), key
+        return self.samples
 
 
-def _samples_key(data: str | Path, stage: StageExperiment, categories: list[str], gn_path: Path | None) -> str:
-    """What a stage's prepared samples are made from, as a string (see :data:`_PREPARED`)."""
+def samples_key(data: str | Path, stage: StageExperiment, categories: list[str], gn_path: Path | None) -> str:
+    """What a stage's prepared samples are made from, as a string: the dataset (its path and checksums), the data
+    settings, the stage, the seed, the prior files and the G_N checkpoint whose maps they hold (with their
+    modification times)."""
     from chord.data import comic_format as fmt
 
     def stamp(path: Path) -> list:
@@ -221,11 +242,11 @@ def _samples_key(data: str | Path, stage: StageExperiment, categories: list[str]
 
 
 def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,
-                progress: bool = True) -> FitResult:
+                progress: bool = True, cache: SampleCache | None = None) -> FitResult:
     """Train one stage on the ``train`` split of ``data`` (validating on ``val``) in the run folder ``out``.
 
-    The prepared samples are reused by the next call in this process with the same data, data settings, stage,
-    seed and G_N checkpoint (:data:`_PREPARED`)."""
+    With ``cache``, prepared samples of the same data, data settings, stage, seed and G_N checkpoint are taken
+    from it, and the ones prepared here are left in it (:class:`SampleCache`)."""
     d, t = stage.data, stage.train
     categories = dataset_categories(data, d.categories)
     meshes = load_priors(d, categories)
@@ -238,25 +259,25 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
     if stage.stage == "gs" and d.object_maps == "gn" and stage.gs.use_appearance:  # only the appearance stream reads them
         gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
-    key = _samples_key(data, stage, categories, gn_path)
-    if _PREPARED.get("key") != key:  # one set at a time: a table's rows share it, a new one replaces it
-        _PREPARED.clear()
+
+    def prepare() -> tuple[Dataset, Dataset | None]:
         train = ChordSamples(data, "train", augment=d.augment, **common)
-        try:
-            val = ChordSamples(data, "val", **{**common, "variants": 1})
-        except ValueError:
-            val = None
-        _PREPARED.update(key=key, train=train, val=val)
-    train, val = _PREPARED["train"], _PREPARED["val"]
+        val = validation_samples(data, categories, f"stage {stage.stage}",
+                                 lambda: ChordSamples(data, "val", **{**common, "variants": 1}))
+        return train, val
+
+    train, val = (cache or SampleCache()).get(samples_key(data, stage, categories, gn_path), prepare)
     loss = GNLoss(stage.gn) if stage.stage == "gn" else functools.partial(gs_loss, config=stage.gs)
-    return fit(lambda: TaskModule(build_network(stage, meshes), loss, t), DataModule(train, val, t, tag_epoch=True),
-               stage, out, resume=resume, progress=progress)
+    return fit(lambda: TaskModule(build_network(stage, meshes), loss, t),
+               DataModule(train, val, t, collate=collate, tag_epoch=True), stage, out, resume=resume, progress=progress)
 
 
 def train_chord(data: str | Path, out: str | Path, experiment: ChordExperiment = PRESETS["cpu"], stage: str = "all",
-                resume: bool = False, progress: bool = True) -> dict[str, FitResult]:
-    """Train G_N and/or G_S (``stage`` gn | gs | all) into ``out/gn`` and ``out/gs``."""
+                resume: bool = False, progress: bool = True, cache: SampleCache | None = None) -> dict[str, FitResult]:
+    """Train G_N and/or G_S (``stage`` gn | gs | all) into ``out/gn`` and ``out/gs`` (``cache``: see
+    :func:`train_stage`)."""
     stages = STAGES if stage == "all" else (stage,)
     if any(s not in STAGES for s in stages):
         raise ValueError(f"unknown stage {stage!r}; choose gn, gs or all")
-    return {s: train_stage(data, Path(out) / s, stage_experiment(experiment, s), resume, progress) for s in stages}
+    return {s: train_stage(data, Path(out) / s, stage_experiment(experiment, s), resume, progress, cache)
+            for s in stages}

@@ -34,25 +34,22 @@ from tqdm import tqdm
 from chord.data.augment import AugmentConfig, colour_jitter
 from chord.data.comic import ComicDataset
 from chord.data.sample import subsample_sdf
+from chord.engine.sampling import untag
 from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
+from chord.models.batches import GNBatch, GSBatch, gn_sample, gs_sample
 from chord.models.gn import NormalDepthNet
-from chord.objects.categories import category_names
 from chord.objects.sdf import MeshSDF
 from chord.recon.inputs import PriorRenderer, downsample_maps, render_pose_maps
 from chord.recon.pipeline import resize_image
 from chord.train.perturb import PerturbConfig, perturb_hand, perturb_object
-from chord.train.sampling import untag
-
-GN_KEYS = ("image", "z_ref", "hand_depth", "hand_normal", "prior_depth", "prior_normal", "obj_depth", "obj_normal")
-GS_KEYS = ("image", "K", "T_cam_prior", "hand_transforms", "hand_keypoints", "hand_surface", "hand_surface_normals",
-           "hand_depth", "hand_normal", "obj_depth", "obj_normal",
-           "category_index", "points_cam", "sdf")
 
 
 class ChordSamples(Dataset):
-    """One split as G_N (``stage="gn"``) or G_S (``stage="gs"``) training samples (see the module docstring).
+    """One split as G_N (``stage="gn"``: :class:`~chord.models.batches.GNBatch`) or G_S (``stage="gs"``:
+    :class:`~chord.models.batches.GSBatch`) training samples (see the module docstring); batch them with
+    :func:`chord.models.batches.collate`.
 
     Args:
         root: the dataset; split: "train" | "val" | "test"; stage: "gn" | "gs".
@@ -85,7 +82,6 @@ class ChordSamples(Dataset):
         self.stage, self.size, self.variants, self.sdf_points = stage, size, variants, sdf_points
         self.seed, self.augment = seed, augment
         self.n_far = int(round(far_fraction * sdf_points)) if stage == "gs" else 0
-        self.names = category_names()
         perturb = perturb if perturb is not None else PerturbConfig()
         self.gn = gn.eval() if gn is not None else None
         self.items = [self._prepare(i, priors, hand, perturb) for i in
@@ -110,8 +106,7 @@ class ChordSamples(Dataset):
         image, K_s = resize_image(s["image"], s["K"], self.size)
         item = {"image": (image * 255).round().to(torch.uint8), "K": K_s,
                 "obj_depth": obj_depth.half(), "obj_normal": obj_normal.half(), "T_cam_obj": s["T_cam_obj"],
-                "category_index": torch.tensor(self.names.index(s["category"])), "instance_id": s["instance_id"],
-                "sample_id": s["sample_id"], "variants": []}
+                "category": s["category"], "instance_id": s["instance_id"], "variants": []}
         faces = hand.faces.numpy()
         for v in range(self.variants):
             rng = np.random.default_rng((self.seed, v, i))
@@ -133,44 +128,42 @@ class ChordSamples(Dataset):
             item["variants"].append(variant)
         return item
 
+    @staticmethod
+    def _gn_input(image: torch.Tensor, variant: dict, truth: dict | None = None) -> GNBatch:
+        """G_N's sample of one draw (``image`` in [0,1]); with the object's true maps of ``truth`` for the loss."""
+        truth = truth or {}
+        return gn_sample(image, variant["hand_depth"], variant["hand_normal"], variant["prior_depth"],
+                         variant["prior_normal"], variant["T_cam_prior"], truth.get("obj_depth"), truth.get("obj_normal"))
+
     def _predicted_maps(self, image: torch.Tensor, variant: dict) -> dict:
         """G_N's object depth and normal maps of one draw (its input image as training will see it, unjittered)."""
         with torch.no_grad():
-            out = self.gn({"image": (image.float() / 255.0)[None], "z_ref": variant["T_cam_prior"][2, 3][None],
-                           **{k: variant[k].float()[None] for k in ("hand_depth", "hand_normal", "prior_depth",
-                                                                     "prior_normal")}})
+            out = self.gn(self._gn_input(image.float() / 255.0, variant).batched())
         return {"obj_depth": out.obj_depth[0].half(), "obj_normal": out.obj_normal[0].half()}
 
     def __len__(self) -> int:
         return len(self.items)
 
-    def __getitem__(self, k: int) -> dict:
+    def __getitem__(self, k: int) -> GNBatch | GSBatch:
         i, epoch = untag(k, len(self.items)) if self.augment is not None else (k, 0)
         item = self.items[i]
         var = item["variants"][epoch % self.variants]
         image = item["image"].float() / 255.0
         if self.augment is not None:
             image = colour_jitter(image, np.random.default_rng((self.seed, epoch, i, 1)), self.augment)
-        maps = var if "obj_depth" in var else item  # G_N's prediction of this draw, else the ground truth
-        out = {"image": image, "obj_depth": maps["obj_depth"].float(), "obj_normal": maps["obj_normal"].float(),
-               "hand_depth": var["hand_depth"].float(), "hand_normal": var["hand_normal"].float(),
-               "sample_id": item["sample_id"]}
         if self.stage == "gn":
-            out.update(z_ref=var["T_cam_prior"][2, 3], prior_depth=var["prior_depth"].float(),
-                       prior_normal=var["prior_normal"].float())
-            return out
+            return self._gn_input(image, var, item)
+        maps = var if "obj_depth" in var else item  # G_N's prediction of this draw, else the ground truth
         rng = np.random.default_rng((self.seed, epoch, i, 2))
         pts, sdf = subsample_sdf(*self.sdf_banks[item["instance_id"]], self.sdf_points - self.n_far, rng)
         if self.n_far:
             far_pts, far_sdf = subsample_sdf(*self.far_banks[item["instance_id"]], self.n_far, rng)
             pts, sdf = np.concatenate([pts, far_pts]), np.concatenate([sdf, far_sdf])
         T = item["T_cam_obj"]
-        out.update(K=item["K"], T_cam_prior=var["T_cam_prior"], hand_transforms=var["hand_transforms"],
-                   hand_keypoints=var["hand_keypoints"], hand_surface=var["hand_surface"],
-                   hand_surface_normals=var["hand_surface_normals"],
-                   category_index=item["category_index"],
-                   points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
-        return out
+        return gs_sample(image, item["K"], var["T_cam_prior"], var["hand_transforms"], var["hand_keypoints"],
+                         var["hand_surface"], var["hand_surface_normals"], var["hand_depth"], var["hand_normal"],
+                         item["category"], maps["obj_depth"], maps["obj_normal"],
+                         points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
 
 
 def far_field_samples(instance: dict, prior: trimesh.Trimesh, radius: float, n: int,

@@ -25,6 +25,11 @@ from torch.utils.data import Dataset
 from chord.config import Config, setting
 from chord.data import comic_format as fmt
 from chord.data.generate import config_of_manifest
+from chord.engine.config import TrainConfig
+from chord.engine.datamodule import DataModule
+from chord.engine.module import TaskModule
+from chord.engine.sampling import untag
+from chord.engine.trainer import FitResult, fit
 from chord.geometry.rotations import matrix_to_axis_angle, random_rotations
 from chord.hand import load_hand_model
 from chord.hand.limits import (
@@ -34,12 +39,8 @@ from chord.hand.limits import (
     pose_to_anatomical,
     sample_plausible_poses,
 )
+from chord.models.batches import IKBatch, collate
 from chord.models.iknet import IKNet, IKNetConfig, hand_keypoints, iknet_loss
-from chord.train.config import TrainConfig
-from chord.train.datamodule import DataModule
-from chord.train.engine import FitResult, fit
-from chord.train.module import TaskModule
-from chord.train.sampling import untag
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,8 @@ def data_poses(root: str | Path, split: str = "train") -> torch.Tensor:
 
 
 class HandSamples(Dataset):
-    """Hands for IKNet: ``{"joints_cam" (noisy input), "joints_true", "pose", "shape"}`` per index.
+    """Hands for IKNet: an :class:`~chord.models.batches.IKBatch` sample per index (``joints_cam`` the noisy
+    input, ``joints_true``, ``pose`` and ``shape`` the truth).
 
     Args:
         pose: (N,16,3) full poses; shape: (N,10); hand: the hand model (keypoints).
@@ -97,19 +99,19 @@ class HandSamples(Dataset):
 
     def __init__(self, pose: torch.Tensor, shape: torch.Tensor, hand, noise_mm: float, seed: int, tagged: bool):
         self.pose, self.shape = pose.float(), shape.float()
-        self.joints = hand_keypoints(hand, pose, shape)["joints_cam"]
+        self.joints = hand_keypoints(hand, pose, shape)
         self.noise_mm, self.seed, self.tagged = noise_mm, seed, tagged
 
     def __len__(self) -> int:
         return len(self.pose)
 
-    def __getitem__(self, k: int) -> dict:
+    def __getitem__(self, k: int) -> IKBatch:
         i, epoch = untag(k, len(self.pose)) if self.tagged else (k, 0)
         rng = np.random.default_rng((self.seed, epoch, i))
         sd = rng.uniform(0.0, self.noise_mm) if self.tagged else self.noise_mm / 2
         noise = torch.from_numpy(rng.standard_normal((21, 3)).astype(np.float32)) * (sd / 1000.0)
-        return {"joints_cam": self.joints[i] + noise, "joints_true": self.joints[i], "pose": self.pose[i],
-                "shape": self.shape[i]}
+        return IKBatch(joints_cam=self.joints[i] + noise, joints_true=self.joints[i], pose=self.pose[i],
+                       shape=self.shape[i])
 
 
 def training_hands(hand, experiment: IKNetExperiment, data: str | Path | None = None,
@@ -147,5 +149,6 @@ def train_iknet(out: str | Path, experiment: IKNetExperiment = PRESETS["cpu"], d
     val_pose, val_shape = training_hands(hand, replace(experiment, data_copies=0), None, seed_offset=1,
                                          count=experiment.val_hands)
     val = HandSamples(val_pose, val_shape, hand, experiment.noise_mm, seed + 1, tagged=False)
-    return fit(lambda: build_module(experiment, hand), DataModule(train, val, experiment.train, tag_epoch=True),
-               experiment, out, resume=resume, progress=progress)
+    return fit(lambda: build_module(experiment, hand),
+               DataModule(train, val, experiment.train, collate=collate, tag_epoch=True), experiment, out,
+               resume=resume, progress=progress)

@@ -19,17 +19,16 @@ from torch.utils.data import Dataset
 from chord.config import Config, setting
 from chord.data.augment import AugmentConfig, augment, hand_crop
 from chord.data.comic import ComicDataset
+from chord.engine.config import PAPER as PAPER_TRAIN
+from chord.engine.config import TrainConfig
+from chord.engine.datamodule import DataModule
+from chord.engine.module import TaskModule
+from chord.engine.sampling import untag
+from chord.engine.trainer import FitResult, fit
 from chord.models.backbone import BackboneConfig
+from chord.models.batches import PrecedingBatch, collate, preceding_sample
 from chord.models.preceding import PrecedingConfig, PrecedingModel, preceding_loss
-from chord.objects.categories import category_names
-from chord.train.config import PAPER as PAPER_TRAIN
-from chord.train.config import TrainConfig
-from chord.train.datamodule import DataModule
-from chord.train.engine import FitResult, fit
-from chord.train.module import TaskModule
-from chord.train.sampling import untag
-
-INPUT_KEYS = ("image", "K", "joints_cam", "T_cam_obj", "category_index")
+from chord.train.validation import validation_samples
 
 
 @dataclass(frozen=True)
@@ -59,10 +58,11 @@ PRESETS = {
 
 
 class PrecedingSamples(Dataset):
-    """The preceding model's view of a split: image, K, joints, object pose, category index.
+    """The preceding model's view of a split: :class:`~chord.models.batches.PrecedingBatch` samples (image, K,
+    category; joints and object pose for the loss).
 
     With ``crop = (size, expand)`` the image is the crop around the hand
-    (:func:`chord.data.augment.hand_crop`). With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.train.sampling.untag`) and
+    (:func:`chord.data.augment.hand_crop`). With ``augment`` set, index ``k`` is epoch-tagged (:func:`chord.engine.sampling.untag`) and
     the sample is augmented with draws from ``(seed, epoch, sample)``. With ``cache`` the
     fields it needs (image as uint8, K, joints, object pose, category) are read once into
     memory (about 0.2 MB per 256^2 sample) instead of decoding every sample file each epoch.
@@ -75,21 +75,20 @@ class PrecedingSamples(Dataset):
         if len(self.data) == 0:
             raise ValueError(f"{root}: no {split} samples" + (f" of {list(categories)}" if categories else ""))
         self.augment, self.seed, self.crop = augment, seed, crop
-        self.names = category_names()
         self.cached = [self._plain(i, uint8=True) for i in range(len(self.data))] if cache else None
 
     def _plain(self, i: int, uint8: bool = False) -> dict:
         sample = self.data[i]
         if self.crop is not None:
             sample = hand_crop(sample, *self.crop)
-        out = {key: sample[key] for key in ("K", "joints_cam", "T_cam_obj", "category", "sample_id")}
+        out = {key: sample[key] for key in ("K", "joints_cam", "T_cam_obj", "category")}
         out["image"] = (sample["image"] * 255.0).round().to(torch.uint8) if uint8 else sample["image"]
         return out
 
     def __len__(self) -> int:
         return len(self.data)
 
-    def __getitem__(self, k: int) -> dict:
+    def __getitem__(self, k: int) -> PrecedingBatch:
         i, epoch = untag(k, len(self.data)) if self.augment is not None else (k, 0)
         if self.cached is not None:
             sample = dict(self.cached[i])
@@ -98,10 +97,8 @@ class PrecedingSamples(Dataset):
             sample = self._plain(i)
         if self.augment is not None:
             sample = augment(sample, np.random.default_rng((self.seed, epoch, i)), self.augment)
-        out = {key: sample[key] for key in INPUT_KEYS[:-1]}
-        out["category_index"] = torch.tensor(self.names.index(sample["category"]))
-        out["sample_id"] = sample["sample_id"]
-        return out
+        return preceding_sample(sample["image"], sample["K"], sample["category"], sample["joints_cam"],
+                                sample["T_cam_obj"])
 
 
 def build_module(experiment: PrecedingExperiment) -> TaskModule:
@@ -117,9 +114,8 @@ def train_preceding(data: str | Path, out: str | Path, experiment: PrecedingExpe
     m = experiment.model
     crop = (m.input_size, m.crop_expand) if m.crop_expand > 0 else None
     train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache, crop)
-    try:
-        val = PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache, crop=crop)
-    except ValueError:
-        val = None
-    return fit(lambda: build_module(experiment), DataModule(train, val, t, tag_epoch=True), experiment, out,
-               resume=resume, progress=progress)
+    val = validation_samples(data, experiment.categories, "the preceding model",
+                             lambda: PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache,
+                                                      crop=crop))
+    return fit(lambda: build_module(experiment), DataModule(train, val, t, collate=collate, tag_epoch=True),
+               experiment, out, resume=resume, progress=progress)

@@ -7,19 +7,20 @@ from dataclasses import replace
 import pytest
 import torch
 
+from chord.models.batches import GNBatch
 from chord.models.gn import GNConfig, NormalDepthNet, PerceptualLoss, encode_depth, gn_loss, gn_targets
 
 
-def _batch(B: int = 2, H: int = 32) -> dict:
+def _batch(B: int = 2, H: int = 32) -> GNBatch:
     g = torch.Generator().manual_seed(0)
     obj_depth = torch.zeros(B, H, H)
     obj_depth[:, 8:20, 10:24] = 0.42
     obj_normal = torch.zeros(B, 3, H, H)
     obj_normal[:, 2, 8:20, 10:24] = -1.0
-    return {"image": torch.rand(B, 3, H, H, generator=g), "hand_depth": torch.rand(B, H, H, generator=g) * 0.5,
-            "hand_normal": torch.randn(B, 3, H, H, generator=g), "prior_depth": obj_depth.roll(2, dims=-1),
-            "prior_normal": obj_normal.roll(2, dims=-1), "z_ref": torch.full((B,), 0.4), "obj_depth": obj_depth,
-            "obj_normal": obj_normal}
+    return GNBatch(image=torch.rand(B, 3, H, H, generator=g), hand_depth=torch.rand(B, H, H, generator=g) * 0.5,
+                   hand_normal=torch.randn(B, 3, H, H, generator=g), prior_depth=obj_depth.roll(2, dims=-1),
+                   prior_normal=obj_normal.roll(2, dims=-1), z_ref=torch.full((B,), 0.4), obj_depth=obj_depth,
+                   obj_normal=obj_normal)
 
 
 def test_depth_encoding_is_relative_and_zero_where_empty():
@@ -58,7 +59,7 @@ def test_tiny_overfit_recovers_the_object_maps():
     assert terms["total"].item() < 0.1 * first
     with torch.no_grad():
         out = net(batch)
-    mask = batch["obj_depth"] > 0
+    mask = batch.obj_depth > 0
     assert ((out.obj_depth > 0) == mask).float().mean() > 0.97  # the mask decoded from the normal's length
     assert (out.obj_depth[mask] - 0.42).abs().mean() < 0.01
 

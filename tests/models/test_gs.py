@@ -10,6 +10,7 @@ import torch
 import trimesh
 
 from chord.geometry.rotations import axis_angle_to_matrix
+from chord.models.batches import GSBatch
 from chord.models.features import appearance_features, map_pyramid, project_normalised, sample_maps
 from chord.models.gs import VARIANTS, ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.models.shape_codes import ShapeCodeVolume
@@ -110,7 +111,7 @@ def _frames(anchors: int = 64):
     return prior_frames(meshes, anchors=anchors, margin=1.3)
 
 
-def _batch(B: int = 2, N: int = 50, H: int = 64) -> dict:
+def _batch(B: int = 2, N: int = 50, H: int = 64) -> GSBatch:
     g = torch.Generator().manual_seed(0)
     T = torch.eye(4).repeat(B, 1, 1)
     T[:, :3, :3] = axis_angle_to_matrix(torch.randn(B, 3, generator=g) * 0.5)
@@ -118,12 +119,16 @@ def _batch(B: int = 2, N: int = 50, H: int = 64) -> dict:
     hand = torch.eye(4).repeat(B, 16, 1, 1)
     hand[..., :3, 3] = torch.randn(B, 16, 3, generator=g) * 0.03 + torch.tensor([0.0, 0.0, 0.45])
     Kb = torch.tensor([[200.0, 0, H / 2], [0, 200.0, H / 2], [0, 0, 1]]).repeat(B, 1, 1)
-    return {"image": torch.rand(B, 3, H, H, generator=g), "K": Kb, "T_cam_prior": T, "hand_transforms": hand,
-            "hand_depth": torch.rand(B, H, H, generator=g), "hand_normal": torch.randn(B, 3, H, H, generator=g),
-            "obj_depth": torch.rand(B, H, H, generator=g), "obj_normal": torch.randn(B, 3, H, H, generator=g),
-            "category_index": torch.tensor([0, 3])[:B],
-            "points_cam": torch.randn(B, N, 3, generator=g) * 0.05 + torch.tensor([0.0, 0.0, 0.45]),
-            "sdf": torch.randn(B, N, generator=g) * 0.01}
+    centre = torch.tensor([0.0, 0.0, 0.45])
+    return GSBatch(image=torch.rand(B, 3, H, H, generator=g), K=Kb, T_cam_prior=T, hand_transforms=hand,
+                   hand_keypoints=torch.randn(B, 21, 3, generator=g) * 0.03 + centre,
+                   hand_surface=torch.randn(B, 40, 3, generator=g) * 0.03 + centre,
+                   hand_surface_normals=torch.nn.functional.normalize(torch.randn(B, 40, 3, generator=g), dim=-1),
+                   hand_depth=torch.rand(B, H, H, generator=g), hand_normal=torch.randn(B, 3, H, H, generator=g),
+                   obj_depth=torch.rand(B, H, H, generator=g), obj_normal=torch.randn(B, 3, H, H, generator=g),
+                   category_index=torch.tensor([0, 3])[:B],
+                   points_cam=torch.randn(B, N, 3, generator=g) * 0.05 + centre,
+                   sdf=torch.randn(B, N, generator=g) * 0.01)
 
 
 def test_feature_widths_follow_the_switches():
@@ -136,7 +141,7 @@ def test_feature_widths_follow_the_switches():
                                 ("no image", replace(GSConfig(), use_image=False), 78)]:
         net = ChordSDF(replace(config, input_size=64), frames)
         assert net.decoder.in_dim == width, name
-        assert net.features(net.encode(batch), batch["points_cam"]).shape == (2, 50, width), name
+        assert net.features(net.encode(batch), batch.points_cam).shape == (2, 50, width), name
         assert hasattr(net, "backbone") == config.use_image and hasattr(net, "shape") == config.use_shape
     with pytest.raises(ValueError, match="every feature stream is off"):
         GSConfig(use_points=False, use_image=False, use_appearance=False, use_shape=False, use_pose=False)
@@ -146,12 +151,12 @@ def test_points_and_pose_streams_on_hand_made_frames():
     frames = _frames()
     batch = _batch(B=1, N=1)
     net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_appearance=False, use_shape=False), frames)
-    T = batch["T_cam_prior"][0]
+    T = batch.T_cam_prior[0]
     on_prior = torch.tensor([0.02, -0.03, 0.01])
     x = (T[:3, :3] @ on_prior + T[:3, 3])[None, None]  # a point of the posed prior
     f = net.features(net.encode(batch), x)[0, 0]
     assert torch.allclose(f[3:6] * 0.1, on_prior, atol=1e-6)  # the canonical x is that point on the prior
-    joint = batch["hand_transforms"][0, 5, :3, 3][None, None]  # a joint's own origin
+    joint = batch.hand_transforms[0, 5, :3, 3][None, None]  # a joint's own origin
     f = net.features(net.encode(batch), joint)[0, 0]
     assert torch.allclose(f[6 + 15 : 6 + 18], torch.zeros(3), atol=1e-6)  # is zero in that joint's frame
 
@@ -169,11 +174,11 @@ def test_overfit_one_object_reaches_a_small_sdf_error():
     torch.manual_seed(0)
     frames = _frames()
     batch = _batch(B=1, N=512)
-    R, t = batch["T_cam_prior"][0, :3, :3], batch["T_cam_prior"][0, :3, 3]
+    R, t = batch.T_cam_prior[0, :3, :3], batch.T_cam_prior[0, :3, 3]
     g = torch.Generator().manual_seed(1)
     can = (torch.rand(512, 3, generator=g) - 0.5) * 0.12
-    batch["points_cam"] = (can @ R.T + t)[None]
-    batch["sdf"] = (can.norm(dim=-1) - 0.04)[None]  # a 4 cm sphere at the prior's centre
+    batch.points_cam = (can @ R.T + t)[None]
+    batch.sdf = (can.norm(dim=-1) - 0.04)[None]  # a 4 cm sphere at the prior's centre
     config = replace(GSConfig(), input_size=64, width=64, clamp=0.05, use_image=False,  # BatchNorm at B=1 is noise
                      shape_resolution=8)
     net = ChordSDF(config, frames)
@@ -185,7 +190,7 @@ def test_overfit_one_object_reaches_a_small_sdf_error():
         opt.step()
     net.eval()
     with torch.no_grad():
-        err = (net(batch) - batch["sdf"]).abs().mean().item()
+        err = (net(batch) - batch.sdf).abs().mean().item()
     assert err < 2e-3  # under 2 mm mean error on a shape with SDF values up to 6 cm
     assert np.isfinite(err)
 
@@ -223,8 +228,8 @@ def test_an_untrained_residual_form_returns_the_posed_prior():
     frames = prior_frames({"mug": box}, anchors=16, margin=1.3, grid=32)
     net = ChordSDF(replace(GSConfig(), input_size=64, use_image=False, use_shape=False), frames)  # as built: no zeroing
     batch = _batch(B=1, N=1)
-    batch["category_index"] = torch.tensor([category_names().index("mug")])
-    T = batch["T_cam_prior"][0]
+    batch.category_index = torch.tensor([category_names().index("mug")])
+    T = batch.T_cam_prior[0]
     can = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.03, 0.0], [0.0, 0.2, 0.0]])  # centre, face, inside, far
     x = (can @ T[:3, :3].T + T[:3, 3])[None]
     d = net.query(net.encode(batch), x)[0]

@@ -21,8 +21,8 @@ from chord.models.iknet import (
 def test_normalised_keypoints_are_scale_free():
     hand = load_hand_model()
     batch = synthetic_hands(hand, 4, torch.Generator().manual_seed(0))
-    rel, scale = normalise_keypoints(batch["joints_cam"])
-    rel2, scale2 = normalise_keypoints(batch["joints_cam"] * 1.3 + torch.tensor([0.1, 0.0, 0.5]))
+    rel, scale = normalise_keypoints(batch.joints_cam)
+    rel2, scale2 = normalise_keypoints(batch.joints_cam * 1.3 + torch.tensor([0.1, 0.0, 0.5]))
     torch.testing.assert_close(rel, rel2, atol=1e-5, rtol=0)
     torch.testing.assert_close(scale2, scale * 1.3)
     assert torch.allclose(rel[:, 9].norm(dim=-1), torch.ones(4))  # the middle MCP at unit distance
@@ -62,7 +62,7 @@ def test_iknet_starts_at_the_analytic_ik_and_learns_from_synthetic_hands():
 def test_keypoints_to_hand_runs_either_ik_in_the_camera_frame():
     hand = load_hand_model()
     batch = synthetic_hands(hand, 6, torch.Generator().manual_seed(4))
-    joints = batch["joints_cam"].double() + torch.tensor([0.05, -0.02, 0.6], dtype=torch.float64)
+    joints = batch.joints_cam.double() + torch.tensor([0.05, -0.02, 0.6], dtype=torch.float64)
     optim = keypoints_to_hand(joints, hand, HandPoseConfig(ik="optim", iterations=30))
     assert optim.residual.max().item() < 1e-3 and optim.iterations > 0
     net = IKNet(IKNetConfig(width=32, layers=1), hand).eval()

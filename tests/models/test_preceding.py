@@ -8,6 +8,7 @@ import torch
 
 from chord.geometry.rotations import axis_angle_to_matrix, random_rotations
 from chord.models.backbone import BackboneConfig, ResNetBackbone
+from chord.models.batches import PrecedingBatch
 from chord.models.integral import VolumetricHead, heatmap_divergence, integrate, soft_argmax_3d
 from chord.models.preceding import (
     PrecedingConfig,
@@ -102,10 +103,10 @@ def test_heatmap_scale_multiplies_the_logits_before_the_soft_argmax():
     plain, sharp = PrecedingModel(cfg).eval(), PrecedingModel(PrecedingConfig(**{**cfg.__dict__, "heatmap_scale": 5.0}))
     sharp.load_state_dict(plain.state_dict())
     sharp.eval()
-    batch = {"image": torch.rand(2, 3, 64, 64), "K": torch.tensor([[200.0, 0, 32], [0, 200, 32], [0, 0, 1]]).expand(2, 3, 3),
-             "category_index": torch.tensor([0, 3])}
+    batch = PrecedingBatch(image=torch.rand(2, 3, 64, 64), category_index=torch.tensor([0, 3]),
+                           K=torch.tensor([[200.0, 0, 32], [0, 200, 32], [0, 0, 1]]).expand(2, 3, 3))
     with torch.no_grad():
-        logits = plain.volumes(plain.backbone.encode_image(batch["image"], 64))
+        logits = plain.volumes(plain.backbone.encode_image(batch.image, 64))
         torch.testing.assert_close(sharp(batch).uvz, integrate(5.0 * logits)[0])
         torch.testing.assert_close(plain(batch).uvz, integrate(logits)[0])
 
@@ -160,8 +161,8 @@ def test_model_outputs_and_a_tiny_overfit_on_four_samples():
     T = torch.eye(4).repeat(B, 1, 1)
     T[:, :3, :3] = random_rotations(B, g)
     T[:, :3, 3] = joints[:, 0] + torch.tensor([0.05, 0.0, 0.02])
-    batch = {"image": torch.rand(B, 3, 128, 128, generator=g), "K": K, "joints_cam": joints, "T_cam_obj": T,
-             "category_index": torch.tensor([0, 1, 2, 3])}
+    batch = PrecedingBatch(image=torch.rand(B, 3, 128, 128, generator=g), K=K, joints_cam=joints, T_cam_obj=T,
+                           category_index=torch.tensor([0, 1, 2, 3]))
     out = model(batch)
     assert out.uvz.shape == (B, 22, 3) and out.joints_cam.shape == (B, 21, 3) and out.obj_centre_cam.shape == (B, 3)
     R = out.R_cam_obj

@@ -27,9 +27,10 @@ def tiny_run(tiny_dataset, tiny_priors, tmp_path_factory):
     return run
 
 
-def _set_decoder(run, out, plane: bool):
-    """Copy ``run`` to ``out`` with G_S's decoder replaced: the plane x = prior centre x (``plane``), or +1 cm
-    everywhere (no surface)."""
+def _set_decoder(run, out, correction: float):
+    """Copy ``run`` to ``out`` with G_S's decoder replaced by the constant ``correction`` (m) to the posed prior's
+    SDF (G_S has the shipped residual form): 0 gives the posed prior's surface, a correction above the prior's
+    deepest inside distance gives no surface."""
     import shutil
 
     shutil.copytree(run, out)
@@ -38,17 +39,21 @@ def _set_decoder(run, out, plane: bool):
     sd = ck["state_dict"]
     for k in [k for k in sd if k.startswith("network.decoder.")]:
         sd[k] = torch.zeros_like(sd[k])
-    if plane:  # h = relu(+-x0) through four layers, out = h0 - h1 = x0 (feature 0: (x - centre)_x / 0.1)
-        sd["network.decoder.l1.weight"][0, 0], sd["network.decoder.l1.weight"][1, 0] = 1.0, -1.0
-        for name in ("l2", "l4"):
-            sd[f"network.decoder.{name}.weight"][0, 0] = sd[f"network.decoder.{name}.weight"][1, 1] = 1.0
-        sd["network.decoder.l3.weight"][0, 0] = sd["network.decoder.l3.weight"][1, 1] = 1.0
-        sd["network.decoder.l5.weight"][0, 0], sd["network.decoder.l5.weight"][0, 1] = 1.0, -1.0
-    else:
-        sd["network.decoder.l5.bias"][0] = 0.1  # x point_scale 0.1 m: +1 cm
+    sd["network.decoder.l5.bias"][0] = correction / 0.1  # the decoder's output is scaled by point_scale (0.1 m)
     torch.save(ck, path)
     (out / "gs" / "checkpoints" / "best.ckpt").unlink(missing_ok=True)
     return out
+
+
+def _distance_to(mesh: trimesh.Trimesh, surface: trimesh.Trimesh) -> np.ndarray:
+    """(V,) signed distances (m, negative inside) of ``mesh``'s vertices to the closed ``surface``."""
+    from chord.objects.sdf import MeshSDF
+
+    return MeshSDF(surface).signed_distance(np.asarray(mesh.vertices))
+
+
+def _posed_prior(models, sample) -> trimesh.Trimesh:
+    return models.priors[sample["category"]].copy().apply_transform(sample["T_cam_obj"].double().numpy())
 
 
 def test_resize_keeps_pixel_centres():
@@ -61,17 +66,25 @@ def test_resize_keeps_pixel_centres():
         resize_image(torch.rand(3, 20, 30), K, 10)
 
 
-def test_a_plane_decoder_gives_the_plane_through_the_prior_centre(tiny_run, tiny_dataset, tmp_path):
-    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
-    models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
+def test_a_zero_correction_gives_the_posed_prior_and_a_constant_one_offsets_it(tiny_run, tiny_dataset, tmp_path):
     hand = load_hand_model()
     sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
     est = estimate_from_sample(sample, hand)
-    rec = Reconstructor(models, hand).reconstruct(sample["image"], sample["K"], est)
-    assert rec.mesh is not None and rec.obj_depth.shape == (32, 32)
-    x0 = est.T_cam_prior[0, 3]
-    assert np.allclose(rec.mesh.vertices[:, 0], x0, atol=1e-6)  # every vertex on the plane x = centre x
-    assert rec.queries < 65**3 / 2  # coarse-to-fine: far fewer than the dense 64^3 grid
+    meshes = {}
+    for correction in (0.0, 0.004):  # 4 mm: the surface moves 4 mm into the prior (its -4 mm level set)
+        run = _set_decoder(tiny_run, tmp_path / f"c{correction}", correction)
+        models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
+        assert models.gs.config.prior_residual  # the shipped form
+        rec = Reconstructor(models, hand).reconstruct(sample["image"], sample["K"], est)
+        assert rec.mesh is not None and rec.obj_depth.shape == (32, 32)
+        assert rec.queries < 65**3 / 2  # coarse-to-fine: far fewer than the dense 64^3 grid
+        meshes[correction] = (rec.mesh, _posed_prior(models, sample))
+    mesh, prior = meshes[0.0]
+    d = np.abs(_distance_to(mesh, prior))
+    assert np.median(d) < 1e-3 and d.max() < 4e-3  # the prior's SDF grid (24^3 over 20 cm), marched on 64^3
+    inner, _ = meshes[0.004]
+    d = _distance_to(inner, prior)
+    assert abs(np.median(d) + 0.004) < 1e-3 and (d < 0).mean() > 0.95  # inside the prior, 4 mm in
     assert torch.allclose(torch.as_tensor(est.joints_cam), sample["joints_cam"].float(), atol=1e-4)
 
 
@@ -93,7 +106,7 @@ def test_without_g_n_the_true_maps_give_the_same_sdf_and_no_maps_a_clear_error(t
 
 
 def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, tmp_path, capsys):
-    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
     image = tmp_path / "in.png"
     Image.fromarray((sample["image"].permute(1, 2, 0).numpy() * 255).astype(np.uint8)).save(image)
@@ -107,11 +120,12 @@ def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, 
     for name in ("object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png"):
         assert (tmp_path / "out" / name).is_file(), name
     obj = trimesh.load(tmp_path / "out" / "object.ply")
-    assert np.allclose(obj.vertices[:, 0], sample["T_cam_obj"][0, 3].item(), atol=1e-5)
+    assert np.median(np.abs(_distance_to(obj, _posed_prior(load_chord(None, run / "gs" / "checkpoints" / "last.ckpt"),
+                                                    sample)))) < 1e-3  # the posed prior, in the camera frame
     assert Image.open(tmp_path / "out" / "overlay.png").size == (64, 64)
     assert "reconstructed a" in capsys.readouterr().out
     # no surface: a clear line, exit status 1, nothing written
-    empty = _set_decoder(tiny_run, tmp_path / "empty", plane=False)
+    empty = _set_decoder(tiny_run, tmp_path / "empty", 0.1)  # 10 cm out: beyond the priors' 3 cm inside
     args[args.index("--ckpt") + 1], args[-1] = str(empty), str(tmp_path / "none")
     assert main(args) == 1
     assert "no object surface found" in capsys.readouterr().err and not (tmp_path / "none").exists()
@@ -124,7 +138,7 @@ def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, 
 
 
 def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dataset, tmp_path, capsys):
-    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     out = tmp_path / "eval"
     assert main(["eval", "chord", "--data", str(tiny_dataset), "--ckpt", str(run), "--out", str(out), "--no-progress",
                  "--set", "limit=2"]) == 0
@@ -138,7 +152,7 @@ def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dat
 
 
 def test_several_images_reconstruct_as_one_batch(tiny_run, tiny_dataset, tmp_path):
-    run = _set_decoder(tiny_run, tmp_path / "plane", plane=True)
+    run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
     hand = load_hand_model()
     ds = ComicDataset(tiny_dataset, "test", sdf_points=0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -11,10 +12,14 @@ import torch
 import chord.train.chord as chord_training
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
+from chord.models.batches import GNBatch, GSBatch, collate
 from chord.models.gn import GNConfig, NormalDepthNet
+from chord.models.gs import gs_loss
+from chord.objects.categories import category_names
 from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
-from chord.train.chord import stage_experiment, train_chord
+from chord.recon.models import load_chord
+from chord.train.chord import SampleCache, build_network, stage_experiment, train_chord
 from chord.train.chord_data import ChordSamples, downsample_maps
 from chord.train.perturb import PerturbConfig
 from tests.conftest import tiny_chord_experiment
@@ -45,22 +50,23 @@ def test_unperturbed_samples_render_the_dataset_maps(tiny_dataset, tiny_priors):
     ds = ChordSamples(tiny_dataset, "train", "gs", 64, PriorRenderer(meshes), hand, none, sdf_points=64, progress=False)
     raw = ComicDataset(tiny_dataset, "train", sdf_points=0)[0]
     item = ds[0]
-    assert set(item) >= {"image", "K", "T_cam_prior", "hand_transforms", "points_cam", "sdf", "obj_depth"}
-    assert torch.allclose(item["T_cam_prior"], raw["T_cam_obj"])
-    both = (item["hand_depth"] > 0) & (raw["hand_depth"] > 0)
-    assert (item["hand_depth"] > 0).eq(raw["hand_depth"] > 0).float().mean() > 0.995  # the hand re-rendered
-    assert torch.allclose(item["hand_depth"][both], raw["hand_depth"][both], atol=5e-4)  # float16 storage (half an ulp at 0.5 m)
-    assert item["points_cam"].shape == (64, 3) and item["sdf"].shape == (64,)
+    assert isinstance(item, GSBatch) and item.sdf is not None and item.obj_depth is not None
+    assert item.category_index.item() == category_names().index(raw["category"])
+    assert torch.allclose(item.T_cam_prior, raw["T_cam_obj"])
+    both = (item.hand_depth > 0) & (raw["hand_depth"] > 0)
+    assert (item.hand_depth > 0).eq(raw["hand_depth"] > 0).float().mean() > 0.995  # the hand re-rendered
+    assert torch.allclose(item.hand_depth[both], raw["hand_depth"][both], atol=5e-4)  # float16 storage (half an ulp at 0.5 m)
+    assert item.points_cam.shape == (64, 3) and item.sdf.shape == (64,)
     inst = ds.data._instance(raw["instance_id"])  # the SDF samples are the instance's, moved into the camera
     T = raw["T_cam_obj"].double().numpy()
-    pts_obj = (item["points_cam"].double().numpy() - T[:3, 3]) @ T[:3, :3]
+    pts_obj = (item.points_cam.double().numpy() - T[:3, 3]) @ T[:3, :3]
     d, j = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(inst["sdf_points"]).query(pts_obj)
-    assert d.max() < 1e-5 and np.allclose(inst["sdf"][j], item["sdf"].numpy(), atol=1e-6)
+    assert d.max() < 1e-5 and np.allclose(inst["sdf"][j], item.sdf.numpy(), atol=1e-6)
     gn = ChordSamples(tiny_dataset, "train", "gn", 32, PriorRenderer(meshes), hand, PerturbConfig(), progress=False)
     g = gn[0]
-    assert g["prior_depth"].shape == (32, 32) and g["prior_normal"].shape == (3, 32, 32)
-    assert g["z_ref"] == pytest.approx(raw["T_cam_obj"][2, 3].item(), abs=0.03)  # perturbed by ~5 mm
-    assert not torch.equal(g["prior_depth"], torch.zeros(32, 32))
+    assert isinstance(g, GNBatch) and g.prior_depth.shape == (32, 32) and g.prior_normal.shape == (3, 32, 32)
+    assert g.z_ref.item() == pytest.approx(raw["T_cam_obj"][2, 3].item(), abs=0.03)  # perturbed by ~5 mm
+    assert not torch.equal(g.prior_depth, torch.zeros(32, 32))
 
 
 def brute_force_sdf(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -90,9 +96,9 @@ def test_gs_items_mix_in_far_field_samples_from_a_ball_around_the_extraction_cub
     ds = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_radius=2.4, **common)
     item, raw = ds[0], ComicDataset(tiny_dataset, "train", sdf_points=0)[0]
     T = raw["T_cam_obj"].double().numpy()
-    pts_obj = (item["points_cam"].double().numpy() - T[:3, 3]) @ T[:3, :3]
+    pts_obj = (item.points_cam.double().numpy() - T[:3, 3]) @ T[:3, :3]
     near, far = pts_obj[:48], pts_obj[48:]  # 64 - round(0.25 * 64) from the instance's own samples, then 16 far
-    assert item["points_cam"].shape == (64, 3)
+    assert item.points_cam.shape == (64, 3)
     prior = meshes[raw["category"]]
     centre = (prior.vertices.min(0) + prior.vertices.max(0)) / 2
     radius = np.linalg.norm(prior.vertices - centre, axis=1).max()
@@ -102,15 +108,21 @@ def test_gs_items_mix_in_far_field_samples_from_a_ball_around_the_extraction_cub
     assert np.median(reach) == pytest.approx(2.4 * 0.5 ** (1 / 3), abs=0.03)  # uniform: half the volume inside
     assert __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(bank).query(far)[0].max() < 1e-6
     inst = ds.data._instance(raw["instance_id"])
-    assert np.allclose(item["sdf"].numpy()[48:], brute_force_sdf(inst["vertices"], inst["faces"], far), atol=1e-5)
+    assert np.allclose(item.sdf.numpy()[48:], brute_force_sdf(inst["vertices"], inst["faces"], far), atol=1e-5)
     d = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(inst["sdf_points"]).query(near)[0]
     assert d.max() < 1e-5
     again = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_radius=2.4, **common)[0]
-    assert torch.equal(again["points_cam"], item["points_cam"])  # same seed, same draw
-    assert len(ChordSamples(tiny_dataset, "train", far_fraction=0.0, **common)[0]["points_cam"]) == 64
+    assert torch.equal(again.points_cam, item.points_cam)  # same seed, same draw
+    assert len(ChordSamples(tiny_dataset, "train", far_fraction=0.0, **common)[0].points_cam) == 64
 
 
-def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path, monkeypatch):
+def _clamped_l1(pred: np.ndarray, target: np.ndarray, clamp: float) -> float:
+    """G_S's loss written out independently: the mean over every point of |clip(pred) - clip(target)| / clamp."""
+    return float(np.mean(np.abs(np.clip(pred, -clamp, clamp) - np.clip(target, -clamp, clamp))) / clamp)
+
+
+def test_both_stages_train_and_resume_and_log_the_validation_loss_of_their_weights(tiny_dataset, tiny_priors,
+                                                                                    tmp_path, monkeypatch):
     prepared = []
 
     class Counted(chord_training.ChordSamples):
@@ -119,26 +131,63 @@ def test_both_stages_train_and_resume(tiny_dataset, tiny_priors, tmp_path, monke
             super().__init__(*args, **kwargs)
 
     monkeypatch.setattr(chord_training, "ChordSamples", Counted)
-    monkeypatch.setattr(chord_training, "_PREPARED", {})
     e = tiny_chord_experiment(tiny_priors)
     tiny_train = e.gs.train
-    runs = train_chord(tiny_dataset, tmp_path / "run", e, progress=False)
+    cache = SampleCache()
+    runs = train_chord(tiny_dataset, tmp_path / "run", e, progress=False, cache=cache)
     assert set(runs) == {"gn", "gs"}
-    for s in ("gn", "gs"):
-        assert (tmp_path / "run" / s / "checkpoints" / "last.ckpt").is_file()
-        assert np.isfinite(runs[s].metrics["train/total_epoch"])
     assert prepared == ["train", "val"] * 2  # each stage prepares its samples
+    # the logged validation loss is the loss of the saved weights on the validation samples, computed here anew
+    gs_stage = stage_experiment(e, "gs")
+    net = load_chord(None, runs["gs"].last).gs
+    _, val = cache.samples  # the cache holds the last stage's (G_S's) samples
+    preds, targets = [], []
+    with torch.no_grad():
+        for i in range(len(val)):
+            batch = val[i].batched()
+            preds.append(net(batch).numpy())
+            targets.append(batch.sdf.numpy())
+    want = _clamped_l1(np.concatenate(preds, 1), np.concatenate(targets, 1), gs_stage.gs.clamp)
+    assert runs["gs"].metrics["val/total"] == pytest.approx(want, rel=1e-5)
     longer = replace(e, gs=replace(e.gs, train=replace(tiny_train, epochs=2)))
-    again = train_chord(tiny_dataset, tmp_path / "run", longer, stage="gs", resume=True, progress=False)
+    again = train_chord(tiny_dataset, tmp_path / "run", longer, stage="gs", resume=True, progress=False, cache=cache)
     assert again["gs"].resumed_from_epoch == 1
-    assert len(prepared) == 4  # the same data, settings, seed and G_N: G_S's samples were reused
+    assert len(prepared) == 4  # the same data, settings, seed and G_N: G_S's samples were taken from the cache
+    train_chord(tiny_dataset, tmp_path / "run2", longer, stage="gn", progress=False)
+    assert len(prepared) == 6  # no cache given: prepared afresh
     gs = stage_experiment(longer, "gs")
     gn_ckpt = tmp_path / "run" / "gn" / "checkpoints" / "last.ckpt"
-    key = chord_training._samples_key(tiny_dataset, gs, ["box", "bottle"], gn_ckpt)
+    key = chord_training.samples_key(tiny_dataset, gs, ["box", "bottle"], gn_ckpt)
     other_seed = replace(gs, train=replace(gs.train, seed=1))
-    assert chord_training._samples_key(tiny_dataset, other_seed, ["box", "bottle"], gn_ckpt) != key
-    assert chord_training._samples_key(tiny_dataset, gs, ["box", "bottle"], None) != key
+    assert chord_training.samples_key(tiny_dataset, other_seed, ["box", "bottle"], gn_ckpt) != key
+    assert chord_training.samples_key(tiny_dataset, gs, ["box", "bottle"], None) != key
     assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
+
+
+def test_a_few_steps_lower_each_stage_loss_on_a_fixed_batch_and_the_loss_is_the_clamped_l1(tiny_dataset, tiny_priors):
+    e = tiny_chord_experiment(tiny_priors)
+    meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
+    common = dict(size=32, priors=PriorRenderer(meshes), hand=load_hand_model("open"), sdf_points=64, progress=False)
+    for stage in ("gn", "gs"):
+        s = stage_experiment(e, stage)
+        samples = ChordSamples(tiny_dataset, "train", stage, **common)
+        batch = collate([samples[i] for i in range(len(samples))])
+        torch.manual_seed(0)
+        net = build_network(s, meshes)
+        loss = chord_training.GNLoss(s.gn) if stage == "gn" else functools.partial(gs_loss, config=s.gs)
+        opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+        first = loss(net(batch), batch)["total"]
+        if stage == "gs":
+            with torch.no_grad():
+                want = _clamped_l1(net(batch).numpy(), batch.sdf.numpy(), s.gs.clamp)
+            assert first.item() == pytest.approx(want, rel=1e-6)
+        for _ in range(10):
+            opt.zero_grad()
+            loss(net(batch), batch)["total"].backward()
+            opt.step()
+        last = loss(net(batch), batch)["total"].item()
+        # measured: G_N 0.68 -> 0.16; G_S 0.59 -> 0.51 (it starts at the posed prior, a good start)
+        assert last < {"gn": 0.5, "gs": 0.92}[stage] * first.item(), stage
 
 
 def test_gs_samples_carry_the_given_gn_prediction(tiny_dataset, tiny_priors):
@@ -152,13 +201,12 @@ def test_gs_samples_carry_the_given_gn_prediction(tiny_dataset, tiny_priors):
     ds = ChordSamples(tiny_dataset, "train", "gs", gn=gn, **common)
     maps = ChordSamples(tiny_dataset, "train", "gn", **common)[0]  # the same draw's G_N inputs
     with torch.no_grad():
-        want = gn({k: v[None] if torch.is_tensor(v) and v.ndim else v for k, v in maps.items() if k != "sample_id"}
-                  | {"z_ref": maps["z_ref"][None]})
+        want = gn(maps.batched())
     item = ds[0]
-    assert torch.allclose(item["obj_depth"], want.obj_depth[0], atol=2e-3)  # float16 storage
-    assert torch.allclose(item["obj_normal"], want.obj_normal[0], atol=2e-3)
+    assert torch.allclose(item.obj_depth, want.obj_depth[0], atol=2e-3)  # float16 storage
+    assert torch.allclose(item.obj_normal, want.obj_normal[0], atol=2e-3)
     gt = ChordSamples(tiny_dataset, "train", "gs", **common)[0]
-    assert not torch.allclose(item["obj_depth"], gt["obj_depth"])  # an untrained G_N is not the ground truth
+    assert not torch.allclose(item.obj_depth, gt.obj_depth)  # an untrained G_N is not the ground truth
 
 
 def test_gs_stage_asks_for_the_gn_stage_first(tiny_dataset, tiny_priors, tmp_path):

@@ -9,6 +9,7 @@ from chord.cli import main
 from chord.hand import load_hand_model
 from chord.hand.limits import joint_limits, limit_violation
 from chord.io.weights import export_weights
+from chord.models.batches import IKBatch
 from chord.models.iknet import load_iknet
 from chord.train.iknet import HandSamples, IKNetExperiment, data_poses, training_hands
 
@@ -28,8 +29,8 @@ def test_training_hands_mix_random_and_data_poses_within_the_limits(tiny_dataset
     assert torch.equal(pose, again)  # seeded
     ds = HandSamples(pose, shape, hand, noise_mm=6.0, seed=0, tagged=True)
     a, b = ds[3], ds[3 + len(ds)]  # hand 3 in epochs 0 and 1: same truth, fresh noise
-    assert torch.equal(a["joints_true"], b["joints_true"]) and not torch.equal(a["joints_cam"], b["joints_cam"])
-    noise = (a["joints_cam"] - a["joints_true"]).std().item()
+    assert torch.equal(a.joints_true, b.joints_true) and not torch.equal(a.joints_cam, b.joints_cam)
+    noise = (a.joints_cam - a.joints_true).std().item()
     assert 0 < noise < 0.006
 
 
@@ -43,7 +44,7 @@ def test_train_iknet_command_writes_a_run_that_loads(tiny_dataset, tmp_path, cap
     assert net.config.width == 32 and not net.training
     slim = export_weights(out / "checkpoints" / "best.ckpt", tmp_path / "iknet.pt", "iknet", storage="float16")
     small = load_iknet(slim, hand)
-    x = {"joints_cam": torch.randn(4, 21, 3) * 0.05}
+    x = IKBatch(joints_cam=torch.randn(4, 21, 3) * 0.05)
     torch.testing.assert_close(small(x).pose, net(x).pose, atol=5e-2, rtol=0)
     assert slim.stat().st_size < (out / "checkpoints" / "best.ckpt").stat().st_size
     # another network's checkpoint, and a missing file, are refused in one line

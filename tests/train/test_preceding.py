@@ -8,6 +8,7 @@ import torch
 from chord.cli import main
 from chord.config import to_dict
 from chord.hand import load_hand_model
+from chord.models.batches import PrecedingBatch
 from chord.models.iknet import IKNet, IKNetConfig
 from chord.train.iknet import IKNetExperiment
 from chord.train.preceding import PRESETS, PrecedingSamples
@@ -19,15 +20,15 @@ TINY = ["train.epochs=2", "train.batch_size=4", "train.num_workers=0", "model.ba
 def test_samples_are_augmented_per_epoch_and_keep_the_model_inputs(tiny_dataset):
     ds = PrecedingSamples(tiny_dataset, "train", augment=PRESETS["cpu"].augment, seed=0)
     a, b, again = ds[0], ds[len(ds)], ds[0]  # sample 0 in epochs 0 and 1
-    assert set(a) == {"image", "K", "joints_cam", "T_cam_obj", "category_index", "sample_id"}
-    assert a["sample_id"] == b["sample_id"] and torch.equal(a["image"], again["image"])
-    assert not torch.equal(a["image"], b["image"])
+    assert isinstance(a, PrecedingBatch) and a.joints_cam.shape == (21, 3) and a.T_cam_obj.shape == (4, 4)
+    assert torch.equal(a.category_index, b.category_index) and torch.equal(a.image, again.image)
+    assert not torch.equal(a.image, b.image)
     cached = PrecedingSamples(tiny_dataset, "train", augment=PRESETS["cpu"].augment, seed=0, cache=True)
-    for key in ("image", "K", "joints_cam", "T_cam_obj", "category_index"):
-        assert torch.equal(cached[len(ds)][key], b[key])  # the in-memory copy gives the same samples
+    for (key, value), (_, want) in zip(cached[len(ds)].tensors(), b.tensors(), strict=True):
+        assert torch.equal(value, want), key  # the in-memory copy gives the same samples
     plain = PrecedingSamples(tiny_dataset, "val")
-    assert plain[0]["category_index"].item() in (1, 2)  # box or bottle in chord's order
-    assert np.isclose(torch.linalg.det(plain[0]["T_cam_obj"][:3, :3]).item(), 1.0, atol=1e-5)
+    assert plain[0].category_index.item() in (1, 2)  # box or bottle in chord's order
+    assert np.isclose(torch.linalg.det(plain[0].T_cam_obj[:3, :3]).item(), 1.0, atol=1e-5)
 
 
 def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path, capsys, monkeypatch):
