@@ -25,6 +25,8 @@ from chord.grasp.quality import FINGERS
 from chord.objects.categories import ObjectInstance, get_category
 
 FINGER_NAMES = tuple(FINGERS)  # thumb, index, middle, ring, little
+THICK_BOX_M = 0.09
+"""Boxes whose thinnest side is at least this (m) are grasped from above, not by the side (:func:`box_templates`)."""
 
 
 @dataclass
@@ -63,6 +65,21 @@ def wrap(name: str, centre, axis, radial, surface_radius: float, **kwargs) -> Gr
     return GraspTemplate(name, n, np.cross(n, a), np.asarray(centre, float) + r * surface_radius, **kwargs)
 
 
+def opposed_thumb_target(centre, axis, radial, surface_radius: float, sweep_deg: float = 100.0,
+                         rise: float = 0.015) -> np.ndarray:
+    """(3,) where the thumb tip goes in a wrap around ``axis`` (see :func:`wrap`): on the surface
+    ``sweep_deg`` around the axis from the palm, on the side away from the curling fingers, and
+    ``rise`` metres along the axis (the thumb's side of the palm).
+
+    Without it the thumb of a wrap lies along the axis (its rest direction) and, on a mug or a box,
+    curls over the rim instead of opposing the fingers: nothing then holds the object up.
+    """
+    a, r = _unit(axis), _unit(radial)
+    back = -np.cross(-r, a)  # the fingers curl towards n x a; the thumb goes the other way
+    phi = np.radians(sweep_deg)
+    return np.asarray(centre, float) + surface_radius * (np.cos(phi) * r + np.sin(phi) * back) + rise * a
+
+
 def _azimuth(phi: float) -> np.ndarray:
     return np.array([np.cos(phi), 0.0, np.sin(phi)])
 
@@ -72,13 +89,16 @@ def mug_templates(inst: ObjectInstance, rng: np.random.Generator) -> list[GraspT
     h_lo, h_hi = a["body_axis_bottom"][1], a["body_axis_top"][1]
     y = h_lo + (h_hi - h_lo) * rng.uniform(0.35, 0.6)
     phi = rng.uniform(np.radians(110), np.radians(250))  # away from the handle at +x
-    body = wrap("mug body wrap", [a["body_axis_top"][0], y, a["body_axis_top"][2]], [0, 1, 0], _azimuth(phi),
-                p["body_radius_max"])
+    axis_point = np.array([a["body_axis_top"][0], y, a["body_axis_top"][2]])
+    body = wrap("mug body wrap", axis_point, [0, 1, 0], _azimuth(phi), p["body_radius_max"],
+                tip_targets={"thumb": opposed_thumb_target(axis_point, [0, 1, 0], _azimuth(phi), p["body_radius_max"])})
     centre = a["handle_center"]
     handle = wrap("mug handle grasp", [a["handle_outer"][0] - p["handle_thickness"], centre[1], 0.0], [0, 1, 0],
                   [1, 0, 0], p["handle_thickness"] * 1.2, contact_fingers=("thumb", "index", "middle", "ring"),
                   palm_contact=False, curl={"thumb": 0.3, "index": 0.45, "middle": 0.45, "ring": 0.45, "little": 0.5},
-                  tip_targets={"thumb": a["handle_top"] + np.array([0.0, p["handle_thickness"], 0.0])})
+                  tip_targets={"thumb": a["handle_top"] + np.array([0.0, p["handle_thickness"], 0.0]),
+                               # the index hooks under the handle's top bar, inside the loop: it holds the mug up
+                               "index": a["handle_top"] - np.array([0.0, p["handle_thickness"] + 0.008, 0.0])})
     return [body, handle]
 
 
@@ -104,7 +124,24 @@ def box_templates(inst: ObjectInstance, rng: np.random.Generator) -> list[GraspT
     p = inst.params
     y = rng.uniform(-0.2, 0.2) * p["size_y"]
     side = rng.choice([-1.0, 1.0])
-    return [wrap("box side grasp", [0.0, y, 0.0], [0, side, 0], [side, 0, 0], p["size_x"] / 2)]
+    # the palm on a narrow (x) face, the fingers around one wide (z) face, the thumb on the other wide face
+    # near the edge: a clamp across the thinnest side, as one holds a book by its spine
+    inset = min(0.025, 0.35 * p["size_x"])
+    thumb = np.array([side * (p["size_x"] / 2 - inset), y + side * 0.015, p["size_z"] / 2])
+    # across a wide narrow face the fingers bend at the knuckles to reach round the edge
+    bend = 0.25 + 0.35 * float(np.clip((p["size_z"] - 0.05) / 0.06, 0.0, 1.0))
+    curl = {"thumb": 0.45} | dict.fromkeys(FINGER_NAMES[1:], bend)
+    side_grasp = wrap("box side grasp", [0.0, y, 0.0], [0, side, 0], [side, 0, 0], p["size_x"] / 2,
+                      tip_targets={"thumb": thumb}, curl=curl)
+    if p["size_z"] < THICK_BOX_M:
+        return [side_grasp]
+    # a box too thick for the fingers to reach round is taken from above: the palm on the top, the fingers down
+    # one wide face, the thumb down the other
+    top = GraspTemplate("box top clamp", np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0]),
+                        np.array([0.0, p["size_y"] / 2, 0.0]), curl={"thumb": 0.5} | dict.fromkeys(FINGER_NAMES[1:], 0.5),
+                        tip_targets={"thumb": np.array([0.0, p["size_y"] / 2 - 0.035, p["size_z"] / 2]),
+                                     "middle": np.array([0.0, p["size_y"] / 2 - 0.035, -p["size_z"] / 2])})
+    return [top]
 
 
 def knife_templates(inst: ObjectInstance, rng: np.random.Generator) -> list[GraspTemplate]:

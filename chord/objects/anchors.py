@@ -185,7 +185,9 @@ def _cavity_filled(mesh: trimesh.Trimesh, x_axis: float, ys: np.ndarray, radii: 
 
 def mug_anchors(mesh: trimesh.Trimesh, pts: np.ndarray) -> AnchorEstimate:
     """Body radius per height from the z extent of each slice (the handle is narrower than the
-    body along z), the axis at ``x_min + radius``; the handle: points > 3 mm outside the body on +x."""
+    body along z), the axis at ``x_min + radius``; the handle: points > 3 mm outside the body on +x.
+    Its outer, top and bottom anchors are on the tube's centreline (the surface's extremes less the
+    tube radius), as :mod:`chord.objects.families.mug` records them."""
     y0, y1 = float(pts[:, 1].min()), float(pts[:, 1].max())
     centres, half_z = profile(pts[:, 1], pts[:, 2], 24, lambda v: np.ptp(v) / 2)
     _, x_min = profile(pts[:, 1], pts[:, 0], 24, np.min)
@@ -208,8 +210,10 @@ def mug_anchors(mesh: trimesh.Trimesh, pts: np.ndarray) -> AnchorEstimate:
     est = AnchorEstimate(
         params={"body_radius_max": r_max, "handle_thickness": thickness, "height": y1 - y0},
         anchors={"body_axis_bottom": np.array([x_axis, y0, 0.0]), "body_axis_top": np.array([x_axis, y1, 0.0]),
-                 "handle_center": np.array([hx, cy, 0.0]), "handle_outer": np.array([x_outer, cy, 0.0]),
-                 "handle_top": np.array([hx, hy1, 0.0]), "handle_bottom": np.array([hx, hy0, 0.0])},
+                 # the handle's tube centreline, as the generator records it: its surface lies a tube radius out
+                 "handle_center": np.array([hx, cy, 0.0]), "handle_outer": np.array([x_outer - thickness, cy, 0.0]),
+                 "handle_top": np.array([hx, hy1 - thickness, 0.0]),
+                 "handle_bottom": np.array([hx, hy0 + thickness, 0.0])},
         notes=[f"mug: body {r_max * 2000:.0f} mm wide, handle {(hy1 - hy0) * 100:.1f} cm high reaching "
                f"{(x_outer - x_axis - r_max) * 1000:.0f} mm out"], ok=True)
     try:

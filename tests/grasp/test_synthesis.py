@@ -130,3 +130,44 @@ def test_batched_grasps_need_one_hand_per_seed(hand):
 
     with pytest.raises(ValueError, match="one hand geometry per seed"):
         synthesize_grasps(hand, sample_instance("box", 0), [1, 2], [HandGeometry(hand)])
+
+
+def test_a_wraps_thumb_target_opposes_the_curling_fingers():
+    """On a mug's body the thumb goes round the other way from the fingers: its target lies on the body's
+    surface, on the side the fingers do not curl to."""
+    inst = sample_instance("mug", 1)
+    tpl = choose_template(inst, np.random.default_rng(0), "mug body wrap")
+    axis = inst.anchors["body_axis_top"]
+    rel = tpl.tip_targets["thumb"] - tpl.palm_target
+    fingers_side = np.cross(tpl.approach, [0, 1.0, 0])  # n x a: where the fingers curl
+    assert rel @ fingers_side < -0.03  # well to the other side
+    radial = (tpl.tip_targets["thumb"] - axis)[[0, 2]]
+    assert np.linalg.norm(radial) == pytest.approx(inst.params["body_radius_max"], rel=1e-6)
+
+
+def test_box_grasps_clamp_across_the_thinnest_side():
+    """A box's side grasp puts the thumb on the wide face opposite the one the fingers wrap to (+z vs -z);
+    a box too thick to reach round is taken from above, thumb and middle finger on the two wide faces."""
+    from chord.grasp.templates import THICK_BOX_M
+
+    thin = next(sample_instance("box", i) for i in range(20) if sample_instance("box", i).params["size_z"] < 0.06)
+    tpl = choose_template(thin, np.random.default_rng(1))
+    assert tpl.name == "box side grasp"
+    assert tpl.tip_targets["thumb"][2] == pytest.approx(thin.params["size_z"] / 2)
+    fingers = tpl.rotation() @ np.array([-1.0, 0, 0])
+    np.testing.assert_allclose(fingers, [0, 0, -1], atol=1e-9)
+    thick = next(sample_instance("box", i) for i in range(200)
+                 if sample_instance("box", i).params["size_z"] >= THICK_BOX_M)
+    top = choose_template(thick, np.random.default_rng(1))
+    assert top.name == "box top clamp"
+    np.testing.assert_allclose(top.approach, [0, -1, 0])
+    z = thick.params["size_z"] / 2
+    assert top.tip_targets["thumb"][2] == pytest.approx(z) and top.tip_targets["middle"][2] == pytest.approx(-z)
+
+
+def test_a_thick_box_taken_from_above_is_held_between_thumb_and_fingers(hand):
+    thick = next(sample_instance("box", i) for i in range(200) if sample_instance("box", i).params["size_z"] >= 0.09)
+    g = synthesize_grasp(hand, thick, seed=1)
+    assert g.template == "box top clamp"
+    assert g.quality.opposition_deg >= 90 and g.quality.n_contact_fingers >= 3
+    assert g.quality.penetration_depth_mm <= 3.0

@@ -13,7 +13,7 @@ EXPECTED = {
     "knife": {"handle_center": 0.008, "handle_front": 0.008, "handle_thickness": 0.0005, "handle_length": 0.006},
     "bottle": {"cap_top": 0.001, "body_center": 0.012, "radius": 0.0005, "cap_radius": 0.001},
     "box": {"size_x": 1e-4, "size_y": 1e-4, "size_z": 1e-4},
-    "mug": {"body_axis_bottom": 0.002, "handle_outer": 0.007, "handle_top": 0.011, "body_radius_max": 0.001,
+    "mug": {"body_axis_bottom": 0.002, "handle_outer": 0.002, "handle_top": 0.011, "body_radius_max": 0.001,
             "handle_thickness": 0.0015},
     "camera": {"shutter": 0.007, "body_width": 1e-4},
     "trigger_sprayer": {"trigger_center": 0.013, "collar_radius": 0.0005},
