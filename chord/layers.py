@@ -13,10 +13,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand", "objects"),  # the hand model, the object categories and their SDFs
     ("grasp", "render", "metrics"),  # grasp synthesis, depth/normal/RGB rendering, scores of meshes
     ("data",),  # the dataset generator, its format, the loaders
-    ("prior",),  # categorical object priors
+    ("engine",),  # the training engine every network trains on (Lightning: config, data module, fit, curves)
+    ("prior",),  # categorical object priors (DeepSDF and DIT train on the engine)
     ("models",),  # the networks
     ("recon",),  # the image -> mesh pipeline that runs the models
-    ("train",),  # the training engine
+    ("train",),  # the task wiring of the pipeline's networks (preceding, IKNet, G_N, G_S) on the engine
     ("bench",),  # the experiment tables
     ("viz",),  # pictures: contact sheets, overlays, reports
     ("demo",),  # the main job: generate examples, reconstruct them, write the report
@@ -26,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 
 
 def layer_of(module: str) -> int:
-    """The layer index (0 = lowest) of a ``chord`` module name, e.g. ``"chord.prior.dit"`` -> 4.
+    """The layer index (0 = lowest) of a ``chord`` module name, e.g. ``"chord.prior.dit"`` -> 5.
 
     Raises:
         ValueError: not a chord module, or its top-level part is in no layer.

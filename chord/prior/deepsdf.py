@@ -23,7 +23,8 @@ scaled down for the CPU by default (:class:`DeepSDFConfig` gives the GPU-sized s
   a loss SUMMED over samples; the released code averages the L1 over samples and weights the
   code term with ``CodeRegularizationLambda = 1e-4`` (= sigma^2), which is what we use.
 * Adam with one learning rate for the decoder (5e-4) and one for the codes (1e-3), each
-  halved every 500 of 2000 epochs (step schedule ``lr0 * factor ** (epoch // interval)``);
+  halved every 500 of 2000 epochs (step schedule ``lr0 * factor ** (e // interval)`` in the
+  0-based epoch ``e``);
   codes are kept inside the ball of radius ``CodeBound = 1``.
 * an epoch visits every shape once in batches of ``shapes_per_batch`` (8) shapes, drawing
   ``samples_per_shape`` (16384) of each shape's samples, half with positive and half with
@@ -34,17 +35,21 @@ scaled down for the CPU by default (:class:`DeepSDFConfig` gives the GPU-sized s
   mean code; we also start from the training codes that fit the samples best and keep the
   best start (``starts``; see :func:`chord.prior.latent.fit_code`).
 
-Determinism: every random choice of epoch ``e`` comes from generators seeded with
-``(seed, e)`` (inside :func:`torch.random.fork_rng`, so the caller's global state is left as
-it was), hence a run resumed from a checkpoint ends bit-identical to an uninterrupted run on
-the CPU. Checkpoints (``checkpoint_dir/deepsdf_checkpoint.pt``: decoder, codes, optimiser,
-epoch, losses, config, seed, instance ids) are resumed only with the same training settings,
-seed and instances; ``epochs`` may grow (the schedules do not depend on the total), so a
-finished run can be continued.
+Training runs on the engine (:mod:`chord.engine`, through
+:func:`chord.prior.autodecoder.train_auto_decoder`): the codes are an embedding of the
+:class:`chord.prior.autodecoder.AutoDecoder` network, an epoch's item per shape draws its balanced
+samples from ``(seed, epoch, shape)``, the learning rates are two parameter groups on the engine's
+step schedule and the codes are projected into their ball after every optimiser step. A run
+resumed from its run folder (``checkpoint_dir``: ``config.yaml``, ``data.json``,
+``checkpoints/last.ckpt``) ends bit-identical to an uninterrupted run on the CPU; it is resumed
+only with the same training settings, seed and instances; ``epochs`` may grow (the schedules do
+not depend on the total), so a finished run can be continued. Training leaves the caller's random
+generators as they were.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -53,24 +58,13 @@ import torch
 from torch import nn
 
 from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
+from chord.engine import TrainConfig
+from chord.prior.autodecoder import LOG_EVERY_STEPS, AutoDecoder, device_settings, project_codes, train_auto_decoder
 from chord.prior.data import ShapeSet
-from chord.prior.latent import (
-    CodeSDF,
-    FitResult,
-    SampleBank,
-    clamped_l1,
-    epoch_generator,
-    fit_code,
-    load_checkpoint,
-    prepare_training,
-    run_epochs,
-    save_checkpoint,
-)
+from chord.prior.latent import CodeSDF, FitResult, clamped_l1, fit_code
 
 _log = logging.getLogger(__name__)
 
-CHECKPOINT_NAME = "deepsdf_checkpoint.pt"
-CHECKPOINT_FORMAT = "chord-deepsdf-checkpoint"
 # config fields that do not change the optimisation up to a checkpoint's epoch: a checkpoint may be
 # resumed with other values (more epochs continue a run; the schedules do not depend on the total)
 _RESUMABLE_FIELDS = ("epochs", "log_every", "checkpoint_every", "mesh_resolution", "device")
@@ -112,7 +106,7 @@ class DeepSDFConfig(Config):
     """Initial Adam learning rate of the codes."""
     lr_interval: int = setting(100, ge=1, le=1_000_000)
     """Both learning rates are multiplied by lr_factor every this many epochs."""
-    lr_factor: float = setting(0.5, gt=0)
+    lr_factor: float = setting(0.5, gt=0, le=1)
     """Step factor of the learning rates."""
     clamp: float = setting(0.1, gt=0)
     """Clamping distance d of the L1 loss (normalised units)."""
@@ -129,9 +123,9 @@ class DeepSDFConfig(Config):
     log_every: int = setting(25, ge=1, le=1_000_000)
     """A log line every this many epochs."""
     checkpoint_every: int = setting(50, ge=1, le=1_000_000)
-    """With a checkpoint_dir, a checkpoint every this many epochs (and at the end)."""
+    """With a checkpoint_dir (the engine's run folder), checkpoints/last.ckpt every this many epochs (and at the end)."""
     device: str = "cpu"
-    """Torch device of the training ('cpu', 'cuda', 'cuda:1')."""
+    """Device of the training ('cpu', 'cuda', 'cuda:1')."""
     seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds every random choice of the build."""
 
@@ -197,97 +191,59 @@ def make_decoder(config: DeepSDFConfig) -> DeepSDFDecoder:
                           config.dropout)
 
 
-def step_lr(initial: float, factor: float, interval: int, epoch: int) -> float:
-    """DeepSDF's step schedule: ``initial * factor ** (epoch // interval)``."""
-    return initial * factor ** (epoch // interval)
-
-
 # ----------------------------------------------------------------------------------------- training
 
 
-def _train_epoch(decoder, codes, optimizer, samples: SampleBank, config: DeepSDFConfig, epoch: int, seed: int,
-                 device: torch.device) -> dict[str, float]:
-    """One epoch (every shape once, in batches); returns the mean total and clamped-L1 losses."""
-    g = epoch_generator(seed, epoch)
-    torch.manual_seed(int(torch.randint(2**62, (1,), generator=g)))  # dropout (inside fork_rng)
-    for group, lr0 in zip(optimizer.param_groups, (config.lr_decoder, config.lr_codes), strict=True):
-        group["lr"] = step_lr(lr0, config.lr_factor, config.lr_interval, epoch)
+def train_config(config: DeepSDFConfig) -> TrainConfig:
+    """The engine's settings of a DeepSDF training: batches of ``shapes_per_batch`` shapes, Adam at
+    ``lr_decoder`` (the codes' group at ``lr_codes``), both multiplied by ``lr_factor`` every
+    ``lr_interval`` epochs, a checkpoint every ``checkpoint_every`` epochs, no best checkpoint."""
+    return TrainConfig(epochs=config.epochs, batch_size=config.shapes_per_batch, lr=config.lr_decoder, lr_milestones=(),
+                       lr_every=config.lr_interval, lr_factor=config.lr_factor, num_workers=0, seed=config.seed,
+                       log_every_steps=LOG_EVERY_STEPS, checkpoint_every_epochs=config.checkpoint_every, monitor="",
+                       **device_settings(config.device))
+
+
+def deepsdf_loss(output: dict, batch: dict, config: DeepSDFConfig) -> dict[str, torch.Tensor]:
+    """DeepSDF's loss of a batch of B shapes x S samples (normalised units).
+
+    Args:
+        output: :class:`chord.prior.autodecoder.AutoDecoder`'s ``{"codes": (B,L), "out": (B*S,) predictions}``.
+        batch: a :class:`chord.prior.autodecoder.ShapeDraws` batch (``"sdf"`` (B,S), ``"epoch"`` (B,) 0-based).
+    Returns:
+        ``{"total": l1 + code_reg * min(1, epoch / code_reg_ramp) * code, "l1": clamped L1, "code": mean |z|^2}``
+        with the 1-based epoch.
+    """
+    epoch = int(batch["epoch"][0]) + 1
     ramp = min(1.0, epoch / config.code_reg_ramp) if config.code_reg_ramp > 0 else 1.0
-    order = torch.randperm(len(samples), generator=g)
-    total, total_l1, n_steps = 0.0, 0.0, 0
-    S = config.samples_per_shape
-    decoder.train()
-    for start in range(0, len(order), config.shapes_per_batch):
-        batch = order[start : start + config.shapes_per_batch]
-        drawn = [samples.draw(int(i), S, g, config.balanced) for i in batch]
-        x = torch.cat([d[0] for d in drawn]).to(device)
-        s = torch.cat([d[1] for d in drawn]).to(device)
-        batch_codes = codes[batch.to(device)]
-        z = batch_codes.repeat_interleave(S, dim=0)
-        l1 = clamped_l1(decoder(z, x), s, config.clamp)
-        loss = l1 + config.code_reg * ramp * batch_codes.pow(2).sum(1).mean()
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        if config.code_bound > 0:
-            with torch.no_grad():
-                norm = codes.norm(dim=1, keepdim=True)
-                codes.mul_(torch.where(norm > config.code_bound, config.code_bound / norm.clamp_min(1e-12), 1.0))
-        total += loss.item()
-        total_l1 += l1.item()
-        n_steps += 1
-    return {"total": total / n_steps, "l1": total_l1 / n_steps}
+    l1 = clamped_l1(output["out"], batch["sdf"].reshape(-1), config.clamp)
+    code = output["codes"].pow(2).sum(1).mean()
+    return {"total": l1 + config.code_reg * ramp * code, "l1": l1, "code": code}
 
 
 def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), progress: bool = True,
           checkpoint_dir: str | Path | None = None) -> tuple[DeepSDFDecoder, torch.Tensor, dict]:
-    """Train the auto-decoder on ``shapes`` (resuming from ``checkpoint_dir`` when it holds a checkpoint),
-    seeded by ``config.seed``.
+    """Train the auto-decoder on ``shapes`` with the engine (:func:`chord.prior.autodecoder.train_auto_decoder`),
+    seeded by ``config.seed``; ``checkpoint_dir`` is the engine's run folder, resumed when it holds this run.
 
     Returns:
         (decoder on the CPU in eval mode, codes (n_shapes, L) float32 CPU, log) with log
         ``{"losses": [per-epoch mean total loss], "losses_l1": [...], "resumed_from_epoch": int | None}``.
     Raises:
-        ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
+        ValueError: bad samples (naming the instance); ConfigError: ``checkpoint_dir`` holds another run.
     """
-    device, samples, ck_path, fork_devices = prepare_training(shapes, config.device, "DeepSDF", checkpoint_dir,
-                                                              CHECKPOINT_NAME)
-    seed = config.seed
-    with torch.random.fork_rng(devices=fork_devices):
-        torch.manual_seed(seed)
-        decoder = make_decoder(config).to(device)
-        codes = torch.empty(len(shapes), config.latent_size).normal_(0.0, config.code_init_std).to(device)
-        codes.requires_grad_(True)
-        optimizer = torch.optim.Adam([{"params": list(decoder.parameters()), "lr": config.lr_decoder},
-                                      {"params": [codes], "lr": config.lr_codes}])
-        history, start = [], 0
-        if ck_path is not None and ck_path.is_file():
-            ck = load_checkpoint(ck_path, CHECKPOINT_FORMAT, "DeepSDF", config, shapes, _RESUMABLE_FIELDS,
-                                 ("decoder", "codes", "optimizer", "history"))
-            decoder.load_state_dict(ck["decoder"])
-            with torch.no_grad():
-                codes.copy_(ck["codes"].to(device))
-            optimizer.load_state_dict(ck["optimizer"])
-            history, start = list(ck["history"]), int(ck["epoch"])
-
-        def checkpoint(epoch: int) -> None:
-            save_checkpoint(ck_path, CHECKPOINT_FORMAT, config, shapes, epoch, {
-                "decoder": {k: v.detach().cpu() for k, v in decoder.state_dict().items()},
-                "codes": codes.detach().cpu().clone(), "optimizer": optimizer.state_dict(), "history": list(history)})
-
-        def describe(epoch: int, losses: dict[str, float]) -> str:
-            lrs = [g["lr"] for g in optimizer.param_groups]
-            return (f"deepsdf epoch {epoch}/{config.epochs}: loss {losses['total']:.6f} (clamped L1 {losses['l1']:.6f}), "
-                    f"mean |z| {float(codes.detach().norm(dim=1).mean()):.4f}, lr {lrs[0]:.2e}/{lrs[1]:.2e}")
-
-        run_epochs("deepsdf", start, config.epochs,
-                   lambda e: _train_epoch(decoder, codes, optimizer, samples, config, e, seed, device), describe,
-                   config.log_every, config.checkpoint_every, checkpoint if ck_path is not None else None, history,
-                   progress, _log, ck_path)
-    decoder = decoder.cpu().eval()
+    after = functools.partial(project_codes, config.code_bound) if config.code_bound > 0 else None
+    trained = train_auto_decoder(
+        "deepsdf", shapes, config, train_config(config),
+        lambda: AutoDecoder(make_decoder(config), len(shapes), config.latent_size, config.code_init_std),
+        functools.partial(deepsdf_loss, config=config), samples=config.samples_per_shape,
+        lrs={"decoder": config.lr_decoder, "codes": config.lr_codes}, resume_free=_RESUMABLE_FIELDS,
+        log_every=config.log_every, logger=_log, balanced=config.balanced, after_step=after,
+        checkpoint_dir=checkpoint_dir, progress=progress)
+    history = trained.history
     log = {"losses": [h["total"] for h in history], "losses_l1": [h["l1"] for h in history],
-           "resumed_from_epoch": start or None}
-    return decoder, codes.detach().cpu().clone(), log
+           "resumed_from_epoch": trained.resumed_from_epoch}
+    return trained.network.decoder, trained.network.codes.weight.detach().clone(), log
 
 
 # ----------------------------------------------------------------------------------------- evaluation

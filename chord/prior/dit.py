@@ -39,9 +39,11 @@ Losses (DIT's ``train_deep_implicit_templates.py``), per batch of shapes x sampl
   latent)`` and are renormalised to ``|c| <= code_bound`` when looked up.
 
 Adam with three parameter groups (warper, template, codes), each learning rate halved every
-``lr_step_epochs``. Each epoch visits every shape once, in shuffled batches of
+``lr_step_epochs``. Each epoch visits every shape once, in shuffled full batches of
 ``shapes_per_batch`` shapes, each with ``samples_per_shape`` samples, half with ``sdf > 0``
 and half with ``sdf <= 0`` (DeepSDF's balanced subsampling, :class:`chord.prior.latent.SampleBank`).
+Training runs on the engine (:mod:`chord.engine`, through
+:func:`chord.prior.autodecoder.train_auto_decoder`); ``checkpoint_dir`` is its run folder.
 
 The prior is the template's zero level set (marching cubes of ``T`` over the normalised cube
 ``[-1, 1]^3``, scaled to metres); :func:`sdf_from_payload` returns ``T`` in metres.
@@ -53,6 +55,7 @@ The prior is the template's zero level set (marching cubes of ``T`` over the nor
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -64,26 +67,14 @@ import trimesh
 from torch import nn
 
 from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
+from chord.engine import TrainConfig
+from chord.prior.autodecoder import LOG_EVERY_STEPS, AutoDecoder, device_settings, train_auto_decoder
 from chord.prior.base import read_prior_file
 from chord.prior.data import ShapeSet
-from chord.prior.latent import (
-    CodeSDF,
-    FitResult,
-    SampleBank,
-    batched,
-    epoch_generator,
-    fit_code,
-    level_set_mesh,
-    load_checkpoint,
-    prepare_training,
-    run_epochs,
-    save_checkpoint,
-)
+from chord.prior.latent import CodeSDF, FitResult, batched, fit_code, level_set_mesh
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_NAME = "dit_checkpoint.pt"
-CHECKPOINT_FORMAT = "chord-dit-checkpoint"
 CURRICULUM_EPS = (2.5e-2, 1e-2, 2.5e-3, 0.0)  # DIT soft-L1 tolerances, coarse -> fine level
 CURRICULUM_LAMBDA = (0.0, 0.1, 0.2, 0.5)  # DIT soft-L1 sign weights
 POINTWISE_HUBER_DELTA = 0.25  # normalised units
@@ -116,7 +107,7 @@ class DITConfig(Config):
     """Weight normalisation of the template MLP."""
     dropout: float = setting(0.0, ge=0, lt=1)
     """Dropout of the template MLP while training."""
-    epochs: int = setting(400, ge=0, le=1_000_000)
+    epochs: int = setting(400, ge=1, le=1_000_000)
     """Training epochs (one visit of every shape each)."""
     samples_per_shape: int = setting(512, ge=1, le=1_000_000)
     """SDF samples per shape per epoch."""
@@ -151,7 +142,7 @@ class DITConfig(Config):
     ramp_epochs: int = setting(30, ge=1, le=1_000_000)
     """Warm-up length of the regularisers (DIT: 100)."""
     checkpoint_every: int = setting(50, ge=1, le=1_000_000)
-    """Epochs between checkpoints (with a checkpoint_dir)."""
+    """Epochs between refreshes of checkpoints/last.ckpt (with a checkpoint_dir, the engine's run folder)."""
     log_every: int = setting(25, ge=1, le=1_000_000)
     """Epochs between log lines."""
     mesh_resolution: int = setting(96, ge=8, le=512)
@@ -163,7 +154,7 @@ class DITConfig(Config):
     fit_lr: float = setting(5e-3, gt=0)
     """Default initial learning rate of fit_instance."""
     device: str = "cpu"
-    """Torch device of the training ('cpu', 'cuda')."""
+    """Device of the training ('cpu', 'cuda', 'cuda:1')."""
     seed: int = setting(0, ge=0, le=SEED_MAX)
     """Seeds every random choice of the build."""
 
@@ -327,7 +318,7 @@ def pointpair_loss(x: torch.Tensor, d: torch.Tensor, anchors: int, k: float) -> 
     return torch.relu(ratio - k).mean()
 
 
-def _curriculum_levels(cfg: DITConfig) -> list[int]:
+def curriculum_levels(cfg: DITConfig) -> list[int]:
     """Indices into the warper's per-step outputs scored by the losses."""
     if not cfg.curriculum:
         return [cfg.warp_steps - 1]
@@ -335,30 +326,38 @@ def _curriculum_levels(cfg: DITConfig) -> list[int]:
     return [q * (j + 1) - 1 for j in range(4)]
 
 
-def dit_losses(net: DITNetwork, codes: torch.Tensor, x: torch.Tensor, sdf: torch.Tensor, cfg: DITConfig,
-               epoch: int, shapes: int) -> dict[str, torch.Tensor]:
-    """The DIT training losses of one batch (normalised units).
+def warp_and_decode(net: DITNetwork, codes: torch.Tensor, x: torch.Tensor,
+                    levels: tuple[int, ...]) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """The warped points ``W_k(x, c)`` (N,3) at the warper steps ``levels`` and the template there ``T(W_k)`` (N,)."""
+    steps = net.warper(codes, x)
+    warped = [steps[k] for k in levels]
+    return warped, [net.template(w) for w in warped]
+
+
+def dit_losses(warped: list[torch.Tensor], preds: list[torch.Tensor], x: torch.Tensor, sdf: torch.Tensor,
+               codes: torch.Tensor, cfg: DITConfig, epoch: int) -> dict[str, torch.Tensor]:
+    """The DIT training losses of one batch of B shapes x S samples (normalised units).
 
     Args:
-        codes: (N,L) the code of each sample; x: (N,3) samples; sdf: (N,) targets, with
-            N = shapes x samples_per_shape, shape-major.
+        warped, preds: :func:`warp_and_decode` at :func:`curriculum_levels` (N = B x S samples, shape-major;
+            the last level is the final warp).
+        x: (N,3) samples; sdf: (N,) targets; codes: (B,L) the shapes' codes.
         epoch: 1-based epoch (for the warm-up ramps).
     Returns:
         ``{"total", "sdf", "pointwise", "pointpair", "code"}`` scalars.
     """
-    steps = net.warper(codes, x)
-    levels = _curriculum_levels(cfg)
     target = sdf.clamp(-cfg.clamp, cfg.clamp)
     rec = []
-    for j, s in enumerate(levels):
-        pred = net.template(steps[s]).clamp(-cfg.clamp, cfg.clamp)
+    for j, p in enumerate(preds):
+        pred = p.clamp(-cfg.clamp, cfg.clamp)
         if cfg.curriculum:
             rec.append(soft_l1(pred, target, CURRICULUM_EPS[j], CURRICULUM_LAMBDA[j]).mean())
         else:
             rec.append((pred - target).abs().mean())
     l_sdf = sum(rec) / len(rec)
-    l_pw = sum(huber((steps[s] - x).norm(dim=1), POINTWISE_HUBER_DELTA).mean() for s in levels) / len(levels)
-    l_pp = pointpair_loss(x.view(shapes, -1, 3), (steps[-1] - x).view(shapes, -1, 3), cfg.pair_anchors, cfg.pointpair_k)
+    l_pw = sum(huber((w - x).norm(dim=1), POINTWISE_HUBER_DELTA).mean() for w in warped) / len(warped)
+    shapes = len(codes)
+    l_pp = pointpair_loss(x.view(shapes, -1, 3), (warped[-1] - x).view(shapes, -1, 3), cfg.pair_anchors, cfg.pointpair_k)
     l_code = codes.norm(dim=1).mean()
     ramp = min(1.0, epoch / cfg.ramp_epochs) if cfg.ramp_epochs > 0 else 1.0
     pw_boost = max(1.0, 10.0 * (1.0 - epoch / cfg.ramp_epochs)) if cfg.ramp_epochs > 0 else 1.0
@@ -367,97 +366,57 @@ def dit_losses(net: DITNetwork, codes: torch.Tensor, x: torch.Tensor, sdf: torch
     return {"total": total, "sdf": l_sdf, "pointwise": l_pw, "pointpair": l_pp, "code": l_code}
 
 
+def dit_loss(output: dict, batch: dict, cfg: DITConfig) -> dict[str, torch.Tensor]:
+    """:func:`dit_losses` of an :class:`chord.prior.autodecoder.AutoDecoder` output
+    (``{"codes": (B,L), "out": warp_and_decode(...)}``) and its :class:`chord.prior.autodecoder.ShapeDraws` batch."""
+    warped, preds = output["out"]
+    return dit_losses(warped, preds, batch["points"].reshape(-1, 3), batch["sdf"].reshape(-1), output["codes"], cfg,
+                      int(batch["epoch"][0]) + 1)
+
+
 # --------------------------------------------------------------------------- training
 
 
-def _lr(initial: float, cfg: DITConfig, epoch: int) -> float:
-    return initial * 0.5 ** ((epoch - 1) // cfg.lr_step_epochs)  # DIT: Step schedule, factor 0.5
-
-
-def _optimiser(net: DITNetwork, codes: nn.Embedding, cfg: DITConfig) -> torch.optim.Adam:
-    return torch.optim.Adam([
-        {"params": net.warper.parameters(), "lr": cfg.lr_warper},
-        {"params": net.template.parameters(), "lr": cfg.lr_template},
-        {"params": codes.parameters(), "lr": cfg.lr_codes},
-    ])
-
-
-def _train_epoch(net: DITNetwork, codes: nn.Embedding, opt, samples: SampleBank, cfg: DITConfig, epoch: int,
-                 seed: int, device: torch.device) -> dict[str, float]:
-    """One epoch (every shape once, in shuffled full batches); returns the mean of each loss term."""
-    net.train()
-    g = epoch_generator(seed, epoch)
-    torch.manual_seed(int(torch.randint(2**62, (1,), generator=g)))  # dropout (inside fork_rng)
-    for group, lr0 in zip(opt.param_groups, (cfg.lr_warper, cfg.lr_template, cfg.lr_codes), strict=True):
-        group["lr"] = _lr(lr0, cfg, epoch)
-    n = len(samples)
-    per_batch = min(cfg.shapes_per_batch, n)
-    order = torch.randperm(n, generator=g)
-    batches = [order[b : b + per_batch] for b in range(0, n - per_batch + 1, per_batch)]  # drop_last
-    sums: dict[str, float] = {}
-    for batch in batches:
-        drawn = [samples.draw(int(i), cfg.samples_per_shape, g) for i in batch]
-        x = torch.cat([d[0] for d in drawn]).to(device)
-        s = torch.cat([d[1] for d in drawn]).to(device)
-        which = batch.repeat_interleave(cfg.samples_per_shape).to(device)
-        opt.zero_grad()
-        losses = dit_losses(net, codes(which), x, s, cfg, epoch, len(batch))
-        losses["total"].backward()
-        opt.step()
-        for k, v in losses.items():
-            sums[k] = sums.get(k, 0.0) + float(v.detach()) / len(batches)
-    return sums
+def train_config(cfg: DITConfig, n_shapes: int) -> TrainConfig:
+    """The engine's settings of a DIT training on ``n_shapes``: full batches of ``min(shapes_per_batch,
+    n_shapes)`` shapes, Adam (three groups), every rate halved every ``lr_step_epochs`` epochs, a
+    checkpoint every ``checkpoint_every`` epochs, no best checkpoint."""
+    return TrainConfig(epochs=cfg.epochs, batch_size=min(cfg.shapes_per_batch, n_shapes), lr=cfg.lr_template,
+                       lr_milestones=(), lr_every=cfg.lr_step_epochs, lr_factor=0.5, num_workers=0, seed=cfg.seed,
+                       log_every_steps=LOG_EVERY_STEPS, checkpoint_every_epochs=cfg.checkpoint_every, monitor="",
+                       **device_settings(cfg.device))
 
 
 def train(shapes: ShapeSet, cfg: DITConfig, progress: bool = True,
           checkpoint_dir: str | Path | None = None) -> tuple[DITNetwork, torch.Tensor, list[dict]]:
-    """Train DIT on ``shapes`` (auto-decoder: the codes are learned with the networks).
+    """Train DIT on ``shapes`` (auto-decoder: the codes are learned with the networks) on the engine
+    (:func:`chord.prior.autodecoder.train_auto_decoder`); ``checkpoint_dir`` is the engine's run folder,
+    resumed when it holds this run.
 
-    Deterministic on CPU for a given ``cfg.seed``: epoch ``e`` draws everything from
-    :func:`chord.prior.latent.epoch_generator` ``(cfg.seed, e)`` (torch seeded inside a forked RNG,
-    so the caller's torch RNG is untouched), hence a resumed run repeats the same epochs.
+    Deterministic on CPU for a given ``cfg.seed``: epoch ``e``'s order comes from ``(seed, e)``, each
+    shape's draws from ``(seed, e, shape)`` and dropout from ``(seed, e)``, hence a resumed run repeats
+    the same epochs; the caller's random generators are left as they were.
 
     Returns:
-        (network on the CPU in eval mode, codes (n_shapes, latent) float32, loss history: one
-        dict per epoch).
+        (network on the CPU in eval mode, codes (n_shapes, latent) float32 within ``code_bound``, loss
+        history: one dict per epoch).
     Raises:
-        ValueError: bad samples (naming the instance), a checkpoint of another run (naming the file).
+        ValueError: bad samples (naming the instance); ConfigError: ``checkpoint_dir`` holds another run.
     """
-    device, samples, ckpt, fork_devices = prepare_training(shapes, cfg.device, "DIT", checkpoint_dir,
-                                                          CHECKPOINT_NAME)
-    seed = cfg.seed
-    with torch.random.fork_rng(devices=fork_devices):
-        torch.manual_seed(seed)
-        net = DITNetwork(cfg).to(device)
-        codes = nn.Embedding(len(shapes), cfg.latent, max_norm=cfg.code_bound).to(device)
-        nn.init.normal_(codes.weight, 0.0, cfg.code_init_std / math.sqrt(cfg.latent))
-        opt = _optimiser(net, codes, cfg)
-        start, history = 0, []
-        if ckpt is not None and ckpt.is_file():
-            ck = load_checkpoint(ckpt, CHECKPOINT_FORMAT, "DIT", cfg, shapes, _RESUME_FREE,
-                                 ("network", "codes", "optimizer", "history"))
-            net.load_state_dict(ck["network"])
-            codes.load_state_dict(ck["codes"])
-            opt.load_state_dict(ck["optimizer"])
-            start, history = int(ck["epoch"]), list(ck["history"])
-
-        def checkpoint(epoch: int) -> None:
-            save_checkpoint(ckpt, CHECKPOINT_FORMAT, cfg, shapes, epoch, {
-                "network": net.state_dict(), "codes": codes.state_dict(), "optimizer": opt.state_dict(),
-                "history": list(history)})
-
-        def describe(epoch: int, s: dict[str, float]) -> str:
-            return (f"DIT epoch {epoch}/{cfg.epochs}: loss {s['total']:.5f} (sdf {s['sdf']:.5f}, pointwise "
-                    f"{s['pointwise']:.5f}, pointpair {s['pointpair']:.4f}, |c| {s['code']:.3f})")
-
-        run_epochs("DIT", start, cfg.epochs, lambda e: _train_epoch(net, codes, opt, samples, cfg, e, seed, device),
-                   describe, cfg.log_every, cfg.checkpoint_every, checkpoint if ckpt is not None else None, history,
-                   progress, log, ckpt)
-        with torch.no_grad():  # the bound the lookups apply, for codes never looked up since the last step
-            w = codes.weight.detach().float().cpu().clone()
-            norm = w.norm(dim=1, keepdim=True)
-            w = torch.where(norm > cfg.code_bound, w * (cfg.code_bound / (norm + 1e-7)), w)
-    return net.cpu().eval(), w, history
+    levels = tuple(curriculum_levels(cfg))
+    trained = train_auto_decoder(
+        "DIT", shapes, cfg, train_config(cfg, len(shapes)),
+        lambda: AutoDecoder(DITNetwork(cfg), len(shapes), cfg.latent, cfg.code_init_std / math.sqrt(cfg.latent),
+                            max_norm=cfg.code_bound, decode=functools.partial(warp_and_decode, levels=levels)),
+        functools.partial(dit_loss, cfg=cfg), samples=cfg.samples_per_shape,
+        lrs={"decoder.warper": cfg.lr_warper, "decoder.template": cfg.lr_template, "codes": cfg.lr_codes},
+        resume_free=_RESUME_FREE, log_every=cfg.log_every, logger=log, drop_last=True, checkpoint_dir=checkpoint_dir,
+        progress=progress)
+    with torch.no_grad():  # the bound the lookups apply, for codes never looked up since the last step
+        w = trained.network.codes.weight.detach().float().clone()
+        norm = w.norm(dim=1, keepdim=True)
+        w = torch.where(norm > cfg.code_bound, w * (cfg.code_bound / (norm + 1e-7)), w)
+    return trained.network.decoder, w, trained.history
 
 
 # --------------------------------------------------------------------------- payload and evaluation

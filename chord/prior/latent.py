@@ -3,15 +3,11 @@
 Both learn one latent code per training shape together with a network ``f(z, x) -> s`` that
 maps a code and a point of the NORMALISED canonical frame (``x = p / scale``, every training
 shape inside the unit sphere, see :class:`chord.prior.data.ShapeSet`) to a normalised signed
-distance. This module holds, once:
+distance. This module holds, once (their training, on the engine, is :mod:`chord.prior.autodecoder`):
 
 * :class:`SampleBank`: per-shape SDF samples in the normalised frame with DeepSDF's balanced
   draws (half ``sdf > 0``, half ``sdf <= 0``, with replacement, shuffled);
-* :func:`epoch_generator`: the seeded generator of one epoch (runs resumed from a checkpoint
-  repeat the same draws);
-* :func:`save_checkpoint` / :func:`load_checkpoint`: atomic training checkpoints that resume
-  only the same run (config fields that change the trajectory, the seed among them, instances, scale);
-* :func:`run_epochs`: the epoch loop with its progress bar, log lines and checkpoint cadence;
+* :func:`clamped_l1`: DeepSDF's loss;
 * :class:`CodeSDF`: ``f`` at one code as a metric SDF, with its marching-cubes mesh;
 * :func:`fit_code`: latent-code inference on an unseen shape, networks frozen, from several
   starting codes at once (DeepSDF's and DIT's ``reconstruct`` start from one code; with few
@@ -22,21 +18,15 @@ distance. This module holds, once:
 
 from __future__ import annotations
 
-import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
 import trimesh
 from torch import nn
 
-from chord.config import Config, require_same, to_dict
 from chord.geometry.marching import POINT_BATCH, extract_mesh_fitted
-from chord.io.atomic import atomic_path
-from chord.io.torch_file import read_torch_file
 from chord.prior.data import ShapeSet
 
 
@@ -96,11 +86,6 @@ class SampleBank:
         return self.points[i][idx], self.sdf[i][idx]
 
 
-def epoch_generator(seed: int, epoch: int) -> torch.Generator:
-    """The CPU generator of every random choice of ``epoch`` in a run seeded ``seed``."""
-    return torch.Generator().manual_seed((int(seed) * 1_000_003 + int(epoch) * 7_919) % (2**63 - 1))
-
-
 def resolve_device(name: str, what: str) -> torch.device:
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
@@ -108,102 +93,9 @@ def resolve_device(name: str, what: str) -> torch.device:
     return device
 
 
-def prepare_training(shapes: ShapeSet, device: str, what: str, checkpoint_dir: str | Path | None,
-                     checkpoint_name: str) -> tuple[torch.device, SampleBank, Path | None, list[int]]:
-    """What a training run needs first: (device, the shapes' :class:`SampleBank`, the checkpoint
-    path or None, the CUDA devices whose RNG ``torch.random.fork_rng`` must fork).
-
-    Raises:
-        ValueError: no shapes, bad samples (naming the instance), CUDA asked for but absent.
-    """
-    if len(shapes) == 0:
-        raise ValueError(f"{what} needs at least one training shape")
-    dev = resolve_device(device, f"{what}Config")
-    ck = Path(checkpoint_dir) / checkpoint_name if checkpoint_dir is not None else None
-    return dev, SampleBank.from_shapes(shapes), ck, [dev.index or 0] if dev.type == "cuda" else []
-
-
 def clamped_l1(pred: torch.Tensor, target: torch.Tensor, clamp: float) -> torch.Tensor:
     """DeepSDF's loss: mean |clamp(pred, -d, d) - clamp(target, -d, d)| over the last dimension."""
     return (pred.clamp(-clamp, clamp) - target.clamp(-clamp, clamp)).abs().mean(-1)
-
-
-# ----------------------------------------------------------------------------------------- checkpoints
-
-_RUN_KEYS = ("format", "config", "instance_ids", "scale", "epoch")
-
-
-def save_checkpoint(path: Path, fmt: str, config: Config, shapes: ShapeSet, epoch: int, state: dict) -> None:
-    """Write ``state`` (tensors, state dicts, lists) with the run's identity (the resolved config,
-    instances, scale, epoch) to ``path``, atomically."""
-    data = {"format": fmt, "config": to_dict(config), "instance_ids": list(shapes.instance_ids),
-            "scale": float(shapes.scale), "epoch": int(epoch), **state}
-    with atomic_path(path) as tmp:
-        torch.save(data, tmp)
-
-
-def load_checkpoint(path: Path, fmt: str, what: str, config: Config, shapes: ShapeSet, resume_free,
-                    keys: tuple[str, ...] = ()) -> dict:
-    """Read a checkpoint of the same run: same config (up to the ``resume_free`` fields; the seed
-    is a config field), instances and scale.
-
-    Raises:
-        ValueError: unreadable, another format, missing ``keys``, another run (the differing
-            fields listed), or an epoch beyond ``config.epochs``; every message names the file.
-    """
-    ck = read_torch_file(path, f"{what} checkpoint")
-    if not isinstance(ck, dict) or ck.get("format") != fmt:
-        raise ValueError(f"{path}: not a chord {what} checkpoint")
-    missing = [k for k in (*_RUN_KEYS, *keys) if k not in ck]
-    if missing:
-        raise ValueError(f"{path}: {what} checkpoint lacks {missing}")
-    try:
-        require_same(ck["config"], config, f"the checkpoint {path}", ignore=resume_free)
-    except ValueError as e:
-        raise ValueError(f"{e}; use the same settings or another checkpoint_dir") from None
-    if list(ck["instance_ids"]) != list(shapes.instance_ids) or not math.isclose(ck["scale"], shapes.scale, rel_tol=1e-9):
-        raise ValueError(f"{path}: checkpoint of a training run on other instances or another scale; "
-                         "use the same shapes or another checkpoint_dir")
-    if int(ck["epoch"]) > config.epochs:
-        raise ValueError(f"{path}: the checkpoint has {ck['epoch']} epochs, more than the {config.epochs} asked")
-    return ck
-
-
-# ----------------------------------------------------------------------------------------- epoch loop
-
-
-def run_epochs(name: str, start: int, epochs: int, run_epoch: Callable[[int], dict[str, float]],
-               describe: Callable[[int, dict[str, float]], str], log_every: int, checkpoint_every: int,
-               checkpoint: Callable[[int], None] | None, history: list[dict], progress: bool,
-               logger: logging.Logger, resumed_from: Path | None = None) -> list[dict]:
-    """Run epochs ``start+1 .. epochs``; each appends ``{"epoch": e, **run_epoch(e)}`` to ``history``.
-
-    A log line (``describe(e, losses)``) every ``log_every`` epochs and at the end, a checkpoint
-    every ``checkpoint_every`` epochs and at the end (when ``checkpoint`` is given), a progress
-    bar showing the total loss; a line naming ``resumed_from`` when ``start`` > 0. Returns ``history``.
-    """
-    from tqdm import tqdm
-
-    def say(msg: str) -> None:
-        if progress:
-            tqdm.write(msg)
-        else:
-            logger.info(msg)
-
-    if start:
-        say(f"{name}: resuming from {resumed_from} at epoch {start}/{epochs}")
-    bar = tqdm(range(start + 1, epochs + 1), desc=name, unit="epoch", initial=start, total=epochs,
-               disable=not progress, dynamic_ncols=True)
-    for epoch in bar:
-        losses = run_epoch(epoch)
-        history.append({"epoch": epoch, **losses})
-        bar.set_postfix(loss=f"{losses['total']:.5f}")
-        if epoch % log_every == 0 or epoch == epochs:
-            say(describe(epoch, losses))
-        if checkpoint is not None and (epoch % checkpoint_every == 0 or epoch == epochs):
-            checkpoint(epoch)
-    bar.close()
-    return history
 
 
 # ----------------------------------------------------------------------------------------- one code's SDF

@@ -1,15 +1,10 @@
-"""The training engine (PyTorch Lightning) every network of chord trains on.
+"""The task wiring of the networks the image pipeline runs: the preceding model, IKNet, G_N and
+G_S, each trained on the engine of :mod:`chord.engine` (re-exported here).
 
 >>> from chord.train import DataModule, TaskModule, TrainConfig, fit
 >>> result = fit(lambda: TaskModule(network, loss, config.train), DataModule(train, val, config.train), config, "runs/x")
-
-Networks stay plain ``nn.Module``s (``forward(batch)``), losses plain functions; see
-:mod:`chord.train.engine` for the run folder, resume, determinism and multi-GPU / SLURM use.
 """
 
-from chord.train.config import TrainConfig
-from chord.train.datamodule import DataModule
-from chord.train.engine import FitResult, fit
-from chord.train.module import TaskModule
+from chord.engine import DataModule, FitResult, TaskModule, TrainConfig, fit
 
 __all__ = ["DataModule", "FitResult", "TaskModule", "TrainConfig", "fit"]

@@ -77,7 +77,7 @@ def test_a_bad_preceding_network_is_refused(tmp_path, fault_dataset, capsys):
 
 
 def test_a_corrupt_or_malicious_resume_checkpoint_is_one_line(tmp_path):
-    from chord.train.engine import read_resume_epoch
+    from chord.engine.trainer import read_resume_epoch
 
     torch.save({"epoch": 1, "state_dict": _Evil()}, tmp_path / "evil.ckpt")
     with pytest.raises(ValueError, match="refused to unpickle") as e:

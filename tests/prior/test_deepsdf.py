@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 import torch
 
+from chord.config import to_dict
 from chord.metrics.chamfer import chamfer_mm2
 from chord.objects import sample_instance
 from chord.objects.sdf import MeshSDF, sample_sdf
 from chord.prior import build_prior, deepsdf, load_prior
+from chord.prior.autodecoder import ShapeDraws
 from chord.prior.data import shape_set
-from chord.prior.deepsdf import DeepSDFConfig, DeepSDFDecoder, clamped_l1, fit_instance, step_lr
+from chord.prior.deepsdf import DeepSDFConfig, DeepSDFDecoder, clamped_l1, fit_instance, train_config
 
 # a small decoder that fits a box in a few seconds on one core
 TINY = dict(latent_size=8, width=64, layers=4, latent_in=2, samples_per_shape=2048, mesh_resolution=48,
@@ -80,11 +82,18 @@ def test_decoder_matches_a_hand_written_forward_with_the_latent_skip():
     assert torch.allclose(dec(z, x), expected, atol=1e-6)
 
 
-def test_clamped_l1_and_step_schedule_values():
+def test_clamped_l1_and_the_engine_settings():
     pred, target = torch.tensor([0.05, 0.3, -0.2, 0.02]), torch.tensor([0.0, 0.15, -0.05, -0.5])
     # |0.05-0| + |0.1-0.1| + |-0.1+0.05| + |0.02+0.1| over 4
     assert clamped_l1(pred, target, 0.1).item() == pytest.approx((0.05 + 0.0 + 0.05 + 0.12) / 4)
-    assert step_lr(5e-4, 0.5, 500, 499) == 5e-4 and step_lr(5e-4, 0.5, 500, 1000) == pytest.approx(1.25e-4)
+    from chord.engine.config import lr_scale
+    from chord.prior.deepsdf import PAPER
+
+    t = train_config(replace(PAPER, device="cpu"))  # DeepSDF's schedule: both rates halved every 500 epochs
+    assert (t.epochs, t.batch_size, t.lr, t.lr_every, t.lr_factor, t.accelerator) == (2000, 8, 5e-4, 500, 0.5, "cpu")
+    assert [lr_scale(t, e) for e in (0, 499, 500, 1000)] == [1.0, 1.0, 0.5, 0.25]
+    with pytest.raises(ValueError, match=r"^device: must be 'cpu', 'cuda' or 'cuda:N', got 'tpu'"):
+        train_config(DeepSDFConfig(device="tpu"))
 
 
 def test_bad_configs_and_samples_are_refused(box3):
@@ -145,7 +154,8 @@ def test_log_lines_every_n_epochs(box3, caplog):
     with caplog.at_level(logging.INFO, logger="chord.prior.deepsdf"):
         deepsdf.train(_shapes([box3]), cfg, progress=False)
     lines = [r.getMessage() for r in caplog.records if r.name == "chord.prior.deepsdf"]
-    assert len(lines) == 2 and lines[0].startswith("deepsdf epoch 2/4: loss") and lines[1].startswith("deepsdf epoch 4/4")
+    assert len(lines) == 2 and lines[0].startswith("deepsdf epoch 2/4: total") and lines[1].startswith("deepsdf epoch 4/4")
+    assert "l1" in lines[1] and "code" in lines[1]
 
 
 # ----------------------------------------------------------------------------------------- checkpoints
@@ -153,49 +163,52 @@ def test_log_lines_every_n_epochs(box3, caplog):
 
 def test_resume_from_a_checkpoint_ends_equal_to_an_uninterrupted_run(box3, tmp_path, monkeypatch):
     shapes = _shapes([box3, _box(4)])
-    cfg = DeepSDFConfig(epochs=6, checkpoint_every=2, dropout=0.1, **TINY)
+    cfg = DeepSDFConfig(epochs=6, checkpoint_every=2, dropout=0.1, **{**TINY, "lr_interval": 3})  # a rate step at 3
     reference, ref_codes, ref_log = deepsdf.train(shapes, replace(cfg, seed=5), progress=False)
 
-    real_epoch = deepsdf._train_epoch
+    real_item = ShapeDraws.__getitem__
 
-    def crash_at_epoch_4(*args):
-        if args[5] == 4:
-            raise KeyboardInterrupt("simulated interruption")
-        return real_epoch(*args)
+    def crash_in_epoch_4(self, k):
+        if k // len(self) == 3:  # the epoch-tagged index of the 4th epoch
+            raise RuntimeError("simulated interruption")
+        return real_item(self, k)
 
-    monkeypatch.setattr(deepsdf, "_train_epoch", crash_at_epoch_4)
-    with pytest.raises(KeyboardInterrupt):
+    monkeypatch.setattr(ShapeDraws, "__getitem__", crash_in_epoch_4)
+    with pytest.raises(RuntimeError, match="simulated interruption"):
         deepsdf.train(shapes, replace(cfg, seed=5), progress=False, checkpoint_dir=tmp_path)
-    ck_path = tmp_path / deepsdf.CHECKPOINT_NAME
-    assert torch.load(ck_path, weights_only=True)["epoch"] == 2
-    monkeypatch.setattr(deepsdf, "_train_epoch", real_epoch)
+    ck_path = tmp_path / "checkpoints" / "last.ckpt"
+    assert torch.load(ck_path, weights_only=True)["epoch"] == 1  # 0-based: 2 epochs done
+    monkeypatch.setattr(ShapeDraws, "__getitem__", real_item)
 
     decoder, codes, log = deepsdf.train(shapes, replace(cfg, seed=5), progress=False, checkpoint_dir=tmp_path)
     assert log["resumed_from_epoch"] == 2
     assert _equal(_state(decoder, codes), _state(reference, ref_codes))
-    assert log["losses"] == ref_log["losses"]
+    assert log["losses"] == ref_log["losses"] and len(log["losses"]) == 6
     ck = torch.load(ck_path, weights_only=True)
-    assert ck["epoch"] == 6 and set(ck) >= {"decoder", "codes", "optimizer", "config"}
+    assert ck["epoch"] == 5 and ck["chord_config"] == to_dict(replace(cfg, seed=5))
+    assert {"config.yaml", "code.json", "data.json"} <= {p.name for p in tmp_path.iterdir()}
 
     # a finished run extended to more epochs equals a run of that length (the schedule ignores the total)
-    longer = DeepSDFConfig(epochs=8, checkpoint_every=2, dropout=0.1, **TINY)
+    longer = replace(cfg, epochs=8)
     ext, ext_codes, ext_log = deepsdf.train(shapes, replace(longer, seed=5), progress=False, checkpoint_dir=tmp_path)
     direct, direct_codes, _ = deepsdf.train(shapes, replace(longer, seed=5), progress=False)
     assert ext_log["resumed_from_epoch"] == 6 and _equal(_state(ext, ext_codes), _state(direct, direct_codes))
+    assert codes.norm(dim=1).max() <= cfg.code_bound + 1e-6
 
 
 def test_a_checkpoint_of_another_run_is_refused(box3, tmp_path):
     shapes = _shapes([box3])
     deepsdf.train(shapes, DeepSDFConfig(epochs=2, **TINY), progress=False, checkpoint_dir=tmp_path)
-    path = tmp_path / deepsdf.CHECKPOINT_NAME
-    with pytest.raises(ValueError, match=rf"the checkpoint {path} was made with a different config \(width: 64 -> 72\); use the same"):
+    with pytest.raises(ValueError, match=rf"the run in {tmp_path} was made with a different config \(width: 64 -> 72\)"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=2, **{**TINY, "width": 72}), progress=False, checkpoint_dir=tmp_path)
     with pytest.raises(ValueError, match=r"seed: 0 -> 1"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=2, seed=1, **TINY), progress=False, checkpoint_dir=tmp_path)
-    with pytest.raises(ValueError, match=r"has 2 epochs, more than the 1 asked"):
+    with pytest.raises(ValueError, match=r"last.ckpt: the run has 2 epochs, more than the 1 asked"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=1, **TINY), progress=False, checkpoint_dir=tmp_path)
-    path.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match=rf"{path}: not a readable DeepSDF checkpoint"):
+    with pytest.raises(ValueError, match=rf"the run in {tmp_path} was trained on other data \(other scale\)"):
+        deepsdf.train(_shapes([_box(4)]), DeepSDFConfig(epochs=2, **TINY), progress=False, checkpoint_dir=tmp_path)
+    (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match=r"last.ckpt: not a readable training checkpoint"):
         deepsdf.train(shapes, DeepSDFConfig(epochs=2, **TINY), progress=False, checkpoint_dir=tmp_path)
 
 

@@ -207,7 +207,9 @@ def small_set():
 def test_training_is_deterministic_and_logs(small_set, caplog):
     with caplog.at_level(logging.INFO, logger="chord.prior.dit"):
         a = _trained(small_set, seed=3, epochs=6, log_every=3)
-    assert [r.getMessage().split(":")[0] for r in caplog.records] == ["DIT epoch 3/6", "DIT epoch 6/6"]
+    lines = [r.getMessage() for r in caplog.records if r.name == "chord.prior.dit"]
+    assert [line.split(":")[0] for line in lines] == ["DIT epoch 3/6", "DIT epoch 6/6"]
+    assert all(f" {k} " in lines[1] for k in ("total", "sdf", "pointwise", "pointpair", "code"))
     b = _trained(small_set, seed=3, epochs=6, log_every=3)
     c = _trained(small_set, seed=4, epochs=6, log_every=3)
     assert _same(a, b) and not _same(a, c)
@@ -217,23 +219,27 @@ def test_training_is_deterministic_and_logs(small_set, caplog):
 
 
 def test_checkpoint_resume_continues_the_same_run(small_set, tmp_path, caplog):
-    straight = _trained(small_set, epochs=8, checkpoint_every=4)
-    _trained(small_set, epochs=4, checkpoint_dir=tmp_path, checkpoint_every=4)
-    ck = torch.load(tmp_path / dit.CHECKPOINT_NAME, weights_only=True)
-    assert ck["epoch"] == 4 and set(ck) >= {"network", "codes", "optimizer", "config"}
-    with caplog.at_level(logging.INFO, logger="chord.prior.dit"):
-        resumed = _trained(small_set, epochs=8, checkpoint_dir=tmp_path, checkpoint_every=4)
-    assert any("resuming from" in r.getMessage() and "at epoch 4" in r.getMessage() for r in caplog.records)
+    straight = _trained(small_set, epochs=8, checkpoint_every=4, dropout=0.1, lr_step_epochs=5)
+    _trained(small_set, epochs=4, checkpoint_dir=tmp_path, checkpoint_every=4, dropout=0.1, lr_step_epochs=5)
+    ck_path = tmp_path / "checkpoints" / "last.ckpt"
+    ck = torch.load(ck_path, weights_only=True)
+    assert ck["epoch"] == 3 and ck["chord_config"]["epochs"] == 4 and "optimizer_states" in ck
+    assert set(ck["state_dict"]) >= {"network.codes.weight", "network.decoder.template.lins.0.bias"}
+    with caplog.at_level(logging.INFO, logger="chord.engine.trainer"):
+        resumed = _trained(small_set, epochs=8, checkpoint_dir=tmp_path, checkpoint_every=4, dropout=0.1,
+                           lr_step_epochs=5)
+    assert any("resuming" in r.getMessage() and "(epoch 4 done)" in r.getMessage() for r in caplog.records)
     assert _same(straight, resumed)
-    assert torch.load(tmp_path / dit.CHECKPOINT_NAME, weights_only=True)["epoch"] == 8
-    assert not list(tmp_path.glob(".*"))  # atomic writes leave no temporary files
-    with pytest.raises(ValueError, match=r"dit_checkpoint.pt was made with a different config \(width: 32 -> 16\)"):
-        _trained(small_set, epochs=8, checkpoint_dir=tmp_path, width=16)
-    with pytest.raises(ValueError, match="dit_checkpoint.pt: the checkpoint has 8 epochs, more than the 6 asked"):
-        _trained(small_set, epochs=6, checkpoint_dir=tmp_path)
+    assert torch.load(ck_path, weights_only=True)["epoch"] == 7
+    assert not list(tmp_path.glob(".*")) and not list((tmp_path / "checkpoints").glob(".*"))  # no temporaries left
+    kw = dict(checkpoint_dir=tmp_path, dropout=0.1, lr_step_epochs=5)
+    with pytest.raises(ValueError, match=r"was made with a different config \(width: 32 -> 16\)"):
+        _trained(small_set, epochs=8, width=16, **kw)
+    with pytest.raises(ValueError, match=r"last.ckpt: the run has 8 epochs, more than the 6 asked"):
+        _trained(small_set, epochs=6, **kw)
     other = _shapes([sample_instance("box", 5).mesh, sample_instance("box", 6).mesh], 3000, ["box-00005", "box-00006"])
-    with pytest.raises(ValueError, match=r"dit_checkpoint.pt: checkpoint of a training run on other instances or another scale"):
-        _trained(other, epochs=8, checkpoint_dir=tmp_path)
-    (tmp_path / dit.CHECKPOINT_NAME).write_bytes(b"junk")
-    with pytest.raises(ValueError, match="dit_checkpoint.pt: not a readable DIT checkpoint"):
-        _trained(small_set, epochs=8, checkpoint_dir=tmp_path)
+    with pytest.raises(ValueError, match=r"was trained on other data \(other instance_ids\)"):
+        _trained(other, epochs=8, **kw)
+    ck_path.write_bytes(b"junk")
+    with pytest.raises(ValueError, match="last.ckpt: not a readable training checkpoint"):
+        _trained(small_set, epochs=8, **kw)

@@ -1,8 +1,6 @@
-"""What the auto-decoder priors share: balanced sample draws, the epoch loop, level sets, multi-start code fits."""
+"""What the auto-decoder priors share: balanced sample draws, level sets, multi-start code fits."""
 
 from __future__ import annotations
-
-import logging
 
 import numpy as np
 import pytest
@@ -10,7 +8,7 @@ import torch
 from torch import nn
 
 from chord.metrics.chamfer import chamfer_mm2
-from chord.prior.latent import CodeSDF, SampleBank, epoch_generator, fit_code, level_set_mesh, run_epochs
+from chord.prior.latent import CodeSDF, SampleBank, fit_code, level_set_mesh
 
 
 class SphereAtCode(nn.Module):
@@ -34,29 +32,17 @@ def test_balanced_draws_are_half_positive_and_repeatable():
     p, s = _sphere_samples([0, 0, 0], 0.2)  # ~3 % of the cube inside
     bank = SampleBank([p * 0.1], [s * 0.1], scale=0.1, names=["ball"])
     assert torch.allclose(bank.points[0], torch.from_numpy(p), atol=1e-6)  # normalised by the scale
-    x, t = bank.draw(0, 1000, epoch_generator(3, 1))
+    x, t = bank.draw(0, 1000, torch.Generator().manual_seed(3))
     assert (t > 0).sum() == 500 and (t <= 0).sum() == 500
     assert torch.allclose(t, (x.norm(dim=1) - 0.2), atol=1e-5)  # points and values stay paired
-    x2, _ = bank.draw(0, 1000, epoch_generator(3, 1))
-    x3, _ = bank.draw(0, 1000, epoch_generator(3, 2))
+    x2, _ = bank.draw(0, 1000, torch.Generator().manual_seed(3))
+    x3, _ = bank.draw(0, 1000, torch.Generator().manual_seed(4))
     assert torch.equal(x, x2) and not torch.equal(x, x3)
-    assert (bank.draw(0, 1000, epoch_generator(0, 0), balanced=False)[1] <= 0).sum() < 100
+    assert (bank.draw(0, 1000, torch.Generator().manual_seed(0), balanced=False)[1] <= 0).sum() < 100
     with pytest.raises(ValueError, match=r"ball: SDF samples must be \(N,3\) points and \(N,\) values"):
         SampleBank([p[:, :2]], [s], 1.0, ["ball"])
     with pytest.raises(ValueError, match="ball: SDF samples contain NaN"):
         SampleBank([p], [np.full_like(s, np.nan)], 1.0, ["ball"])
-
-
-def test_run_epochs_logs_checkpoints_and_history(caplog):
-    saved = []
-    with caplog.at_level(logging.INFO, logger="test.latent"):
-        history = run_epochs("toy", 1, 5, lambda e: {"total": 1.0 / e}, lambda e, s: f"toy epoch {e}: {s['total']:.2f}",
-                             log_every=2, checkpoint_every=2, checkpoint=saved.append, history=[{"epoch": 1, "total": 1.0}],
-                             progress=False, logger=logging.getLogger("test.latent"), resumed_from="ck.pt")
-    assert [h["epoch"] for h in history] == [1, 2, 3, 4, 5] and history[-1]["total"] == pytest.approx(0.2)
-    assert saved == [2, 4, 5]
-    assert [r.getMessage() for r in caplog.records] == [
-        "toy: resuming from ck.pt at epoch 1/5", "toy epoch 2: 0.50", "toy epoch 4: 0.25", "toy epoch 5: 0.20"]
 
 
 def test_code_sdf_is_metric_and_meshes_its_level_set():

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from chord.train.curves import (
+from chord.engine.curves import (
     CURVES_FILE,
     TrainingCurves,
     figure_size,
@@ -129,7 +129,7 @@ def test_the_callback_draws_on_rank_0_only_and_never_raises(tmp_path, run, caplo
     cb = TrainingCurves(run, min_interval_s=3600)
     assert cb.draw(rank0) == run / "logs" / CURVES_FILE
     assert cb.draw(rank0) is None  # too early again
-    with caplog.at_level(logging.WARNING, logger="chord.train.curves"):
+    with caplog.at_level(logging.WARNING, logger="chord.engine.curves"):
         assert TrainingCurves(tmp_path / "nothing").draw(rank0, force=True) is None
     assert "not drawn: ValueError" in caplog.text
 

@@ -1,19 +1,25 @@
-"""The training engine: overfitting, checkpoints, bit-for-bit resume, config checks, DDP on 2 CPU processes."""
+"""The training engine: overfitting, checkpoints, bit-for-bit resume, schedules, parameter groups, config
+checks, DDP on 2 CPU processes."""
 
 from __future__ import annotations
 
 import json
+import logging
+import random
 from dataclasses import dataclass, field, replace
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
 from torch.utils.data import Dataset
 
 from chord.config import Config, ConfigError, to_dict
-from chord.train import DataModule, TaskModule, TrainConfig, fit
-from chord.train.engine import _ConfigRecord
-from chord.train.sampling import EpochShuffle
+from chord.engine import DataModule, EpochLog, TaskModule, TrainConfig, fit
+from chord.engine.config import lr_scale
+from chord.engine.module import param_groups
+from chord.engine.sampling import EpochShuffle
+from chord.engine.trainer import _ConfigRecord
 
 
 class Points(Dataset):
@@ -143,28 +149,31 @@ def test_train_config_rules():
         TrainConfig(devices=2)
     with pytest.raises(ConfigError, match=r"^lr_milestones: must be increasing"):
         TrainConfig(lr_milestones=(5, 3))
-    from chord.train.config import PAPER
+    with pytest.raises(ConfigError, match=r"^first_device: picks a GPU; accelerator='cpu' has no device index"):
+        TrainConfig(first_device=1)
+    from chord.engine.config import PAPER
 
     assert (PAPER.epochs, PAPER.batch_size, PAPER.lr, PAPER.lr_milestones, PAPER.lr * PAPER.lr_factor) == (
         100, 32, 1e-4, (70,), pytest.approx(1e-5))
 
 
-def test_ddp_with_two_cpu_processes(tmp_path):
-    """Lightning's DDP (gloo) with 2 CPU processes: each trains on its half of every epoch."""
+def test_ddp_with_two_cpu_processes_equals_one_process_on_the_joined_batches(tmp_path):
+    """Lightning's DDP (gloo) with 2 CPU processes of 8 samples a step averages their gradients: the same
+    steps as one process on batches of 16 (process r takes every 2nd sample of the same seeded order)."""
     cfg = replace(ToyConfig(), train=replace(ToyConfig().train, epochs=3, devices=2, strategy="ddp_spawn"))
     result = _run(cfg, tmp_path / "ddp")
     ck = torch.load(result.last, map_location="cpu", weights_only=True)
     assert ck["epoch"] == 2 and ck["chord_config"]["train"]["devices"] == 2
-    single = _run(replace(cfg, train=replace(cfg.train, devices=1, strategy="auto")), tmp_path / "single")
-    # DDP averages the two processes' gradients of 4 samples each: not the single-process run,
-    # but training all the same
-    w_ddp, w_one = _weights(result.last)["network.fc.weight"], _weights(single.last)["network.fc.weight"]
-    assert not torch.equal(w_ddp, w_one)
-    assert torch.allclose(w_ddp, w_one, atol=0.5)
+    one = replace(cfg.train, devices=1, strategy="auto")
+    joined = _run(replace(cfg, train=replace(one, batch_size=16)), tmp_path / "joined")
+    half = _run(replace(cfg, train=one), tmp_path / "half")  # one process, 8 samples a step: other steps
+    w_ddp, w_joined, w_half = (_weights(r.last) for r in (result, joined, half))
+    assert all(torch.allclose(w_ddp[k], w_joined[k], rtol=0, atol=1e-6) for k in w_ddp)
+    assert (w_ddp["network.fc.weight"] - w_half["network.fc.weight"]).abs().max() > 1e-2
 
 
 def test_epoch_tagged_indices_decode_to_sample_and_epoch():
-    from chord.train.sampling import untag
+    from chord.engine.sampling import untag
 
     s = EpochShuffle(7, seed=1, tag_epoch=True)
     s.set_epoch(3)
@@ -173,3 +182,98 @@ def test_epoch_tagged_indices_decode_to_sample_and_epoch():
     plain = EpochShuffle(7, seed=1)
     plain.set_epoch(3)
     assert [i for i, _ in decoded] == list(plain)
+
+
+def test_lr_scale_steps_at_milestones_and_every_n_epochs():
+    c = TrainConfig(lr_milestones=(3,), lr_every=4, lr_factor=0.5)
+    # epochs 0-2: 1; milestone 3: x0.5; epoch 4 also the first of lr_every: x0.25; 8: x0.125
+    assert [lr_scale(c, e) for e in range(9)] == [1, 1, 1, 0.5, 0.25, 0.25, 0.25, 0.25, 0.125]
+    assert lr_scale(TrainConfig(lr_milestones=()), 10**6) == 1.0
+
+
+def test_parameter_groups_by_name_prefix():
+    net = nn.Sequential()
+    net.add_module("a", nn.Linear(2, 2))
+    net.add_module("b", nn.Linear(2, 1))
+    net.add_module("c", nn.Linear(1, 1))
+    groups = param_groups(net, 1e-3, {"b": 5e-2, "a.weight": 2e-2})
+    assert [(g["name"], g["lr"], len(g["params"])) for g in groups] == [
+        ("b", 5e-2, 2), ("a.weight", 2e-2, 1), ("rest", 1e-3, 3)]
+    assert groups[1]["params"][0] is net.a.weight
+    with pytest.raises(ValueError, match=r"^learning rate of 'd': the network has no parameter d\[\.\*\]"):
+        param_groups(net, 1e-3, {"d": 1.0})
+
+
+def _clip(network: nn.Module) -> None:
+    """Keeps the toy's weights in [-0.1, 0.1] (the fitted ones are 1, -2 and 0.5)."""
+    network.fc.weight.clamp_(-0.1, 0.1)
+
+
+def test_group_learning_rates_schedule_and_after_step_hook(tmp_path):
+    cfg = replace(ToyConfig(), train=replace(ToyConfig().train, epochs=3, lr=0.05, lr_milestones=(), lr_every=2,
+                                             lr_factor=0.5, monitor=""))
+    data = DataModule(Points(), None, cfg.train)
+    result = fit(lambda: TaskModule(Linear(), mse, cfg.train, lrs={"fc.bias": 0.2}, after_step=_clip), data, cfg,
+                 tmp_path / "run", progress=False)
+    assert result.best is None and not (tmp_path / "run" / "checkpoints" / "best.ckpt").exists()
+    w = _weights(result.last)["network.fc.weight"]
+    assert torch.equal(w[0, :2], torch.tensor([0.1, -0.1])) and w.abs().max() <= 0.1  # pinned at the bound
+    ck = torch.load(result.last, map_location="cpu", weights_only=True)
+    lrs = [g["lr"] for g in ck["optimizer_states"][0]["param_groups"]]
+    assert lrs == [pytest.approx(0.2 * 0.5), pytest.approx(0.05 * 0.5)]  # epoch 2 runs at half the rates
+    csv = next((tmp_path / "run" / "logs").glob("version_*/metrics.csv")).read_text()
+    assert "lr-Adam/fc.bias" in csv and "lr-Adam/rest" in csv
+
+
+class Noisy(Linear):
+    """The toy with dropout on its input: a resumed run must draw the same masks."""
+
+    def forward(self, batch):
+        return self.fc(nn.functional.dropout(batch["x"], 0.3, self.training)).squeeze(-1)
+
+
+def test_resume_with_dropout_across_a_learning_rate_step_is_bit_for_bit(tmp_path):
+    cfg = replace(ToyConfig(), train=replace(ToyConfig().train, epochs=5, lr_milestones=(2,), checkpoint_every_epochs=2))
+
+    def run(c, out, resume=False):
+        return fit(lambda: TaskModule(Noisy(), mse, c.train), DataModule(Points(), None, c.train), c, out,
+                   resume=resume, progress=False)
+
+    straight = run(cfg, tmp_path / "straight")
+    short = replace(cfg, train=replace(cfg.train, epochs=2))  # stops where the rate steps down
+    run(short, tmp_path / "resumed")
+    assert torch.load(tmp_path / "resumed" / "checkpoints" / "last.ckpt", weights_only=True)["epoch"] == 1
+    resumed = run(cfg, tmp_path / "resumed", resume=True)
+    assert resumed.resumed_from_epoch == 2
+    a, b = _weights(straight.last), _weights(resumed.last)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ConfigError, match=r"last.ckpt: the run has 5 epochs, more than the 4 asked"):
+        run(replace(cfg, train=replace(cfg.train, epochs=4)), tmp_path / "resumed", resume=True)
+
+
+def test_fit_keeps_the_callers_random_state_and_refuses_other_data(tmp_path):
+    cfg = replace(ToyConfig(), train=replace(ToyConfig().train, epochs=1))
+    torch.manual_seed(7), np.random.seed(7), random.seed(7)
+    before = torch.get_rng_state(), np.random.get_state()[1].copy(), random.getstate()
+
+    def run(data, out):
+        return fit(lambda: TaskModule(Linear(), mse, cfg.train), DataModule(Points(), None, cfg.train), cfg, out,
+                   resume=True, progress=False, data=data)
+
+    run({"ids": ["a", "b"], "scale": 0.1}, tmp_path / "run")
+    assert torch.equal(torch.get_rng_state(), before[0]) and np.array_equal(np.random.get_state()[1], before[1])
+    assert random.getstate() == before[2]
+    assert json.loads((tmp_path / "run" / "data.json").read_text()) == {"ids": ["a", "b"], "scale": 0.1}
+    with pytest.raises(ConfigError, match=r"the run in .*run was trained on other data \(other ids\)"):
+        run({"ids": ["a", "c"], "scale": 0.1}, tmp_path / "run")
+
+
+def test_epoch_log_lines(tmp_path, caplog):
+    cfg = replace(ToyConfig(), train=replace(ToyConfig().train, epochs=5))
+    logger = logging.getLogger("test.engine.toy")
+    with caplog.at_level(logging.INFO, logger="test.engine.toy"):
+        fit(lambda: TaskModule(Linear(), mse, cfg.train), DataModule(Points(), None, cfg.train), cfg, tmp_path / "run",
+            progress=False, callbacks=[EpochLog("toy", 2, logger)])
+    lines = [r.getMessage() for r in caplog.records if r.name == "test.engine.toy"]
+    assert [line.split(":")[0] for line in lines] == ["toy epoch 2/5", "toy epoch 4/5", "toy epoch 5/5"]
+    assert lines[0].split(": ")[1].startswith("total ") and ", abs " in lines[0]

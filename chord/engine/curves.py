@@ -7,8 +7,8 @@ smoothed line over it, ``train/X_epoch`` and ``val/X`` as markers at the epochs'
 against the global step, the epochs on the top axis) and the learning rate in a small panel
 below. :class:`TrainingCurves` is the Lightning callback the engine uses to redraw it.
 
-It lives in the training layer, not in ``chord.viz``, because the training engine draws it and
-``chord.layers`` lets ``train`` import only the layers below it.
+It lives in the engine's layer, not in ``chord.viz``, because the training engine draws it and
+``chord.layers`` lets ``engine`` import only the layers below it.
 """
 
 from __future__ import annotations
