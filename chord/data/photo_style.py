@@ -103,7 +103,9 @@ def _enlarged(image: np.ndarray, res: int) -> np.ndarray:
         w[np.arange(res), i + 1] += x - i
         return w
 
-    return np.einsum("yh,hwc,xw->yxc", weights(image.shape[0]), image, weights(image.shape[1]), optimize=True)
+    h, w, c = image.shape
+    rows = (weights(h) @ image.reshape(h, w * c)).reshape(res, w, c)  # along y first: (res, w, c)
+    return np.matmul(weights(w), rows)  # then along x, one (res, w) @ (w, c) per output row: (res, res, c)
 
 
 def _arm_faces(faces: np.ndarray, n_hand: int) -> np.ndarray:
@@ -123,7 +125,7 @@ def occlusion(maps_hand_obj_depth: np.ndarray, others: list, T_cam_obj: np.ndarr
     pixels = np.flatnonzero(depth > 0)
     out = np.zeros(res * res, dtype=bool)
     if len(pixels) and others:
-        rays = camera_rays(K, res, res)[pixels]
+        rays = camera_rays(K, res, res, pixels)
         out[pixels] = RayScene(others).occluded(np.zeros_like(rays), rays, depth[pixels] * (1 - 1e-6))
     return out.reshape(res, res)
 

@@ -119,12 +119,16 @@ class RayScene:
         return t
 
 
-def camera_rays(K: np.ndarray, height: int, width: int) -> np.ndarray:
-    """Directions (H*W,3) through every pixel centre, camera frame, z component 1.
+def camera_rays(K: np.ndarray, height: int, width: int, pixels: np.ndarray | None = None) -> np.ndarray:
+    """Directions (H*W,3) through every pixel centre, camera frame, z component 1; or (N,3) through
+    the pixels of the flat indices ``pixels`` (N,) alone.
 
     Row-major: ray ``i * width + j`` goes through pixel (row i, column j), i.e. the
-    continuous coordinates ``(j + 0.5, i + 0.5)``.
+    continuous coordinates ``(j + 0.5, i + 0.5)``. Computed as ``K^-1 (u, v, 1)`` written out term by
+    term: the same numbers as the matrix product, several times faster than numpy's (N,3) @ (3,3).
     """
-    cols, rows = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
-    uv1 = np.stack([cols.ravel(), rows.ravel(), np.ones(height * width)], axis=1)
-    return uv1 @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T
+    inv = np.linalg.inv(np.asarray(K, dtype=np.float64))
+    idx = np.arange(height * width) if pixels is None else np.asarray(pixels)
+    rows, cols = np.divmod(idx, width)
+    u, v = cols + 0.5, rows + 0.5
+    return np.stack([u * inv[i, 0] + v * inv[i, 1] + inv[i, 2] for i in range(3)], axis=1)

@@ -80,3 +80,22 @@ def test_occlusion_marks_the_pixels_a_nearer_mesh_hides():
     expect = np.broadcast_to(cols < res / 2, (res, res)) & (depth > 0)
     expect = expect & (np.abs((np.arange(res)[:, None] + 0.5 - 16) / f * z) <= 1)
     assert np.array_equal(occ, expect) and occ.sum() == res * 16
+
+
+def test_enlarged_background_is_bilinear_with_aligned_centres_and_clamped_edges():
+    from chord.data.photo_style import _enlarged
+
+    img = np.random.default_rng(3).random((4, 3, 2))
+    out = _enlarged(img, 8)
+    assert out.shape == (8, 8, 2)
+
+    def sample(y, x):  # bilinear at continuous input coordinates (pixel centres at integers), clamped
+        y, x = np.clip(y, 0, 3), np.clip(x, 0, 2)
+        y0, x0 = min(int(y), 2), min(int(x), 1)
+        fy, fx = y - y0, x - x0
+        top = img[y0, x0] * (1 - fx) + img[y0, x0 + 1] * fx
+        bottom = img[y0 + 1, x0] * (1 - fx) + img[y0 + 1, x0 + 1] * fx
+        return top * (1 - fy) + bottom * fy
+
+    expected = np.array([[sample((i + 0.5) * 4 / 8 - 0.5, (j + 0.5) * 3 / 8 - 0.5) for j in range(8)] for i in range(8)])
+    np.testing.assert_allclose(out, expected, atol=1e-12)

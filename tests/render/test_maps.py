@@ -136,3 +136,13 @@ def test_batched_views_in_the_world_frame_match_camera_frame_renders():
             assert np.abs(a.depth[both] - b.depth[both]).max() < 1e-6
             assert np.abs(a.normal[both] - b.normal[both]).max() < 1e-4
         assert (maps.visible != ref.visible).sum() <= 4
+
+
+def test_camera_rays_of_some_pixels_are_those_of_the_whole_image():
+    K_skew = np.array([[310.0, 2.5, 61.3], [0.0, 290.0, 47.9], [0.0, 0.0, 1.0]])
+    full = camera_rays(K_skew, 40, 50)
+    cols, rows = np.meshgrid(np.arange(50) + 0.5, np.arange(40) + 0.5)
+    uv1 = np.stack([cols.ravel(), rows.ravel(), np.ones(2000)], axis=1)
+    np.testing.assert_allclose(full, uv1 @ np.linalg.inv(K_skew).T, rtol=0, atol=1e-15)
+    pixels = np.array([0, 7, 49, 50, 1999])
+    np.testing.assert_array_equal(camera_rays(K_skew, 40, 50, pixels), full[pixels])
