@@ -103,14 +103,14 @@ def test_grasp_writes_hand_object_and_figures(tmp_path, capsys):
 def test_a_grasp_is_plausible_only_when_its_quality_and_its_simulation_pass(quality, stable, plausible):
     from types import SimpleNamespace
 
-    from chord.cli.objects import _grasp_record
+    from chord.cli.objects import grasp_record
 
     q = SimpleNamespace(plausible=quality, penetration_depth_mm=1.0, intersection_volume_cm3=0.5,
                         contact_fingers=("thumb", "index"), opposition_deg=120.0, to_dict=lambda: {})
     grasp = SimpleNamespace(quality=q, template="t", pose=np.zeros((16, 3)), shape=np.zeros(10), transl=np.zeros(3))
     sim = None if stable is None else SimpleNamespace(displacement_cm=0.5 if stable else 9.0, rotation_deg=1.0,
                                                       stable=stable, object_parts=1)
-    record, line, _ = _grasp_record(grasp, SimpleNamespace(backend="open"), 0, "k", "k_object.obj", sim)
+    record, line, _ = grasp_record(grasp, SimpleNamespace(backend="open"), 0, "k", "k_object.obj", sim)
     assert record["plausible"] is plausible and line.endswith(f"plausible {plausible}")
     assert ("simulation" in record) == (stable is not None)
 

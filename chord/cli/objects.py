@@ -132,7 +132,7 @@ def _imported(args, category: str):
     return imported
 
 
-def _grasp_record(grasp, hand, seed: int, name: str, object_file: str, sim) -> tuple[dict, str, str]:
+def grasp_record(grasp, hand, seed: int, name: str, object_file: str, sim) -> tuple[dict, str, str]:
     """One grasp's ``grasps.json`` record, its printed line and its contact-sheet note (``sim``: the
     simulation's result, None with ``--no-sim``)."""
     q = grasp.quality
@@ -193,7 +193,7 @@ def cmd_grasp(args) -> int:
             write_obj(args.out / object_file, inst.mesh.vertices, inst.mesh.faces)
         write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
         sim = None if args.no_sim else simulate_instance_grasp(grasp.vertices, labels, inst)
-        record, line, note = _grasp_record(grasp, hand, seed, name, object_file, sim)
+        record, line, note = grasp_record(grasp, hand, seed, name, object_file, sim)
         records.append(record)
         items.append((inst, grasp))
         names.append(f"{name} {grasp.template}")
