@@ -186,8 +186,8 @@ def kept_random_state() -> Iterator[None]:
 
 def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, config: Config, out: str | Path,
         resume: bool = False, progress: bool = True, resume_free: Iterable[str] = RESUME_FREE,
-        train: TrainConfig | None = None, data: Mapping | None = None,
-        callbacks: Iterable[Callback] = ()) -> FitResult:
+        train: TrainConfig | None = None, data: Mapping | None = None, callbacks: Iterable[Callback] = (),
+        curves: bool = True) -> FitResult:
     """Train a network in the run folder ``out`` (see the module docstring).
 
     Args:
@@ -202,6 +202,7 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
         data: a JSON-able description of the training data (e.g. instance ids), kept in ``RUN/data.json``;
             resuming on other data is refused.
         callbacks: more Lightning callbacks (e.g. :class:`EpochLog`).
+        curves: draw ``logs/curves.png`` (off for a run folder nobody will look at: a second or so a run).
     Returns:
         :class:`FitResult`.
     Raises:
@@ -250,7 +251,7 @@ def fit(build: Callable[[], TaskModule], datamodule: pl.LightningDataModule, con
             enable_model_summary=progress, num_sanity_val_steps=0, default_root_dir=out,
             logger=[CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard", default_hp_metric=False)],
             callbacks=[*checkpoints, LearningRateMonitor(logging_interval="epoch"), _ConfigRecord(config, resume_free),
-                       TrainingCurves(out), *callbacks],
+                       *([TrainingCurves(out)] if curves else []), *callbacks],
         )
         if resumed is not None:
             log.info(f"resuming {out} from {ckpt} (epoch {resumed} done)")

@@ -41,6 +41,11 @@ LOG_EVERY_STEPS = 50
 """Optimiser steps between the logged per-step losses of a prior's training (the epoch means are always logged)."""
 
 
+def log_every_steps(steps_per_epoch: int) -> int:
+    """:data:`LOG_EVERY_STEPS`, or every step of an epoch with fewer steps (at least one row an epoch)."""
+    return max(1, min(LOG_EVERY_STEPS, int(steps_per_epoch)))
+
+
 def item_generator(seed: int, epoch: int, index: int) -> torch.Generator:
     """The CPU generator of shape ``index``'s draws in (0-based) ``epoch`` of a run seeded ``seed``."""
     state = np.random.SeedSequence([int(seed), int(epoch), int(index)]).generate_state(1, np.uint64)[0]
@@ -164,7 +169,8 @@ def train_auto_decoder(name: str, shapes: ShapeSet, config: Config, train: Train
         make_network: builds the :class:`AutoDecoder` (after the engine seeded torch).
         loss: ``loss(output, batch)`` -> ``{"total", ...}``; samples: SDF draws per shape per epoch.
         lrs: learning rates per parameter-name prefix (``{"decoder": 1e-3, "codes": 2e-3}``).
-        checkpoint_dir: the run folder (resumed when it holds this run); None: a temporary folder.
+        checkpoint_dir: the run folder (resumed when it holds this run; with its curves,
+            ``logs/curves.png``); None: a temporary folder, removed afterwards.
     Returns:
         :class:`Trained`.
     Raises:
@@ -186,7 +192,7 @@ def train_auto_decoder(name: str, shapes: ShapeSet, config: Config, train: Train
               else tempfile.TemporaryDirectory(prefix=f"chord-{name.lower()}-"))
     with folder as run:
         result = fit(build, data, config, run, resume=True, progress=progress, resume_free=resume_free, train=train,
-                     data=identity, callbacks=[EpochLog(name, log_every, logger)])
+                     data=identity, callbacks=[EpochLog(name, log_every, logger)], curves=checkpoint_dir is not None)
         history = epoch_history(run)
     network = built[-1].network.cpu().eval()
     return Trained(network, history, result.resumed_from_epoch)

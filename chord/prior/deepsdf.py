@@ -59,7 +59,7 @@ from torch import nn
 
 from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
 from chord.engine import TrainConfig
-from chord.prior.autodecoder import LOG_EVERY_STEPS, AutoDecoder, device_settings, project_codes, train_auto_decoder
+from chord.prior.autodecoder import AutoDecoder, device_settings, log_every_steps, project_codes, train_auto_decoder
 from chord.prior.data import ShapeSet
 from chord.prior.latent import CodeSDF, FitResult, clamped_l1, fit_code
 
@@ -194,14 +194,15 @@ def make_decoder(config: DeepSDFConfig) -> DeepSDFDecoder:
 # ----------------------------------------------------------------------------------------- training
 
 
-def train_config(config: DeepSDFConfig) -> TrainConfig:
-    """The engine's settings of a DeepSDF training: batches of ``shapes_per_batch`` shapes, Adam at
-    ``lr_decoder`` (the codes' group at ``lr_codes``), both multiplied by ``lr_factor`` every
+def train_config(config: DeepSDFConfig, n_shapes: int) -> TrainConfig:
+    """The engine's settings of a DeepSDF training on ``n_shapes``: batches of ``shapes_per_batch`` shapes,
+    Adam at ``lr_decoder`` (the codes' group at ``lr_codes``), both multiplied by ``lr_factor`` every
     ``lr_interval`` epochs, a checkpoint every ``checkpoint_every`` epochs, no best checkpoint."""
+    steps = -(-n_shapes // config.shapes_per_batch)
     return TrainConfig(epochs=config.epochs, batch_size=config.shapes_per_batch, lr=config.lr_decoder, lr_milestones=(),
                        lr_every=config.lr_interval, lr_factor=config.lr_factor, num_workers=0, seed=config.seed,
-                       log_every_steps=LOG_EVERY_STEPS, checkpoint_every_epochs=config.checkpoint_every, monitor="",
-                       **device_settings(config.device))
+                       log_every_steps=log_every_steps(steps), checkpoint_every_epochs=config.checkpoint_every,
+                       monitor="", **device_settings(config.device))
 
 
 def deepsdf_loss(output: dict, batch: dict, config: DeepSDFConfig) -> dict[str, torch.Tensor]:
@@ -234,7 +235,7 @@ def train(shapes: ShapeSet, config: DeepSDFConfig = DeepSDFConfig(), progress: b
     """
     after = functools.partial(project_codes, config.code_bound) if config.code_bound > 0 else None
     trained = train_auto_decoder(
-        "deepsdf", shapes, config, train_config(config),
+        "deepsdf", shapes, config, train_config(config, len(shapes)),
         lambda: AutoDecoder(make_decoder(config), len(shapes), config.latent_size, config.code_init_std),
         functools.partial(deepsdf_loss, config=config), samples=config.samples_per_shape,
         lrs={"decoder": config.lr_decoder, "codes": config.lr_codes}, resume_free=_RESUMABLE_FIELDS,

@@ -68,7 +68,7 @@ from torch import nn
 
 from chord.config import SEED_MAX, Config, ConfigError, from_dict, setting, to_dict
 from chord.engine import TrainConfig
-from chord.prior.autodecoder import LOG_EVERY_STEPS, AutoDecoder, device_settings, train_auto_decoder
+from chord.prior.autodecoder import AutoDecoder, device_settings, log_every_steps, train_auto_decoder
 from chord.prior.base import read_prior_file
 from chord.prior.data import ShapeSet
 from chord.prior.latent import CodeSDF, FitResult, batched, fit_code, level_set_mesh
@@ -381,10 +381,11 @@ def train_config(cfg: DITConfig, n_shapes: int) -> TrainConfig:
     """The engine's settings of a DIT training on ``n_shapes``: full batches of ``min(shapes_per_batch,
     n_shapes)`` shapes, Adam (three groups), every rate halved every ``lr_step_epochs`` epochs, a
     checkpoint every ``checkpoint_every`` epochs, no best checkpoint."""
-    return TrainConfig(epochs=cfg.epochs, batch_size=min(cfg.shapes_per_batch, n_shapes), lr=cfg.lr_template,
-                       lr_milestones=(), lr_every=cfg.lr_step_epochs, lr_factor=0.5, num_workers=0, seed=cfg.seed,
-                       log_every_steps=LOG_EVERY_STEPS, checkpoint_every_epochs=cfg.checkpoint_every, monitor="",
-                       **device_settings(cfg.device))
+    batch = min(cfg.shapes_per_batch, n_shapes)
+    return TrainConfig(epochs=cfg.epochs, batch_size=batch, lr=cfg.lr_template, lr_milestones=(),
+                       lr_every=cfg.lr_step_epochs, lr_factor=0.5, num_workers=0, seed=cfg.seed,
+                       log_every_steps=log_every_steps(n_shapes // batch), checkpoint_every_epochs=cfg.checkpoint_every,
+                       monitor="", **device_settings(cfg.device))
 
 
 def train(shapes: ShapeSet, cfg: DITConfig, progress: bool = True,

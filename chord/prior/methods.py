@@ -80,7 +80,8 @@ def build_prior(method: str | Config, shapes: ShapeSet, out: str | Path | None =
         shapes: the training instances (:func:`chord.prior.load_shapes`).
         out: write the prior file here (atomically) when given.
         progress: progress bars.
-        checkpoint_dir: learned methods save (and resume from) training checkpoints here.
+        checkpoint_dir: learned methods train in this run folder of the engine (:mod:`chord.engine`), resuming
+            the run it holds (the same settings and instances; others are refused).
         **overrides: config fields to replace (``epochs=50, seed=3``), validated.
     Returns:
         The :class:`Prior` (as :func:`load_prior` would read it back). Its metadata holds the

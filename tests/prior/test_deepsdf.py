@@ -89,11 +89,12 @@ def test_clamped_l1_and_the_engine_settings():
     from chord.engine.config import lr_scale
     from chord.prior.deepsdf import PAPER
 
-    t = train_config(replace(PAPER, device="cpu"))  # DeepSDF's schedule: both rates halved every 500 epochs
+    t = train_config(replace(PAPER, device="cpu"), 100)  # DeepSDF's schedule: both rates halved every 500 epochs
     assert (t.epochs, t.batch_size, t.lr, t.lr_every, t.lr_factor, t.accelerator) == (2000, 8, 5e-4, 500, 0.5, "cpu")
+    assert t.log_every_steps == 13 and t.checkpoint_every_epochs == 50 and t.monitor == ""  # 100 shapes: 13 steps
     assert [lr_scale(t, e) for e in (0, 499, 500, 1000)] == [1.0, 1.0, 0.5, 0.25]
     with pytest.raises(ValueError, match=r"^device: must be 'cpu', 'cuda' or 'cuda:N', got 'tpu'"):
-        train_config(DeepSDFConfig(device="tpu"))
+        train_config(DeepSDFConfig(device="tpu"), 1)
 
 
 def test_bad_configs_and_samples_are_refused(box3):
