@@ -78,7 +78,7 @@ def _load(path: Path) -> trimesh.Trimesh:
                            process=False)
 
 
-def _face_components(mesh: trimesh.Trimesh) -> tuple[int, np.ndarray]:
+def face_components(mesh: trimesh.Trimesh) -> tuple[int, np.ndarray]:
     """Number of edge-connected face components and the (F,) component label of each face."""
     n = len(mesh.faces)
     adj = mesh.face_adjacency
@@ -137,7 +137,7 @@ def repair_mesh(mesh: trimesh.Trimesh, keep_largest: bool = False) -> list[str]:
     if flipped:
         report.append(f"flipped {flipped} faces for consistent winding")
 
-    n_bodies, label = _face_components(mesh)
+    n_bodies, label = face_components(mesh)
     if n_bodies > 1:  # slivers and single stray faces are not bodies of the object: drop them
         area = np.bincount(label, weights=mesh.area_faces, minlength=n_bodies)
         count = np.bincount(label, minlength=n_bodies)
@@ -157,7 +157,7 @@ def repair_mesh(mesh: trimesh.Trimesh, keep_largest: bool = False) -> list[str]:
         elif added:  # faces went in but closed nothing (e.g. they made non-manifold edges): undo
             mesh.update_faces(np.arange(n_faces))
 
-    n_bodies, label = _face_components(mesh)
+    n_bodies, label = face_components(mesh)
     flip = np.zeros(len(mesh.faces), bool)
     for b in range(n_bodies):
         faces = label == b

@@ -181,6 +181,11 @@ class SdfSamples:
 
 def sample_surface_points(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """(n,3) area-weighted uniform samples of the surface of a (V,3), (F,3) mesh, drawn from ``rng``."""
+    return sample_surface(V, F, n, rng)[0]
+
+
+def sample_surface(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sample_surface_points` and the (n,) index of the face each point lies on (the same draws)."""
     tri = V[F]
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     area = np.linalg.norm(np.cross(e1, e2), axis=1)
@@ -192,7 +197,7 @@ def sample_surface_points(V: np.ndarray, F: np.ndarray, n: int, rng: np.random.G
     uv = rng.random((n, 2))
     flip = uv.sum(1) > 1
     uv[flip] = 1 - uv[flip]
-    return tri[face, 0] + uv[:, :1] * e1[face] + uv[:, 1:] * e2[face]
+    return tri[face, 0] + uv[:, :1] * e1[face] + uv[:, 1:] * e2[face], face
 
 
 def sample_sdf(
