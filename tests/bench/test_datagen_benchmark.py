@@ -7,9 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "datagen.py"
 
 
+@pytest.mark.slow
 def test_datagen_benchmark_measures_every_stage(tmp_path):
     out = tmp_path / "dg.json"
     run = subprocess.run([sys.executable, str(SCRIPT), "--no-baseline", "--categories", "box,knife", "--instances", "1",

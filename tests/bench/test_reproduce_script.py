@@ -42,8 +42,9 @@ def fake(tmp_path):
     return tmp_path, env
 
 
-def _run(env: dict, steps: str) -> list[str]:
-    subprocess.run(["bash", str(SCRIPT)], env={**env, "STEPS": steps}, check=True, capture_output=True, text=True)
+def _run(env: dict, steps: str, *args: str) -> list[str]:
+    subprocess.run(["bash", str(SCRIPT), *args], env={**env, "STEPS": steps}, check=True, capture_output=True,
+                   text=True)
     return Path(env["CALLS"]).read_text().splitlines()
 
 
@@ -88,3 +89,32 @@ def test_the_default_steps_are_every_step_in_the_documented_order():
     used = re.findall(r'want (\w+)', text.split("want() {")[1])
     assert default.split() == documented.split() == list(dict.fromkeys(used))
     assert default.split().index("E") < default.split().index("deepsdf") < default.split().index("C")
+
+
+def test_the_clean_mode_reuses_no_record_prior_or_data_and_refuses_folders_made_otherwise(fake):
+    tmp, env = fake
+    clean = {**env, "DATA": str(tmp / "clean" / "data"), "PRIORS": str(tmp / "clean" / "priors"),
+             "OUT": str(tmp / "clean" / "out")}
+    calls = _run(clean, "data dit main", "--clean")
+    assert calls[0].startswith(f"data generate --out {tmp / 'clean' / 'data'}")  # the data made anew
+    assert sum(c.startswith("prior build") for c in calls) == 6  # every DIT prior built
+    assert [c.split(" --data")[0] for c in calls[7:]] == ["bench --table B --rows I,I+A+S+P", "bench --table B,A,F,D"]
+    out = tmp / "clean" / "out"
+    assert all(f"--out {out} " in c for c in calls[7:])
+    # the committed record was not put into OUT: the benches saw only what they wrote themselves
+    assert sorted(p.name for p in (out / "rows").iterdir()) == ["A-I.json", "B-I.json", "D-I.json", "F-I.json"]
+    assert (out / ".reproduce-clean").is_file()
+    assert len(_run(clean, "dit", "--clean")) == len(calls)  # the same command resumes the clean run: no rebuild
+    # folders that a clean run did not make are refused, before anything runs
+    (tmp / "out" / "rows").mkdir(parents=True)
+    (tmp / "out" / "rows" / "B-I.json").write_text("{}")
+    done = subprocess.run(["bash", str(SCRIPT), "--clean"], env={**env, "STEPS": "main"}, capture_output=True, text=True)
+    assert done.returncode == 2 and f"{tmp / 'out'} exists and was not made by a clean run" in done.stderr
+    assert len(Path(env["CALLS"]).read_text().splitlines()) == len(calls)
+
+
+def test_the_help_names_both_modes_and_a_wrong_argument_is_refused():
+    text = subprocess.run(["bash", str(SCRIPT), "--help"], capture_output=True, text=True, check=True).stdout
+    assert "--clean    reuse nothing" in text and "(default)  reuse what is there" in text
+    bad = subprocess.run(["bash", str(SCRIPT), "--cleen"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown argument --cleen" in bad.stderr

@@ -238,6 +238,7 @@ def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, pr
     assert Image.open(out / "B" / "chart.png").size[0] > 100
 
 
+@pytest.mark.slow
 def test_table_e_row_trains_and_evaluates_on_true_maps_without_g_n(bench_b, tiny_dataset, priors):
     out = bench_b[0]
     logs: list[str] = []
@@ -263,6 +264,7 @@ def test_rows_without_appearance_key_the_object_maps_out_and_the_others_keep_the
     assert len({p.key for p in plans.values()}) == len(plans) - 1
 
 
+@pytest.mark.slow
 def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, tiny_dataset, priors):
     (record,) = run_table(TABLES["D"], tiny_dataset, bench_b[0], "tiny", priors, progress=False, log=lambda _: None,
                           rows=["contactpose23"])
@@ -276,6 +278,7 @@ def test_presets_share_the_budget_rules():
     assert PRESETS["paper"].experiment.gs.train.epochs == 100 and PRESETS["paper"].experiment.gs.train.batch_size == 32
 
 
+@pytest.mark.slow
 def test_table_a_adds_est_pose_with_the_shipped_preceding_network(bench_b, tiny_dataset, priors):
     """Table A's AlignSDF_C is Table B's I row: its runs and +GT.pose evaluation are reused, and only the +Est.pose
     evaluation (the shipped preceding network) runs; it reports MPJPE, zero under the true poses."""
@@ -318,6 +321,7 @@ def test_a_second_seed_trains_its_own_g_s(bench_b, tiny_dataset, priors):
     assert json.loads((out / "rows" / "B-I.json").read_text())["key"] == b_records[0]["key"]  # seed 0 untouched
 
 
+@pytest.mark.slow
 def test_bench_command_runs_several_tables_in_one_process(bench_b, tiny_dataset, priors, capsys):
     out = bench_b[0]
     common = ["--data", str(tiny_dataset), "--out", str(out), "--preset", "tiny", "--priors", str(priors),
@@ -333,6 +337,7 @@ def test_bench_command_runs_several_tables_in_one_process(bench_b, tiny_dataset,
 
 
 
+@pytest.mark.slow
 def test_table_f_on_an_oakink_copy_fits_the_prior_and_the_hand(bench_b, tiny_dataset, priors, tmp_path, capsys):
     """Table F evaluated on a fixture tree in OakInk-Image's layout (tests/data/test_oakink.py): its one test
     sample (a bottle) is reconstructed with the model trained on the tiny dataset; the prior is fitted to the

@@ -105,6 +105,7 @@ def test_without_g_n_the_true_maps_give_the_same_sdf_and_no_maps_a_clear_error(t
     assert np.array_equal(with_gn.sdf_function(ctx_gn)(points), without.sdf_function(ctx)(points))
 
 
+@pytest.mark.slow
 def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, tmp_path, capsys):
     run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
@@ -151,6 +152,7 @@ def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dat
     assert "| overall |" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_several_images_reconstruct_as_one_batch(tiny_run, tiny_dataset, tmp_path):
     run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")
