@@ -1,7 +1,8 @@
 """``chord eval chord``: reconstruct every sample of a split and score it (DESIGN.md 4.5).
 
 Per sample, in the camera frame: the reconstruction's Chamfer distance (mm^2; the paper's
-tables use 10 mm^2), F-scores at 5 and 10 mm (30,000 surface samples each), the penetration
+tables use 10 mm^2), F-scores at 5 and 10 mm (30,000 surface samples each), its normal
+consistency with the ground truth, its components and holes (:mod:`chord.metrics.surface`), the penetration
 depth (cm) of the hand the pipeline used (ground truth with ``pose=gt``, the IK hand of the
 estimated keypoints with ``pose=est``) into the reconstruction and their intersection
 volume (cm^3, 0.5 cm voxels), and the MPJPE (mm) of the keypoints the pipeline used (zero, up to
@@ -31,6 +32,7 @@ from chord.io.mesh import write_obj
 from chord.metrics.chamfer import surface_distances
 from chord.metrics.contact import intersection_volume_cm3, penetration_depth_cm
 from chord.metrics.pose import mpjpe_mm
+from chord.metrics.surface import mesh_topology, normal_consistency
 from chord.models.iknet import IKNet
 from chord.models.preceding import PrecedingModel
 from chord.recon.pipeline import (
@@ -42,8 +44,10 @@ from chord.recon.pipeline import (
     estimate_from_sample,
 )
 
-METRICS = ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3")
-"""The reconstruction's metrics (the prior-at-pose reference has them too)."""
+METRICS = ("cd_mm2", "f5", "f10", "nc", "components", "holes", "one_piece", "pd_cm", "pv_cm3")
+"""The reconstruction's metrics (the prior-at-pose reference has them too): closeness (CD, F-scores),
+cleanliness (normal consistency, components, holes, 1 when one watertight component else 0; see
+:mod:`chord.metrics.surface`) and contact with the hand."""
 HAND_METRICS = ("mpjpe_mm",)
 """The hand estimate's metrics (the model's rows only)."""
 
@@ -70,7 +74,9 @@ PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est")}
 def score(mesh: trimesh.Trimesh, target: trimesh.Trimesh, hand: trimesh.Trimesh) -> dict:
     """The :data:`METRICS` of one mesh against the ground truth and the hand, camera frame."""
     d = surface_distances(mesh, target)
-    return {"cd_mm2": d.chamfer_mm2, "f5": d.fscore_5mm, "f10": d.fscore_10mm,
+    topo = mesh_topology(mesh)
+    return {"cd_mm2": d.chamfer_mm2, "f5": d.fscore_5mm, "f10": d.fscore_10mm, "nc": normal_consistency(mesh, target),
+            "components": topo.components, "holes": topo.holes, "one_piece": float(topo.one_watertight_component),
             "pd_cm": penetration_depth_cm(hand.vertices, mesh), "pv_cm3": intersection_volume_cm3(hand, mesh)}
 
 
@@ -152,13 +158,15 @@ def write_chord_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: 
 
 def mean_table(metrics: dict) -> str:
     """A markdown table of the mean metrics per category, model beside reference."""
-    lines = ["| category | CD (mm^2) | prior CD | F@5mm | F@10mm | PD (cm) | PV (cm^3) |", "|---|---|---|---|---|---|---|"]
+    lines = ["| category | CD (mm^2) | prior CD | F@5mm | F@10mm | NC | one piece | PD (cm) | PV (cm^3) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     cats = list(metrics["model"]["per_category"]) + ["overall"]
     for c in cats:
         m = metrics["model"]["overall"] if c == "overall" else metrics["model"]["per_category"][c]
         r = metrics["reference"]["overall"] if c == "overall" else metrics["reference"]["per_category"].get(c, {})
         get = lambda d, k: d.get(k, {}).get("mean", float("nan"))  # noqa: E731
         lines.append(f"| {c} | {get(m, 'cd_mm2'):.1f} | {get(r, 'cd_mm2'):.1f} | {get(m, 'f5'):.3f} | "
-                     f"{get(m, 'f10'):.3f} | {get(m, 'pd_cm'):.2f} | {get(m, 'pv_cm3'):.2f} |")
+                     f"{get(m, 'f10'):.3f} | {get(m, 'nc'):.3f} | {get(m, 'one_piece') * 100:.0f} % | "
+                     f"{get(m, 'pd_cm'):.2f} | {get(m, 'pv_cm3'):.2f} |")
     return "\n".join(lines)
 
