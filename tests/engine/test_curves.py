@@ -135,7 +135,7 @@ def test_the_callback_draws_on_rank_0_only_and_never_raises(tmp_path, run, caplo
 
 
 def test_every_fit_leaves_curves_of_all_its_starts(tmp_path):
-    from tests.train.test_engine import ToyConfig, _run
+    from tests.engine.test_engine import ToyConfig, _run
 
     cfg = ToyConfig()
     _run(cfg, tmp_path)
