@@ -4,9 +4,10 @@ Usage: .venv/bin/python benchmarks/grasp_pose.py --data data/comic6 [--out grasp
 
 Fits the medoid wrist-frame object pose per category on the train split (one view per grasp:
 the pose in the wrist frame does not depend on the view), predicts every test image's
-``T_cam_obj`` from its true hand, and prints per category the rotation error (degrees; the
-plain angle, no symmetry folding: bottles spin freely about their axis, boxes have four-fold
-symmetries) and the object centre's error (mm). ``--out`` writes the fitted poses (the
+``T_cam_obj`` from its true hand, and prints per category the rotation error (degrees, up to
+the category's symmetry as everywhere in chord: :func:`chord.metrics.pose.rotation_error_deg`;
+a bottle spun about its axis is no error, a box turned onto its other symmetric side neither)
+and the object centre's error (mm). ``--out`` writes the fitted poses (the
 shipped ``grasp-pose.pt`` is made this way), ``--metrics`` the figures as JSON.
 """
 
@@ -17,9 +18,12 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from chord.hand import load_hand_model
-from chord.models.grasp_pose import dataset_grasps, fit_grasp_pose, rotation_angle
+from chord.metrics.pose import rotation_error_deg
+from chord.models.grasp_pose import dataset_grasps, fit_grasp_pose
+from chord.objects.categories import get_category
 
 
 def main() -> None:
@@ -33,8 +37,9 @@ def main() -> None:
     errors: dict[str, list[tuple[float, float]]] = {}
     for category, T_cam_wrist, T_cam_obj in dataset_grasps(args.data, "test", hand):
         T = pose.predict(T_cam_wrist, category)
-        errors.setdefault(category, []).append((float(np.degrees(rotation_angle(T[:3, :3], T_cam_obj[:3, :3]))),
-                                                float(np.linalg.norm(T[:3, 3] - T_cam_obj[:3, 3]) * 1000)))
+        angle = rotation_error_deg(torch.from_numpy(T[None, :3, :3]), torch.from_numpy(T_cam_obj[None, :3, :3]),
+                                   get_category(category).symmetry)
+        errors.setdefault(category, []).append((float(angle[0]), float(np.linalg.norm(T[:3, 3] - T_cam_obj[:3, 3]) * 1000)))
     table = {c: {"images": len(e), "rotation_deg": float(np.mean([a for a, _ in e])),
                  "translation_mm": float(np.mean([t for _, t in e]))} for c, e in errors.items()}
     every = [x for e in errors.values() for x in e]

@@ -1,14 +1,28 @@
 """Evaluating the preceding model: keypoints, IK hands and object poses on a dataset split.
 
-Metrics (camera frame, per sample, then per category and overall; DESIGN.md 4.5):
+Two protocols (``protocol``, recorded at the top of ``metrics.json``):
 
-* ``mpjpe_mm``: mean 21-keypoint error; ``mpjpe_rr_mm``: the same after moving both wrists
-  to the origin;
+* ``root_aligned`` (default): the true wrist position is given and everything else is
+  estimated -- the estimated keypoints and object centre are moved by the same offset that puts
+  the estimated wrist on the true one (the protocol of the hand-object literature on datasets
+  with a known camera; CHORD estimates the wrist's translation only for photos in the wild);
+* ``camera``: nothing is given; the estimates are scored where the network put them, which is
+  what a photo gets.
+
+Metrics (camera frame, per sample, then per category and overall; docs/conventions.md):
+
+* ``mpjpe_mm``: mean 21-keypoint error (under ``root_aligned`` equal to ``mpjpe_rr_mm``);
+  ``mpjpe_rr_mm``: the same after moving both wrists to the origin; ``pa_mpjpe_mm``: after the
+  similarity (rotation, translation, scale) that best aligns the estimate to the truth;
+* ``wrist_depth_err_pct``: the network's own wrist depth error, percent of the true depth (what
+  ``camera`` adds to ``root_aligned``; reported under both);
 * ``hand_v2v_mm``: mean vertex error of the hand that the IK turns the estimated keypoints
   into (``hand_pose.ik``: ``optim``, the LM fit ``fit_keypoints``, or ``iknet``), against the
   true hand mesh; the IK's time per hand goes into the report;
 * ``rot_err_deg``: the symmetry-aware rotation error of the object prior
-  (:func:`chord.metrics.pose.rotation_error_deg`); ``transl_err_mm``: the error of its centre.
+  (:func:`chord.metrics.pose.rotation_error_deg`); ``transl_err_mm``: the error of its centre
+  (under the protocol); ``transl_rel_wrist_mm``: the error of the centre relative to the wrist
+  (the same under both protocols).
 
 References, computed in the same run from the TRAIN split: the mean training hand
 (wrist-relative keypoints, camera frame) placed at the true wrist; the mean training object
@@ -38,20 +52,25 @@ from chord.models.iknet import HandPoseConfig, IKNet, keypoints_to_hand
 from chord.models.preceding import PrecedingModel
 from chord.objects.categories import get_category
 
-METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg", "transl_err_mm")
+METRICS = ("mpjpe_mm", "mpjpe_rr_mm", "pa_mpjpe_mm", "wrist_depth_err_pct", "hand_v2v_mm", "rot_err_deg",
+           "transl_err_mm", "transl_rel_wrist_mm")
+PROTOCOLS = ("root_aligned", "camera")
+"""Where the wrist comes from: the ground truth (``root_aligned``) or the estimate (``camera``); see above."""
 
 
 @dataclass(frozen=True)
 class PrecedingEvalConfig(Config):
     """How ``chord eval preceding`` turns the model's outputs into the reported estimates."""
 
+    protocol: str = setting("root_aligned", choices=PROTOCOLS)
+    """'root_aligned': the true wrist position is given; 'camera': it is estimated too (see the module docstring)."""
     hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
     """Keypoints -> hand: which IK and its settings."""
     batch_size: int = setting(16, ge=1, le=65_536)
     """Samples per forward pass (and per batched IK call)."""
 
 
-PRESETS = {"default": PrecedingEvalConfig()}
+PRESETS = {"default": PrecedingEvalConfig(), "camera": PrecedingEvalConfig(protocol="camera")}
 """Named evaluation settings (``chord config show eval.preceding.default``)."""
 
 
@@ -81,6 +100,33 @@ def training_references(root: str | Path) -> dict:
             "rotation": {c: _mean_rotation(np.stack(r)) for c, r in rotations.items()}}
 
 
+def procrustes_aligned(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """(J,3) ``pred`` moved by the similarity (rotation, translation, uniform scale) that best fits it to
+    ``gt`` (J,3) in least squares (Umeyama 1991), as PA-MPJPE aligns keypoints."""
+    p, g = pred.double(), gt.double()
+    p0, g0 = p - p.mean(0), g - g.mean(0)
+    U, S, Vt = torch.linalg.svd(g0.T @ p0)
+    d = torch.ones(3, dtype=p.dtype)
+    d[2] = torch.sign(torch.linalg.det(U @ Vt))
+    R = U @ torch.diag(d) @ Vt
+    scale = (S * d).sum() / p0.pow(2).sum().clamp_min(1e-30)
+    return (scale * p0 @ R.T + g.mean(0)).to(pred.dtype)
+
+
+def _keypoint_errors(pred: torch.Tensor, gt: torch.Tensor) -> dict[str, float]:
+    """MPJPE, root-relative and Procrustes-aligned MPJPE (mm) of (21,3) keypoints."""
+    return {"mpjpe_mm": mpjpe_mm(pred[None], gt[None]).item(),
+            "mpjpe_rr_mm": mpjpe_mm((pred - pred[:1])[None], (gt - gt[:1])[None]).item(),
+            "pa_mpjpe_mm": mpjpe_mm(procrustes_aligned(pred, gt)[None], gt[None]).item()}
+
+
+def _centre_errors(centre: torch.Tensor, wrist: torch.Tensor, true_centre: torch.Tensor,
+                   true_wrist: torch.Tensor) -> dict[str, float]:
+    """The object centre's error (mm), absolute and relative to the wrist, from (3,) points (m)."""
+    return {"transl_err_mm": (centre - true_centre).norm().item() * 1000.0,
+            "transl_rel_wrist_mm": ((centre - wrist) - (true_centre - true_wrist)).norm().item() * 1000.0}
+
+
 def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "test",
                        config: PrecedingEvalConfig = PrecedingEvalConfig(), iknet: IKNet | None = None,
                        progress: bool = True) -> tuple[list[dict], list[dict], dict]:
@@ -90,9 +136,10 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
         model: the preceding network (eval mode); root: the dataset; split: a split or ``"all"``.
         config: the IK (``hand_pose``) and batch size; iknet: the IKNet for ``hand_pose.ik=iknet``.
     Returns:
-        (model rows, reference rows, timing): one dict per sample with ``sample_id``,
-        ``category`` and the :data:`METRICS` (the references have no ``hand_v2v_mm``);
-        timing ``{"ik", "ik_ms_per_hand"}`` (wall time of the batched IK calls, this CPU).
+        (model rows, reference rows, facts): one dict per sample with ``sample_id``,
+        ``category`` and the :data:`METRICS` (the references, placed at the true wrist, have no
+        ``hand_v2v_mm`` and ``wrist_depth_err_pct``); facts ``{"protocol", "ik", "ik_ms_per_hand"}``
+        (wall time of the batched IK calls, this CPU), for the top of ``metrics.json``.
     """
     from tqdm import tqdm
 
@@ -115,32 +162,34 @@ def evaluate_preceding(model: PrecedingModel, root: str | Path, split: str = "te
                 out = model(collate([preceding_sample(im, k, c) for im, k, c in zip(batch["image"], batch["K"],
                                                                                    batch["category"], strict=True)]))
             gt_joints, T = batch["joints_cam"], batch["T_cam_obj"]
+            joints, centre = out.joints_cam, out.obj_centre_cam
+            if config.protocol == "root_aligned":  # the same offset puts the wrist, the hand and the object in place
+                shift = gt_joints[:, :1] - joints[:, :1]
+                joints, centre = joints + shift, centre + shift[:, 0]
             start = time.perf_counter()
-            fit = keypoints_to_hand(out.joints_cam.double(), hand, config.hand_pose, iknet)
+            fit = keypoints_to_hand(joints.double(), hand, config.hand_pose, iknet)
             ik_seconds += time.perf_counter() - start
             with torch.no_grad():
                 verts = hand(fit.pose, fit.shape, fit.transl).vertices.float()
             v2v = (verts - batch["hand_verts_cam"]).norm(dim=-1).mean(-1) * 1000.0
-            rel = lambda j: j - j[:, :1]  # noqa: E731
             ref_joints = torch.as_tensor(refs["keypoints_rel"], dtype=torch.float32) + gt_joints[:, :1]
             ref_centre = gt_joints[:, 0] + torch.as_tensor(refs["centre_offset"], dtype=torch.float32)
             for b, category in enumerate(batch["category"]):
                 sym = get_category(category).symmetry
                 R_ref = torch.as_tensor(refs["rotation"].get(category, np.eye(3)), dtype=torch.float32)
                 common = {"sample_id": batch["sample_id"][b], "category": category, "split": sp}
-                rows.append({**common,
-                             "mpjpe_mm": mpjpe_mm(out.joints_cam[b : b + 1], gt_joints[b : b + 1]).item(),
-                             "mpjpe_rr_mm": mpjpe_mm(rel(out.joints_cam[b : b + 1]), rel(gt_joints[b : b + 1])).item(),
+                true_depth = gt_joints[b, 0, 2].item()
+                rows.append({**common, **_keypoint_errors(joints[b], gt_joints[b]),
+                             "wrist_depth_err_pct": abs(out.joints_cam[b, 0, 2].item() - true_depth) / true_depth * 100,
                              "hand_v2v_mm": v2v[b].item(),
                              "rot_err_deg": rotation_error_deg(out.R_cam_obj[b : b + 1], T[b : b + 1, :3, :3], sym).item(),
-                             "transl_err_mm": (out.obj_centre_cam[b] - T[b, :3, 3]).norm().item() * 1000.0})
-                ref_rows.append({**common,
-                                 "mpjpe_mm": mpjpe_mm(ref_joints[b : b + 1], gt_joints[b : b + 1]).item(),
-                                 "mpjpe_rr_mm": mpjpe_mm(rel(ref_joints[b : b + 1]), rel(gt_joints[b : b + 1])).item(),
+                             **_centre_errors(centre[b], joints[b, 0], T[b, :3, 3], gt_joints[b, 0])})
+                ref_rows.append({**common, **_keypoint_errors(ref_joints[b], gt_joints[b]),
                                  "rot_err_deg": rotation_error_deg(R_ref[None], T[b : b + 1, :3, :3], sym).item(),
-                                 "transl_err_mm": (ref_centre[b] - T[b, :3, 3]).norm().item() * 1000.0})
-    timing = {"ik": config.hand_pose.ik, "ik_ms_per_hand": 1000.0 * ik_seconds / max(1, len(rows))}
-    return rows, ref_rows, timing
+                                 **_centre_errors(ref_centre[b], gt_joints[b, 0], T[b, :3, 3], gt_joints[b, 0])})
+    facts = {"protocol": config.protocol, "ik": config.hand_pose.ik,
+             "ik_ms_per_hand": 1000.0 * ik_seconds / max(1, len(rows))}
+    return rows, ref_rows, facts
 
 
 def cdf_plot(rows: list[dict], ref_rows: list[dict], path: Path) -> None:
@@ -169,7 +218,8 @@ def cdf_plot(rows: list[dict], ref_rows: list[dict], path: Path) -> None:
 
 
 def write_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: dict) -> dict:
-    """Write ``metrics.json``, ``samples.csv`` and ``cdf.png`` into ``out``; returns the metrics."""
+    """Write ``metrics.json`` (``meta`` at its top: the protocol among it), ``samples.csv`` and ``cdf.png``
+    into ``out``; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)
     metrics = {**meta, "model": summarise(rows, METRICS), "reference": summarise(ref_rows, METRICS)}
     write_json(out / "metrics.json", metrics)

@@ -26,14 +26,16 @@ def _preceding_presets():
 
 
 @command("eval preceding", help="keypoint, IK-hand and object-pose errors of the preceding model",
-         description="Evaluate a preceding-model checkpoint on a split of a chord dataset: MPJPE (camera frame and "
-         "root-relative), the IK hand's vertex error, the symmetry-aware rotation error and the translation error "
-         "of the object prior, per category and overall, beside references from the train split (the mean hand at "
-         "the true wrist, the category's mean rotation, the mean object offset). Writes OUT/metrics.json, "
-         "samples.csv and cdf.png.",
+         description="Evaluate a preceding-model checkpoint on a split of a chord dataset: MPJPE (camera frame, "
+         "root-relative and Procrustes-aligned), the wrist's depth error, the IK hand's vertex error, the "
+         "symmetry-aware rotation error and the translation error of the object prior (absolute and relative to "
+         "the wrist), per category and overall, beside references from the train split (the mean hand at the true "
+         "wrist, the category's mean rotation, the mean object offset). Protocol root_aligned (default: the true "
+         "wrist position is given) or camera (--preset camera, or --set protocol=camera: the wrist is estimated "
+         "too). Writes OUT/metrics.json (the protocol at its top), samples.csv and cdf.png.",
          arguments=_preceding_arguments, replaces_out=True,
          settings=Settings(_preceding_presets, "default", "eval.preceding",
-                           what="the evaluation (PrecedingEvalConfig: hand_pose, batch_size)",
+                           what="the evaluation (PrecedingEvalConfig: protocol, hand_pose, batch_size)",
                            example="hand_pose.ik=iknet hand_pose.iterations=20"))
 def cmd_eval_preceding(args) -> int:
     """``chord eval preceding``: keypoint, IK-hand and object-pose errors of a checkpoint on a split."""
@@ -46,19 +48,19 @@ def cmd_eval_preceding(args) -> int:
                                        "iknet": "--iknet RUN/checkpoints/best.ckpt"},
                          preceding=args.ckpt, iknet=args.iknet, ckpt=None)
     files = {e["name"]: e["file"] for e in models.weights.entries}
-    rows, refs, timing = evaluate_preceding(models.preceding, args.data, args.split, config, models.iknet,
+    rows, refs, facts = evaluate_preceding(models.preceding, args.data, args.split, config, models.iknet,
                                             progress=not args.no_progress)
     with atomic_dir(args.out, "chord eval preceding") as out:
         metrics = write_report(rows, refs, out, {"checkpoint": files["preceding"], "iknet": files.get("iknet"),
                                                  "weights": models.weights.entries, "data": str(args.data),
-                                                 "split": args.split, "config": to_dict(config), **timing})
+                                                 "split": args.split, "config": to_dict(config), **facts})
     print(f"{'':16s}" + "".join(f"{m:>16s}" for m in METRICS))
     for name, summary in [("all", metrics["model"]["overall"]), *metrics["model"]["per_category"].items(),
                           ("reference", metrics["reference"]["overall"])]:
         print(f"{name:16s}" + "".join(f"{summary[m]['median']:16.1f}" if m in summary else f"{'-':>16s}"
                                       for m in METRICS))
-    print(f"(medians; {metrics['model']['samples']} samples; IK {timing['ik']}: {timing['ik_ms_per_hand']:.2f} ms per "
-          f"hand) wrote {args.out}/metrics.json, samples.csv, cdf.png")
+    print(f"(medians, protocol {facts['protocol']}; {metrics['model']['samples']} samples; IK {facts['ik']}: "
+          f"{facts['ik_ms_per_hand']:.2f} ms per hand) wrote {args.out}/metrics.json, samples.csv, cdf.png")
     return 0
 
 

@@ -55,9 +55,23 @@ def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path
 
     metrics = json.loads((report / "metrics.json").read_text())
     assert metrics["model"]["samples"] == 4 and set(metrics["model"]["per_category"]) == {"box", "bottle"}
-    assert set(metrics["model"]["overall"]) == {"mpjpe_mm", "mpjpe_rr_mm", "hand_v2v_mm", "rot_err_deg",
-                                                "transl_err_mm"}
+    assert set(metrics["model"]["overall"]) == {"mpjpe_mm", "mpjpe_rr_mm", "pa_mpjpe_mm", "wrist_depth_err_pct",
+                                                "hand_v2v_mm", "rot_err_deg", "transl_err_mm", "transl_rel_wrist_mm"}
     assert "hand_v2v_mm" not in metrics["reference"]["overall"] and metrics["reference"]["samples"] == 4
+    # root-aligned (the default): the true wrist is given, so the keypoint error is the root-relative one
+    model = metrics["model"]["overall"]
+    assert metrics["protocol"] == "root_aligned"
+    assert model["mpjpe_mm"]["mean"] == pytest.approx(model["mpjpe_rr_mm"]["mean"], rel=1e-5)
+    assert model["pa_mpjpe_mm"]["mean"] <= model["mpjpe_rr_mm"]["mean"] + 1e-6
+    assert main(["eval", "preceding", "--data", str(tiny_dataset), "--ckpt", str(out / "checkpoints" / "last.ckpt"),
+                 "--out", str(tmp_path / "eval-camera"), "--no-progress", "--preset", "camera",
+                 "--set", "hand_pose.iterations=5"]) == 0
+    camera = json.loads((tmp_path / "eval-camera" / "metrics.json").read_text())
+    assert camera["protocol"] == "camera"
+    cam = camera["model"]["overall"]
+    for same in ("mpjpe_rr_mm", "pa_mpjpe_mm", "wrist_depth_err_pct", "rot_err_deg", "transl_rel_wrist_mm"):
+        assert cam[same]["mean"] == pytest.approx(model[same]["mean"], rel=1e-5), same
+    assert cam["transl_err_mm"]["mean"] != pytest.approx(model["transl_err_mm"]["mean"], rel=1e-3)
     assert len((report / "samples.csv").read_text().splitlines()) == 5
     assert (report / "cdf.png").stat().st_size > 10_000
     assert metrics["ik"] == "optim" and metrics["ik_ms_per_hand"] > 0
