@@ -35,7 +35,6 @@ def test_the_shipped_iknet_fits_held_out_hands_to_about_a_millimetre():
     assert err < 2.0  # measured when shipped: 0.85 mm on 256 held-out hands
 
 
-@pytest.mark.slow
 def test_the_shipped_chord_networks_beat_the_posed_prior_on_generated_samples(tiny_dataset):
     import trimesh
 

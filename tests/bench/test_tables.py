@@ -278,7 +278,6 @@ def test_presets_share_the_budget_rules():
     assert PRESETS["paper"].experiment.gs.train.epochs == 100 and PRESETS["paper"].experiment.gs.train.batch_size == 32
 
 
-@pytest.mark.slow
 def test_table_a_adds_est_pose_with_the_shipped_preceding_network(bench_b, tiny_dataset, priors):
     """Table A's AlignSDF_C is Table B's I row: its runs and +GT.pose evaluation are reused, and only the +Est.pose
     evaluation (the shipped preceding network) runs; it reports MPJPE, zero under the true poses."""
@@ -337,7 +336,6 @@ def test_bench_command_runs_several_tables_in_one_process(bench_b, tiny_dataset,
 
 
 
-@pytest.mark.slow
 def test_table_f_on_an_oakink_copy_fits_the_prior_and_the_hand(bench_b, tiny_dataset, priors, tmp_path, capsys):
     """Table F evaluated on a fixture tree in OakInk-Image's layout (tests/data/test_oakink.py): its one test
     sample (a bottle) is reconstructed with the model trained on the tiny dataset; the prior is fitted to the

@@ -170,6 +170,7 @@ def test_prior_frames_mark_the_categories_without_a_prior():
     assert f.anchors.shape == (6, 32, 3) and f.cube_side[0].item() == pytest.approx(0.1 * 1.3, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_overfit_one_object_reaches_a_small_sdf_error():
     torch.manual_seed(0)
     frames = _frames()

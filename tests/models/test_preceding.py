@@ -150,6 +150,7 @@ def test_rotation_loss_is_zero_at_every_symmetric_equivalent():
     assert loss(R @ flip, "mug") > 1.0
 
 
+@pytest.mark.slow
 def test_model_outputs_and_a_tiny_overfit_on_four_samples():
     torch.manual_seed(0)
     cfg = PrecedingConfig(backbone=BackboneConfig(depth=18, width=8), input_size=64, head_channels=16, depth_bins=8)

@@ -105,7 +105,6 @@ def test_without_g_n_the_true_maps_give_the_same_sdf_and_no_maps_a_clear_error(t
     assert np.array_equal(with_gn.sdf_function(ctx_gn)(points), without.sdf_function(ctx)(points))
 
 
-@pytest.mark.slow
 def test_reconstruct_command_writes_meshes_and_pictures(tiny_run, tiny_dataset, tmp_path, capsys):
     run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
@@ -147,12 +146,13 @@ def test_eval_chord_writes_metrics_meshes_and_a_contact_sheet(tiny_run, tiny_dat
     assert metrics["model"]["samples"] == 2 and metrics["no_surface"] == 0
     for m in ("cd_mm2", "f5", "f10", "pd_cm", "pv_cm3"):
         assert m in metrics["model"]["overall"] and m in metrics["reference"]["overall"]
-    assert metrics["reference"]["overall"]["cd_mm2"]["mean"] > 0
+    ref_cd = metrics["reference"]["overall"]["cd_mm2"]["mean"]
+    assert ref_cd > 0  # the reference is the prior at the pose, which the zero correction reconstructs
+    assert metrics["model"]["overall"]["cd_mm2"]["mean"] == pytest.approx(ref_cd, rel=0.1)
     assert len(list((out / "meshes").glob("*.ply"))) == 2 and (out / "contact_sheet.png").is_file()
     assert "| overall |" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_several_images_reconstruct_as_one_batch(tiny_run, tiny_dataset, tmp_path):
     run = _set_decoder(tiny_run, tmp_path / "prior", 0.0)
     models = load_chord(run / "gn" / "checkpoints" / "last.ckpt", run / "gs" / "checkpoints" / "last.ckpt")

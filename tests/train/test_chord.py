@@ -165,7 +165,6 @@ def test_both_stages_train_and_resume_and_log_the_validation_loss_of_their_weigh
     assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
 
 
-@pytest.mark.slow
 def test_a_few_steps_lower_each_stage_loss_on_a_fixed_batch_and_the_loss_is_the_clamped_l1(tiny_dataset, tiny_priors):
     e = tiny_chord_experiment(tiny_priors)
     meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])

@@ -32,7 +32,6 @@ def test_samples_are_augmented_per_epoch_and_keep_the_model_inputs(tiny_dataset)
     assert np.isclose(torch.linalg.det(plain[0].T_cam_obj[:3, :3]).item(), 1.0, atol=1e-5)
 
 
-@pytest.mark.slow
 def test_train_preceding_command_writes_a_run_and_resumes(tiny_dataset, tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     args = ["train", "preceding", "--data", str(tiny_dataset), "--out", str(out), "--no-progress", "--set", *TINY]
