@@ -133,8 +133,7 @@ def run_demo(out: str | Path, models: LoadedModels, config: DemoConfig = DemoCon
                                          progress=progress)
     seconds["reconstruct"] = time.perf_counter() - start
     start = time.perf_counter()
-    metrics = write_chord_report(rows, refs, out, {"data": "examples", "split": "all",
-                                                   "config": to_dict(evaluation)})
+    metrics = write_chord_report(rows, refs, out, evaluation, {"data": "examples", "split": "all"})
     items = [{**s, "mesh": rec.mesh, "label": s["sample_id"]} for s, rec in results]
     save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
     examples = []

@@ -1,6 +1,6 @@
 """Headless Debian chromium for tests of local pages: console messages and screenshots.
 
-WebGL (plotly's 3D views) needs SwiftShader in headless mode (DESIGN.md 6).
+WebGL (plotly's 3D views) needs SwiftShader in headless mode (chromium's software GL; software WebGL is otherwise refused).
 """
 
 from __future__ import annotations

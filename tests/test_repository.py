@@ -54,3 +54,28 @@ def test_gitignore_covers_environments_builds_and_generated_data():
                 if ln.strip() and not ln.startswith("#")]
     for name in (".venv", "build", "dist", "x.whl", "__pycache__", ".pytest_cache", "comic_demo"):
         assert any(fnmatch(name, p.lstrip("/")) for p in patterns), name
+
+
+OUTSIDE_REFERENCES = ("DESIGN.md", "../shared")
+"""Files a clone of the repository does not have: nothing tracked may point to them."""
+
+
+def references_outside(paths: list[str], root: Path = ROOT) -> list[str]:
+    """``path:line`` of every tracked text file line naming one of :data:`OUTSIDE_REFERENCES`."""
+    hits = []
+    for p in paths:
+        f = root / p
+        if p == "tests/test_repository.py" or not f.is_file() or f.suffix not in (".py", ".md", ".sh", ".toml", ".yaml", ".txt", ".cfg", ""):
+            continue
+        try:
+            lines = f.read_text().splitlines()
+        except UnicodeDecodeError:
+            continue
+        hits += [f"{p}:{i + 1}" for i, line in enumerate(lines) if any(r in line for r in OUTSIDE_REFERENCES)]
+    return hits
+
+
+def test_nothing_points_outside_the_repository(tmp_path):
+    assert references_outside(tracked_files()) == []
+    (tmp_path / "a.md").write_text("see ../shared/DESIGN.md\n")  # the check itself finds such a line
+    assert references_outside(["a.md"], tmp_path) == ["a.md:1"]

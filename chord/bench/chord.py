@@ -1,4 +1,4 @@
-"""``chord eval chord``: reconstruct every sample of a split and score it (DESIGN.md 4.5).
+"""``chord eval chord``: reconstruct every sample of a split and score it (docs/conventions.md, "Evaluation protocol").
 
 Per sample, in the camera frame: the reconstruction's Chamfer distance (mm^2; the paper's
 tables use 10 mm^2), F-scores at 5 and 10 mm (30,000 surface samples each), its normal
@@ -8,23 +8,26 @@ estimated keypoints with ``pose=est``) into the reconstruction and their interse
 volume (cm^3, 0.5 cm voxels), and the MPJPE (mm) of the keypoints the pipeline used (zero, up to
 the hand model's rounding, with ``pose=gt``). The reference is the prior placed at the same pose, with no
 deformation. With ``pose=est`` the preceding model takes the crop around the true keypoints
-(evaluation protocols give the hand's box, as ``chord eval preceding`` does).
+(evaluation protocols give the hand's box, as ``chord eval preceding`` does), and the protocol
+(``protocol``, at the top of ``metrics.json``) says whether the true wrist position is given
+(``root_aligned``, the default) or not (``camera``), as for ``chord eval preceding``.
 
 A sample without a surface counts in ``no_surface`` and is left out of the means.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 import trimesh
 
+from chord.bench.preceding import PROTOCOLS
 from chord.bench.public import PublicTestSet
 from chord.bench.report import summarise, write_csv, write_json
-from chord.config import Config, setting
+from chord.config import Config, setting, to_dict
 from chord.data.augment import hand_box
 from chord.data.comic import ComicDataset
 from chord.hand import HandModel
@@ -36,6 +39,7 @@ from chord.metrics.surface import mesh_topology, normal_consistency
 from chord.models.iknet import IKNet
 from chord.models.preceding import PrecedingModel
 from chord.recon.pipeline import (
+    Estimate,
     ReconConfig,
     Reconstruction,
     Reconstructor,
@@ -58,6 +62,9 @@ class ChordEvalConfig(Config):
 
     pose: str = setting("gt", choices=("gt", "est"))
     """The poses given to G_N and G_S: ground truth (+GT.pose) or the preceding models' (+Est.pose)."""
+    protocol: str = setting("root_aligned", choices=PROTOCOLS)
+    """With pose=est: 'root_aligned' gives the true wrist position (the estimated hand and object are moved by
+    the offset that puts the estimated wrist on it), 'camera' gives nothing (a photo's case); pose=gt is both."""
     recon: ReconConfig = setting(factory=ReconConfig)
     """Surface extraction and IK."""
     limit: int = setting(0, ge=0, le=10**9)
@@ -67,7 +74,8 @@ class ChordEvalConfig(Config):
     as the paper's Table E evaluates its appearance variants)."""
 
 
-PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est")}
+PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est"),
+           "est_camera": ChordEvalConfig(pose="est", protocol="camera")}
 """Named evaluation settings (``chord config show eval.chord.gt``)."""
 
 
@@ -78,6 +86,19 @@ def score(mesh: trimesh.Trimesh, target: trimesh.Trimesh, hand: trimesh.Trimesh)
     return {"cd_mm2": d.chamfer_mm2, "f5": d.fscore_5mm, "f10": d.fscore_10mm, "nc": normal_consistency(mesh, target),
             "components": topo.components, "holes": topo.holes, "one_piece": float(topo.one_watertight_component),
             "pd_cm": penetration_depth_cm(hand.vertices, mesh), "pv_cm3": intersection_volume_cm3(hand, mesh)}
+
+
+def with_wrist_at(estimate: Estimate, wrist_cam: np.ndarray) -> Estimate:
+    """``estimate`` moved rigidly (hand and object prior together) so that its wrist keypoint lies at
+    ``wrist_cam`` (3,) (camera frame, m): the root-aligned protocol's estimate."""
+    shift = np.asarray(wrist_cam, np.float64) - np.asarray(estimate.joints_cam[0], np.float64)
+    T = estimate.T_cam_prior.copy()
+    T[:3, 3] += shift
+    transforms = estimate.hand_transforms.copy()
+    transforms[:, :3, 3] += shift.astype(transforms.dtype)
+    return replace(estimate, T_cam_prior=T, hand_vertices=estimate.hand_vertices + shift.astype(estimate.hand_vertices.dtype),
+                   hand_transforms=transforms, joints_cam=estimate.joints_cam + shift.astype(estimate.joints_cam.dtype),
+                   hand_transl=estimate.hand_transl + shift)
 
 
 def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Path, split: str = "test",
@@ -118,6 +139,8 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             else:
                 box = hand_box(s["joints_cam"], s["K"], preceding.config.crop_expand or 1.5)
                 est = estimate_from_image(preceding, s["image"], s["K"], s["category"], hand, config.recon, iknet, box)
+                if config.protocol == "root_aligned":
+                    est = with_wrist_at(est, s["joints_cam"][0].double().numpy())
             if config.object_maps == "gt":
                 est.obj_maps = (s["obj_depth"].numpy(), s["obj_normal"].numpy())
             rec = reconstructor.reconstruct(s["image"], s["K"], est)
@@ -142,11 +165,13 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
     return rows, refs, results
 
 
-def write_chord_report(rows: list[dict], ref_rows: list[dict], out: Path, meta: dict) -> dict:
-    """``metrics.json`` (means and medians per category and overall, model and reference) and ``samples.csv``."""
+def write_chord_report(rows: list[dict], ref_rows: list[dict], out: Path, config: ChordEvalConfig, meta: dict) -> dict:
+    """``metrics.json`` (the protocol, ``meta`` and the evaluation's config at the top; means and medians per
+    category and overall, model and reference) and ``samples.csv``."""
     out.mkdir(parents=True, exist_ok=True)
     scored = [r for r in rows if r["surface"]]
-    metrics = {**meta, "no_surface": len(rows) - len(scored), "model": summarise(scored, METRICS + HAND_METRICS),
+    metrics = {"protocol": config.protocol, **meta, "config": to_dict(config), "no_surface": len(rows) - len(scored),
+               "model": summarise(scored, METRICS + HAND_METRICS),
                "reference": summarise(ref_rows, METRICS)}
     write_json(out / "metrics.json", metrics)
     joined = [{**r, **{f"ref_{m}": ref[m] for m in METRICS}} for r, ref in zip(rows, ref_rows, strict=True)]

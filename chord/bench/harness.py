@@ -400,8 +400,8 @@ def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress:
                                    preceding=preceding, progress=progress, dataset=dataset)
     seconds = time.perf_counter() - t
     source = {"data": str(data)} if dataset is None else eval_data.key()
-    metrics = write_chord_report(rows, refs, folder, {"ckpt": str(run), **source, "split": "test",
-                                                      "config": to_dict(config), "seconds": seconds, **meta})
+    metrics = write_chord_report(rows, refs, folder, config, {"ckpt": str(run), **source, "split": "test",
+                                                              "seconds": seconds, **meta})
     return metrics, seconds, False, folder
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 PAPER_UNIT_MM2 = 10.0
-"""The paper's tables give the Chamfer distance in units of 10 mm^2 (DESIGN.md 4.5)."""
+"""The paper's tables give the Chamfer distance in units of 10 mm^2 (docs/conventions.md)."""
 
 POSE_LABELS = {"gt": "+GT.pose", "est": "+Est.pose"}
 

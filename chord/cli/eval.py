@@ -95,7 +95,6 @@ IK_HINT = {"iknet": "--set recon.hand_pose.ik=optim"}
 def cmd_eval_chord(args) -> int:
     """``chord eval chord``: reconstruct a split and score it against the ground truth."""
     from chord.bench.chord import evaluate_chord, mean_table, write_chord_report
-    from chord.config import to_dict
     from chord.recon.loading import evaluation_networks
     from chord.recon.pipeline import Reconstructor
     from chord.viz.contact_sheet import save_image_atomic
@@ -107,9 +106,8 @@ def cmd_eval_chord(args) -> int:
         rows, refs, results = evaluate_chord(Reconstructor(models.chord, models.hand, config.recon), models.hand,
                                              args.data, args.split, config, models.preceding, models.iknet,
                                              meshes_dir=out / "meshes", progress=not args.no_progress)
-        metrics = write_chord_report(rows, refs, out, {"ckpt": str(args.ckpt), "weights": models.weights.entries,
-                                                       "data": str(args.data), "split": args.split,
-                                                       "config": to_dict(config)})
+        metrics = write_chord_report(rows, refs, out, config, {"ckpt": str(args.ckpt), "weights": models.weights.entries,
+                                                               "data": str(args.data), "split": args.split})
         picks = results[:: max(1, len(results) // 12)][:12]
         items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
         save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")

@@ -1,6 +1,6 @@
 """Chamfer distance and F-score between surfaces, chord's evaluation protocol.
 
-Protocol (pinned, DESIGN.md 4.5): 30,000 points sampled uniformly (by area) on each
+Protocol (pinned, docs/conventions.md): 30,000 points sampled uniformly (by area) on each
 surface, in the frame the meshes are given in, no alignment;
 ``CD = mean_p min_q |p - q|^2 + mean_q min_p |q - p|^2``, reported in mm^2 (the paper's
 tables use units of 10 mm^2: divide by 10). F-score at a threshold ``tau``: the harmonic

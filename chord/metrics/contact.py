@@ -1,4 +1,4 @@
-"""Hand-object interpenetration, chord's evaluation protocol (DESIGN.md 4.5).
+"""Hand-object interpenetration, chord's evaluation protocol (docs/conventions.md).
 
 * Penetration depth (PD, cm): the largest distance from a hand vertex inside the object to
   the object's surface; 0 when no hand vertex is inside.

@@ -1,4 +1,4 @@
-"""Pose errors: keypoints (MPJPE) and symmetry-aware object rotations (DESIGN.md 4.5)."""
+"""Pose errors: keypoints (MPJPE) and symmetry-aware object rotations (docs/conventions.md)."""
 
 from __future__ import annotations
 
