@@ -1,5 +1,6 @@
 """The bench harness's prepared training samples: one explicit cache for every row of a table (and of the tables
-one process runs), passed down to the training, never a module-global."""
+one process runs), passed down to the training, never a module-global; a record missing its validation loss says
+why."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def test_every_row_of_a_table_trains_with_the_one_cache_passed_in(tiny_dataset, 
         (priors / f.name).symlink_to(f)
     mine = SampleCache()
     records = harness.run_table(TABLES["B"], tiny_dataset, tmp_path / "out", "tiny", priors, progress=False,
-                        log=lambda _: None, rows=["I", "I+A+S+P"], cache=mine)
+                                log=lambda _: None, rows=["I", "I+A+S+P"], cache=mine)
     assert [r["row"] for r in records] == ["I", "I+A+S+P"]
     assert sorted(name for name, _ in seen) == ["I", "I+A+S+P"] and all(c is mine for _, c in seen)
     seen.clear()
@@ -44,3 +45,19 @@ def test_a_cache_prepares_once_per_key_and_holds_one_set():
     assert cache.get("a", prepare("a")) == ("a", None) and cache.get("a", prepare("again")) == ("a", None)
     assert cache.get("b", prepare("b")) == ("b", None) and made == ["a", "b"]
     assert cache.get("a", prepare("a2")) == ("a2", None)  # one set at a time: "a" was replaced by "b"
+
+
+def test_a_record_without_a_validation_loss_says_why(tmp_path):
+    import math
+
+    lines = []
+    assert math.isnan(harness.final_val_loss(tmp_path / "gs", lines.append))
+    (line,) = lines
+    assert line.startswith("  warning: no validation loss for the record:") and "has no training logs" in line
+    logs = tmp_path / "gs" / "logs" / "version_0"
+    logs.mkdir(parents=True)
+    (logs / "metrics.csv").write_text("epoch,step,train/total_epoch\n0,3,0.5\n")
+    assert math.isnan(harness.final_val_loss(tmp_path / "gs", lines.append))
+    assert "logged no val/total" in lines[1]
+    (logs / "metrics.csv").write_text("epoch,step,train/total_epoch,val/total\n0,3,0.5,\n0,3,,0.25\n")
+    assert harness.final_val_loss(tmp_path / "gs", lines.append) == 0.25 and len(lines) == 2
