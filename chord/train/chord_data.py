@@ -58,7 +58,7 @@ class ChordSamples(Dataset):
         perturb: the pose perturbations; variants: perturbation draws per sample.
         sdf_points: SDF samples per G_S item. seed: seeds every draw.
         augment: colour jitter of training images (None: none); with it, index ``k`` is
-            epoch-tagged (:func:`chord.train.sampling.untag`).
+            epoch-tagged (:func:`chord.engine.sampling.untag`).
         categories: a subset of the dataset's categories (empty: all).
         gn: a trained G_N (stage "gs" only): G_S's object maps are its predictions, not the ground truth.
         far_fraction, far_radius: the far-field share of each item's SDF samples and its ball's radius (prior
