@@ -105,7 +105,9 @@ def mug_templates(inst: ObjectInstance, rng: np.random.Generator) -> list[GraspT
 def bottle_templates(inst: ObjectInstance, rng: np.random.Generator) -> list[GraspTemplate]:
     p, a = inst.params, inst.anchors
     y = a["body_center"][1] + rng.uniform(-0.25, 0.25) * p["body_height"]
-    body = wrap("bottle wrap", [0.0, y, 0.0], [0, 1, 0], _azimuth(rng.uniform(0, 2 * np.pi)), p["radius"])
+    radial = _azimuth(rng.uniform(0, 2 * np.pi))
+    body = wrap("bottle wrap", [0.0, y, 0.0], [0, 1, 0], radial, p["radius"],
+                tip_targets={"thumb": opposed_thumb_target([0.0, y, 0.0], [0, 1, 0], radial, p["radius"])})
     f = _azimuth(rng.uniform(0, 2 * np.pi))
     n = np.array([0.0, -1.0, 0.0])
     t = np.cross(f, n)
