@@ -29,7 +29,8 @@ def _build_arguments(p) -> None:
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
     p.add_argument("--out", type=Path, required=True, help="output prior file (e.g. mug_dit.prior)")
     p.add_argument("--checkpoint-dir", type=Path, default=None,
-                   help="learned methods: save checkpoints here and resume from them (default: none)")
+                   help="learned methods (deepsdf, dit): the training engine's run folder (config, checkpoints, logs, "
+                   "curves); a rerun with the same settings resumes the run it holds (default: a temporary folder)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
