@@ -238,7 +238,6 @@ def test_bench_command_reuses_rows_and_draws_the_chart(bench_b, tiny_dataset, pr
     assert Image.open(out / "B" / "chart.png").size[0] > 100
 
 
-@pytest.mark.slow
 def test_table_e_row_trains_and_evaluates_on_true_maps_without_g_n(bench_b, tiny_dataset, priors):
     out = bench_b[0]
     logs: list[str] = []
@@ -264,7 +263,6 @@ def test_rows_without_appearance_key_the_object_maps_out_and_the_others_keep_the
     assert len({p.key for p in plans.values()}) == len(plans) - 1
 
 
-@pytest.mark.slow
 def test_table_d_row_with_a_hand_surface_feature_trains_and_evaluates(bench_b, tiny_dataset, priors):
     (record,) = run_table(TABLES["D"], tiny_dataset, bench_b[0], "tiny", priors, progress=False, log=lambda _: None,
                           rows=["contactpose23"])
