@@ -82,3 +82,40 @@ def is_watertight(faces: np.ndarray) -> bool:
     if len(directed) != len(edges):
         return False  # a directed edge repeats: inconsistent orientation or non-manifold
     return all((b, a) in directed for a, b in directed)
+
+
+def face_parts(faces: np.ndarray) -> np.ndarray:
+    """(F,) label of the edge-connected part each face of an (F,3) triangle mesh belongs to (0, 1, ...)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return np.zeros(0, dtype=np.int64)
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    owner = np.tile(np.arange(len(faces)), 3)
+    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
+    order = np.argsort(edge_id.ravel(), kind="stable")
+    e, f = edge_id.ravel()[order], owner[order]
+    same = e[1:] == e[:-1]  # consecutive faces sharing an edge
+    graph = coo_matrix((np.ones(int(same.sum())), (f[:-1][same], f[1:][same])), shape=(len(faces), len(faces)))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def drop_small_parts(vertices: np.ndarray, faces: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh without its edge-connected parts whose area is below ``min_fraction`` of the whole
+    mesh's: (V',3) vertices (unreferenced ones removed, order kept) and (F',3) faces. ``min_fraction``
+    0 keeps everything; the largest part is always kept."""
+    v, f = np.asarray(vertices), np.asarray(faces, dtype=np.int64)
+    if min_fraction <= 0 or len(f) == 0:
+        return v, f
+    tri = v[f]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    label = face_parts(f)
+    part_area = np.bincount(label, weights=area)
+    keep_part = (part_area >= min_fraction * part_area.sum()) | (np.arange(len(part_area)) == part_area.argmax())
+    f = f[keep_part[label]]
+    used = np.unique(f)
+    remap = np.full(len(v), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return v[used], remap[f]

@@ -59,9 +59,12 @@ class MeshTopology:
 
 
 def mesh_topology(mesh: trimesh.Trimesh) -> MeshTopology:
-    """:class:`MeshTopology` of ``mesh`` (its vertices merged first, as marching cubes shares them);
-    an empty mesh has 0 components and is not watertight."""
+    """:class:`MeshTopology` of ``mesh``, after merging its coincident vertices and dropping its faces of
+    zero area (marching cubes and half-precision weights leave slivers that are no surface: counted, each
+    would be a component and two boundary edges); an empty mesh has 0 components and is not watertight."""
+    mesh = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+    mesh.update_faces(mesh.nondegenerate_faces(height=1e-12))
+    mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         return MeshTopology(0, 0, False)
-    mesh = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
     return MeshTopology(int(face_components(mesh)[0]), boundary_loop_count(mesh), bool(mesh.is_watertight))

@@ -28,6 +28,7 @@ import trimesh
 from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
 from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
+from chord.geometry.mesh import drop_small_parts
 from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
@@ -53,6 +54,9 @@ class ReconConfig(Config):
     """A cell is refined when a corner is within this many cell diagonals of the surface."""
     cube_scale: float = setting(1.3, ge=1.0, le=10.0)
     """The grid's cube: the posed prior's bounding sphere grown by this factor."""
+    min_part: float = setting(0.0, ge=0, le=1)
+    """Drop the mesh's edge-connected parts with less than this fraction of its area (floating bubbles and
+    splinters; the largest part always stays; 0 keeps every part)."""
     crop_passes: int = setting(2, ge=1, le=10)
     """Preceding-model passes on an image without a given hand box: the first on the whole image, each
     next on the crop around the previous keypoints."""
@@ -294,6 +298,8 @@ class Reconstructor:
         results = []
         for (_, gn, seconds), est, f, (lo, hi) in zip(encoded, estimates, found, boxes, strict=True):
             seconds["gs_mesh"] = shared
+            if f.mesh is not None and c.min_part > 0:
+                f.mesh = trimesh.Trimesh(*drop_small_parts(f.mesh.vertices, f.mesh.faces, c.min_part), process=False)
             message = "" if f.mesh is not None else (
                 f"no object surface found: G_S predicts no zero crossing in the {(hi - lo).max() * 100:.0f} cm "
                 "cube around the estimated prior")

@@ -40,3 +40,23 @@ def test_bounding_sphere_is_centred_on_the_box_and_reaches_the_farthest_vertex()
     centre, radius = bounding_sphere(points)
     assert np.allclose(centre, [0.1, 0.15, 0.0])
     assert radius == pytest.approx(np.sqrt(0.1**2 + 0.05**2 + 0.05**2))
+
+
+def test_small_parts_are_dropped_and_the_rest_kept_as_it_was():
+    import trimesh
+
+    from chord.geometry.mesh import drop_small_parts, face_parts
+
+    big = trimesh.creation.icosphere(3, 0.05)
+    small = trimesh.creation.icosphere(1, 0.005)
+    small.apply_translation([0.2, 0, 0])
+    both = trimesh.util.concatenate([small, big])  # the small one first: vertex indices shift when it goes
+    assert len(np.unique(face_parts(both.faces))) == 2
+    v, f = drop_small_parts(both.vertices, both.faces, 0.05)
+    np.testing.assert_allclose(v, big.vertices)
+    np.testing.assert_array_equal(f, big.faces)
+    v0, f0 = drop_small_parts(both.vertices, both.faces, 0.0)
+    assert len(f0) == len(both.faces)
+    # the largest part stays even when every part is below the fraction
+    v1, f1 = drop_small_parts(both.vertices, both.faces, 1.0)
+    assert len(f1) == len(big.faces)

@@ -50,3 +50,10 @@ def test_a_cube_with_two_faces_removed_has_two_holes():
 
 def test_an_empty_mesh_is_no_component():
     assert mesh_topology(trimesh.Trimesh()).components == 0
+
+
+def test_zero_area_slivers_are_no_component_and_no_hole():
+    box = trimesh.creation.box((0.02, 0.02, 0.02))
+    v = np.vstack([box.vertices, [[0.05, 0, 0], [0.06, 0, 0], [0.07, 0, 0]]])  # three points on a line
+    sliver = trimesh.Trimesh(v, np.vstack([box.faces, [[8, 9, 10]]]), process=False)
+    assert mesh_topology(sliver).one_watertight_component
