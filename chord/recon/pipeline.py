@@ -28,8 +28,7 @@ import trimesh
 from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
 from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
-from chord.geometry.mesh import drop_small_parts
-from chord.geometry.mesh import bounding_sphere
+from chord.geometry.mesh import bounding_sphere, drop_small_parts
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
 from chord.io.validate import check_pose, require_finite
