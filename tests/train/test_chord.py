@@ -182,13 +182,14 @@ def test_a_few_steps_lower_each_stage_loss_on_a_fixed_batch_and_the_loss_is_the_
             with torch.no_grad():
                 want = _clamped_l1(net(batch).numpy(), batch.sdf.numpy(), s.gs.clamp)
             assert first.item() == pytest.approx(want, rel=1e-6)
-        for _ in range(10):
+        for _ in range(30):
             opt.zero_grad()
             loss(net(batch), batch)["total"].backward()
             opt.step()
         last = loss(net(batch), batch)["total"].item()
-        # measured: G_N 0.68 -> 0.16; G_S 0.59 -> 0.51 (it starts at the posed prior, a good start)
-        assert last < {"gn": 0.5, "gs": 0.92}[stage] * first.item(), stage
+        # measured (30 steps): G_N 0.67 -> 0.11; G_S 0.59 -> 0.35 (it starts at the posed prior, a good start; after
+        # 10 steps it had gone only to 0.55, too close to its start for a test that should not fail by chance)
+        assert last < {"gn": 0.5, "gs": 0.8}[stage] * first.item(), stage
 
 
 def test_gs_samples_carry_the_given_gn_prediction(tiny_dataset, tiny_priors):
