@@ -103,7 +103,7 @@ def test_grasp_writes_hand_object_and_figures(tmp_path, capsys):
 def test_a_grasp_is_plausible_only_when_its_quality_and_its_simulation_pass(quality, stable, plausible):
     from types import SimpleNamespace
 
-    from chord.cli.objects import grasp_record
+    from chord.grasp.runs import grasp_record
 
     q = SimpleNamespace(plausible=quality, penetration_depth_mm=1.0, intersection_volume_cm3=0.5,
                         contact_fingers=("thumb", "index"), opposition_deg=120.0, to_dict=lambda: {})

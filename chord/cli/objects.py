@@ -132,27 +132,6 @@ def _imported(args, category: str):
     return imported
 
 
-def grasp_record(grasp, hand, seed: int, name: str, object_file: str, sim) -> tuple[dict, str, str]:
-    """One grasp's ``grasps.json`` record, its printed line and its contact-sheet note (``sim``: the
-    simulation's result, None with ``--no-sim``)."""
-    q = grasp.quality
-    record = {"object": object_file, "hand": f"{name}_hand.obj", "seed": seed,
-              "template": grasp.template, "hand_model": hand.backend,
-              "pose": grasp.pose.tolist(), "shape": grasp.shape.tolist(), "transl": grasp.transl.tolist(),
-              "quality": q.to_dict(), "plausible": q.plausible}
-    line = (f"{name}: {grasp.template}; penetration {q.penetration_depth_mm:.2f} mm, "
-            f"intersection {q.intersection_volume_cm3:.2f} cm3, fingers in contact: "
-            f"{', '.join(q.contact_fingers) or 'none'}, thumb opposition {q.opposition_deg:.0f} deg")
-    note = f"opp {q.opposition_deg:.0f}"
-    if sim is not None:
-        record["simulation"] = {"displacement_cm": sim.displacement_cm, "rotation_deg": sim.rotation_deg,
-                                "stable": sim.stable, "object_parts": sim.object_parts}
-        record["plausible"] = q.plausible and sim.stable
-        line += f", simulation displacement {sim.displacement_cm:.1f} cm"
-        note += f" sim {sim.displacement_cm:.1f}cm"
-    return record, f"{line}; plausible {record['plausible']}", note
-
-
 @command("grasp", help="synthesise hand grasps of generated instances of a category, or of your mesh",
          description="Synthesise grasps: of N generated instances (one each), or N grasps of one imported mesh "
          "(--mesh), whose grasp anchors are estimated from its geometry. Each grasp is scored (penetration, "
@@ -167,11 +146,9 @@ def cmd_grasp(args) -> int:
     import torch
 
     from chord.config import to_dict
-    from chord.grasp.physics import SIM_MAX_DISPLACEMENT_CM, simulate_instance_grasp
-    from chord.grasp.quality import hand_part_labels
-    from chord.grasp.synthesis import HandGeometry, synthesize_grasp
+    from chord.grasp.runs import grasp_instances, plausible_rule
     from chord.io.mesh import write_obj
-    from chord.objects import get_category, sample_instance
+    from chord.objects import get_category
     from chord.viz.contact_sheet import grasp_contact_sheet, save_image_atomic
 
     cat = get_category(args.category)
@@ -180,33 +157,24 @@ def cmd_grasp(args) -> int:
     settings = resolve_config(args)
     imported = _imported(args, cat.name)
     hand = load_hand_backend(args)
-    geo, faces = HandGeometry(hand), hand.faces.cpu().numpy()
-    labels = hand_part_labels(hand.weights.detach().cpu().numpy())
-    items, records, names, notes = [], [], [], []
-    for i in range(args.n):
-        seed = args.seed + i
-        inst = imported if imported is not None else sample_instance(cat.name, seed)
-        grasp = synthesize_grasp(hand, inst, seed=seed, template=args.template, settings=settings, geometry=geo)
-        name = f"{args.mesh.stem}_g{seed:03d}" if imported is not None else f"{cat.name}_{seed:05d}"
+    faces = hand.faces.cpu().numpy()
+    outcomes = []
+    for i, o in enumerate(grasp_instances(hand, cat.name, args.n, args.seed, settings, args.template, imported,
+                                          args.mesh.stem if args.mesh else "mesh", simulate=not args.no_sim)):
         if imported is None or i == 0:
-            object_file = f"{args.mesh.stem}_object.obj" if imported is not None else f"{name}_object.obj"
-            write_obj(args.out / object_file, inst.mesh.vertices, inst.mesh.faces)
-        write_obj(args.out / f"{name}_hand.obj", grasp.vertices, faces)
-        sim = None if args.no_sim else simulate_instance_grasp(grasp.vertices, labels, inst)
-        record, line, note = grasp_record(grasp, hand, seed, name, object_file, sim)
-        records.append(record)
-        items.append((inst, grasp))
-        names.append(f"{name} {grasp.template}")
-        notes.append(note)
-        print(f"[{i + 1}/{args.n}] {line}", flush=True)
+            write_obj(args.out / o.object_file, o.instance.mesh.vertices, o.instance.mesh.faces)
+        write_obj(args.out / f"{o.name}_hand.obj", o.grasp.vertices, faces)
+        outcomes.append(o)
+        print(f"[{i + 1}/{args.n}] {o.line}", flush=True)
     out = {"category": cat.name, "frame": "object canonical (m)", "settings": to_dict(settings),
-           "plausible_rule": "penetration <= 5 mm, intersection <= 2 cm3, >= 3 fingers in contact, thumb opposition "
-           f">= 90 deg{'' if args.no_sim else f', simulation displacement <= {SIM_MAX_DISPLACEMENT_CM} cm'}",
-           "grasps": records}
+           "plausible_rule": plausible_rule(not args.no_sim), "grasps": [o.record for o in outcomes]}
     if imported is not None:
         out["mesh"] = {"file": str(args.mesh), "anchor_notes": imported.params["anchor_notes"]}
     write_json(args.out / "grasps.json", out)
     with torch.no_grad():
-        save_image_atomic(grasp_contact_sheet(items, faces, names=names, notes=notes), args.out / "contact_sheet.png")
+        sheet = grasp_contact_sheet([(o.instance, o.grasp) for o in outcomes], faces,
+                                    names=[f"{o.name} {o.grasp.template}" for o in outcomes],
+                                    notes=[o.note for o in outcomes])
+    save_image_atomic(sheet, args.out / "contact_sheet.png")
     print(f"wrote {args.n} grasps (hand + object OBJ), grasps.json and contact_sheet.png to {args.out}")
     return 0
