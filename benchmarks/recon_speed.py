@@ -23,9 +23,8 @@ import torch
 
 from chord.data.comic import ComicDataset
 from chord.geometry.marching import evaluate_grid, extract_mesh_coarse_to_fine, mesh_from_grid
-from chord.hand import load_hand_model
 from chord.metrics.chamfer import chamfer_mm2
-from chord.recon.models import load_chord, stage_checkpoint
+from chord.recon.loading import load_models
 from chord.recon.pipeline import ReconConfig, Reconstructor, estimate_from_sample
 
 
@@ -80,9 +79,8 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    run = Path(args.ckpt)
-    models = load_chord(stage_checkpoint(run, "gn"), stage_checkpoint(run, "gs"))
-    hand = load_hand_model()
+    loaded = load_models({"chord"}, ckpt=args.ckpt)
+    models, hand = loaded.chord, loaded.hand
     rec = Reconstructor(models, hand, ReconConfig(coarse=args.coarse, levels=args.levels, margin=args.margin))
     ds = ComicDataset(args.data, "test", sdf_points=0, categories=models.categories)
     by_cat: dict[str, list[int]] = {}

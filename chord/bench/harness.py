@@ -355,11 +355,10 @@ def eval_folder(run: Path, eval_key: dict) -> Path:
 def shipped_preceding():
     """The shipped preceding network (``chord/weights/preceding.pt``, SHA-256 checked) and its file's SHA-256:
     what ``+Est.pose`` evaluations estimate the hand and the prior's pose with."""
-    from chord.io.weights import shipped_weights
-    from chord.recon.models import load_preceding
+    from chord.recon.loading import load_models
 
-    path = shipped_weights("preceding")
-    return load_preceding(path), hashlib.sha256(path.read_bytes()).hexdigest()
+    models = load_models({"preceding"})
+    return models.preceding, models.weights.entries[0]["sha256"]
 
 
 def evaluate_run(run: Path, data: str | Path, config: ChordEvalConfig, progress: bool,
