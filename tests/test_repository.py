@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -56,26 +57,33 @@ def test_gitignore_covers_environments_builds_and_generated_data():
         assert any(fnmatch(name, p.lstrip("/")) for p in patterns), name
 
 
-OUTSIDE_REFERENCES = ("DESIGN.md", "../shared")
-"""Files a clone of the repository does not have: nothing tracked may point to them."""
+TEXT_SUFFIXES = (".py", ".md", ".sh", ".toml", ".yaml", ".txt", ".cfg", "")
+_UP_PATH = re.compile(r"(?:\.\./)+[\w.-]+")
 
 
 def references_outside(paths: list[str], root: Path = ROOT) -> list[str]:
-    """``path:line`` of every tracked text file line naming one of :data:`OUTSIDE_REFERENCES`."""
+    """``path:line`` of every tracked text file line with a relative path (``../...``) that, taken from
+    the file's folder, leaves the repository: a clone has nothing there, so nothing may point to it."""
+    top = root.resolve()
     hits = []
     for p in paths:
         f = root / p
-        if p == "tests/test_repository.py" or not f.is_file() or f.suffix not in (".py", ".md", ".sh", ".toml", ".yaml", ".txt", ".cfg", ""):
+        if not f.is_file() or f.suffix not in TEXT_SUFFIXES:
             continue
         try:
             lines = f.read_text().splitlines()
         except UnicodeDecodeError:
             continue
-        hits += [f"{p}:{i + 1}" for i, line in enumerate(lines) if any(r in line for r in OUTSIDE_REFERENCES)]
+        for i, line in enumerate(lines):
+            targets = ((f.parent / m.group(0)).resolve() for m in _UP_PATH.finditer(line))
+            if any(t != top and top not in t.parents for t in targets):
+                hits.append(f"{p}:{i + 1}")
     return hits
 
 
 def test_nothing_points_outside_the_repository(tmp_path):
     assert references_outside(tracked_files()) == []
-    (tmp_path / "a.md").write_text("see ../shared/DESIGN.md\n")  # the check itself finds such a line
-    assert references_outside(["a.md"], tmp_path) == ["a.md:1"]
+    (tmp_path / "docs").mkdir()
+    two_up = "/".join(["..", "..", "notes", "spec.md"])  # spelt in parts: this file must not hold such a path itself
+    (tmp_path / "docs" / "a.md").write_text(f"see ../README.md\nsee {two_up}\n")
+    assert references_outside(["docs/a.md"], tmp_path) == ["docs/a.md:2"]  # the first stays inside
