@@ -15,6 +15,7 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from chord.geometry.mesh import face_parts
 from chord.objects.categories import Category, get_category
 
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl")
@@ -79,11 +80,10 @@ def _load(path: Path) -> trimesh.Trimesh:
 
 
 def face_components(mesh: trimesh.Trimesh) -> tuple[int, np.ndarray]:
-    """Number of edge-connected face components and the (F,) component label of each face."""
-    n = len(mesh.faces)
-    adj = mesh.face_adjacency
-    graph = coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(n, n))
-    return connected_components(graph, directed=False)
+    """Number of edge-connected face components and the (F,) component label of each face
+    (:func:`chord.geometry.mesh.face_parts`)."""
+    label = face_parts(mesh.faces)
+    return (int(label.max()) + 1 if len(label) else 0), label
 
 
 def boundary_loop_count(mesh: trimesh.Trimesh) -> int:
