@@ -45,6 +45,7 @@ from chord.config import Config, setting
 from chord.data.augment import hand_crop
 from chord.data.comic import ComicDataset
 from chord.hand import load_hand_model
+from chord.hand.ik import kabsch
 from chord.io.atomic import atomic_path
 from chord.metrics.pose import mpjpe_mm, rotation_error_deg
 from chord.models.batches import collate, preceding_sample
@@ -102,15 +103,14 @@ def training_references(root: str | Path) -> dict:
 
 def procrustes_aligned(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
     """(J,3) ``pred`` moved by the similarity (rotation, translation, uniform scale) that best fits it to
-    ``gt`` (J,3) in least squares (Umeyama 1991), as PA-MPJPE aligns keypoints."""
+    ``gt`` (J,3) in least squares (Umeyama 1991), as PA-MPJPE aligns keypoints: the rotation is the rigid fit's
+    (:func:`chord.hand.ik.kabsch`; a scale does not change it), the scale the least-squares one given it."""
     p, g = pred.double(), gt.double()
+    R, _ = kabsch(p[None], g[None])
     p0, g0 = p - p.mean(0), g - g.mean(0)
-    U, S, Vt = torch.linalg.svd(g0.T @ p0)
-    d = torch.ones(3, dtype=p.dtype)
-    d[2] = torch.sign(torch.linalg.det(U @ Vt))
-    R = U @ torch.diag(d) @ Vt
-    scale = (S * d).sum() / p0.pow(2).sum().clamp_min(1e-30)
-    return (scale * p0 @ R.T + g.mean(0)).to(pred.dtype)
+    turned = p0 @ R[0].T
+    scale = (turned * g0).sum() / p0.pow(2).sum().clamp_min(1e-30)
+    return (scale * turned + g.mean(0)).to(pred.dtype)
 
 
 def _keypoint_errors(pred: torch.Tensor, gt: torch.Tensor) -> dict[str, float]:
