@@ -1,9 +1,15 @@
 """Signed distance to a triangle mesh: exact queries, a torch autograd wrapper, DeepSDF samples, a cache.
 
-Distances come from an ``igl.AABB`` tree (exact point-to-triangle distance); the sign from the
-generalized winding number (``igl.fast_winding_number``; > 0.5 means inside), which stays right
-away from the holes of a mesh that is not watertight. Faces must be oriented outwards (positive
-volume); the signed distance is negative inside. Everything is in the mesh's frame and units
+Distances come from an ``igl.AABB`` tree (exact point-to-triangle distance). The sign, on a
+closed, consistently oriented mesh, comes from the angle-weighted pseudonormal at the closest
+point (Baerentzen & Aanaes 2005: the face's normal inside a face, the sum of the two faces'
+normals on an edge, the angle-weighted vertex normal at a vertex; ``(p - c) . n < 0`` means
+inside), which costs almost nothing beyond the distance query. Elsewhere it comes from the
+generalized winding number (``igl.FastWindingNumberBVH``; > 0.5 means inside), which stays
+right away from the holes of a mesh that is not watertight: for a mesh that is not closed, and,
+on a closed mesh, for the few points whose pseudonormal test is unsure (closest face a
+near-degenerate sliver or next to one, or ``p - c`` almost tangent to the surface). Faces must
+be oriented outwards (positive volume); the signed distance is negative inside. Everything is in the mesh's frame and units
 (metres, canonical object frame in this project).
 """
 
@@ -25,6 +31,9 @@ import trimesh
 from chord.io.atomic import atomic_path
 
 _EPS_DIR = 1e-7  # below this |p - c| (m) the gradient falls back to the closest face's normal
+_SLIVER = 1e-4  # a face with 2 * area / longest edge^2 below this has no reliable normal
+_BARY_TOL = 1e-9  # a closest point's barycentric coordinate below this puts it on an edge or vertex
+_SURE_COS = 1e-3  # the pseudonormal test decides where |cos(p - c, n)| is at least this
 _CACHE_VERSION = 1
 
 
@@ -77,6 +86,7 @@ class MeshSDF:
         norm = np.linalg.norm(n, axis=1, keepdims=True)
         # degenerate faces get a zero normal (they are never the unique closest face in practice)
         self.face_normals = np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+        self._pseudo = _Pseudonormals.of(self.vertices, self.faces, self.face_normals, norm[:, 0])
 
     def winding_number(self, points) -> np.ndarray:
         """(N,) generalized winding numbers of (N,3) points (about 1 inside, 0 outside)."""
@@ -89,8 +99,22 @@ class MeshSDF:
         return np.asarray(self._winding.winding_number(P, 2.0), dtype=np.float64)
 
     def inside(self, points) -> np.ndarray:
-        """(N,) bool: winding number > 0.5 for (N,3) points."""
-        return self.winding_number(points) > 0.5
+        """(N,) bool: inside the mesh, for (N,3) points (the module docstring says how it is decided)."""
+        P = _as_points(points)
+        if self._pseudo is None:
+            return self.winding_number(P) > 0.5
+        _, face, closest = self.closest(P)
+        return self._inside_at(P, face, closest)
+
+    def _inside_at(self, P: np.ndarray, face: np.ndarray, closest: np.ndarray) -> np.ndarray:
+        """(N,) bool inside for (N,3) points whose closest faces (N,) and points (N,3) are known."""
+        if self._pseudo is None:
+            return self.winding_number(P) > 0.5
+        inside, sure = self._pseudo.inside(self.vertices, self.faces, P, face, closest)
+        if not sure.all():
+            unsure = ~sure
+            inside[unsure] = self.winding_number(P[unsure]) > 0.5
+        return inside
 
     def closest(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Closest surface points of (N,3) points.
@@ -116,7 +140,7 @@ class MeshSDF:
         """
         P = _as_points(points)
         sqrd, face, closest = self.closest(P)
-        sign = np.where(self.inside(P), -1.0, 1.0)
+        sign = np.where(self._inside_at(P, face, closest), -1.0, 1.0)
         dist = np.sqrt(np.maximum(sqrd, 0.0))
         diff = P - closest
         far = dist > _EPS_DIR
@@ -127,6 +151,76 @@ class MeshSDF:
     def signed_distance(self, points) -> np.ndarray:
         """(N,) signed distances of (N,3) points (negative inside)."""
         return self.query(points)[0]
+
+
+@dataclass
+class _Pseudonormals:
+    """Angle-weighted pseudonormals of a closed, consistently oriented mesh (not unit length).
+
+    Attributes:
+        edge: (F,3,3) the normal of face f's edge k (from corner k to corner k+1): the sum of its
+            two faces' unit normals.
+        vertex: (V,3) each vertex's incident unit face normals weighted by the face's angle there.
+        unsure: (F,) bool faces where the test does not decide: slivers and faces sharing a vertex
+            with one.
+    """
+
+    edge: np.ndarray
+    vertex: np.ndarray
+    unsure: np.ndarray
+
+    @classmethod
+    def of(cls, V: np.ndarray, F: np.ndarray, normals: np.ndarray, twice_area: np.ndarray) -> _Pseudonormals | None:
+        """The pseudonormals of (V,3), (F,3), given (F,3) unit face normals and (F,) twice the areas;
+        ``None`` unless every directed edge appears once and its reverse once (closed, oriented)."""
+        tail, head = F.reshape(-1), np.roll(F, -1, axis=1).reshape(-1)  # directed edge 3f+k: corner k -> k+1
+        key, reverse = tail * len(V) + head, head * len(V) + tail
+        order = np.argsort(key, kind="stable")
+        sorted_key = key[order]
+        if len(np.unique(sorted_key)) != len(key):
+            return None
+        pos = np.minimum(np.searchsorted(sorted_key, reverse), len(key) - 1)
+        if not np.array_equal(sorted_key[pos], reverse):
+            return None
+        twin_face = order[pos] // 3
+        edge = (normals[np.arange(len(key)) // 3] + normals[twin_face]).reshape(-1, 3, 3)
+        tri = V[F]
+        longest = np.max([np.sum((tri[:, (k + 1) % 3] - tri[:, k]) ** 2, axis=1) for k in range(3)], axis=0)
+        sliver = twice_area < _SLIVER * np.maximum(longest, np.finfo(float).tiny)
+        vertex = np.zeros_like(V)
+        for k in range(3):
+            u, w = tri[:, (k + 1) % 3] - tri[:, k], tri[:, (k + 2) % 3] - tri[:, k]
+            angle = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.sum(u * w, axis=1))
+            np.add.at(vertex, F[:, k], np.where(sliver, 0.0, angle)[:, None] * normals)
+        near_sliver = np.zeros(len(V), bool)
+        near_sliver[F[sliver].reshape(-1)] = True
+        return cls(edge=edge, vertex=vertex, unsure=near_sliver[F].any(axis=1))
+
+    def inside(self, V: np.ndarray, F: np.ndarray, P: np.ndarray, face: np.ndarray,
+               closest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) bool inside and (N,) bool sure for (N,3) points with closest faces (N,) and points (N,3)."""
+        a, b, c = (V[F[face, k]] for k in range(3))
+        e0, e1, q = b - a, c - a, closest - a
+        d00, d01, d11 = np.sum(e0 * e0, 1), np.sum(e0 * e1, 1), np.sum(e1 * e1, 1)
+        d20, d21 = np.sum(q * e0, 1), np.sum(q * e1, 1)
+        den = d00 * d11 - d01 * d01
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bv, bw = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+        bary = np.stack([1.0 - bv - bw, bv, bw], axis=1)
+        on_zero = bary < _BARY_TOL
+        zeros = on_zero.sum(axis=1)
+        normal = np.cross(e0, e1)  # inside the face: the face's own normal
+        on_edge = zeros == 1  # the coordinate of corner k vanishes: the edge from corner k+1 to k+2
+        k = np.argmax(on_zero[on_edge], axis=1)
+        normal[on_edge] = self.edge[face[on_edge], (k + 1) % 3]
+        on_vertex = zeros >= 2
+        corner = np.argmax(bary[on_vertex], axis=1)
+        normal[on_vertex] = self.vertex[F[face[on_vertex], corner]]
+        d = P - closest
+        dot = np.sum(d * normal, axis=1)
+        scale = np.linalg.norm(d, axis=1) * np.linalg.norm(normal, axis=1)
+        sure = np.isfinite(bary).all(axis=1) & ~self.unsure[face] & (np.abs(dot) >= _SURE_COS * scale) & (scale > 0)
+        return dot < 0, sure
 
 
 class _SdfFunction(torch.autograd.Function):

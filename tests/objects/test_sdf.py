@@ -4,7 +4,14 @@ import torch
 import trimesh
 
 import chord.objects.sdf as sdf_mod
-from chord.objects.sdf import MeshSDF, cached_sdf_samples, sample_sdf, sdf_cache_key, sdf_torch
+from chord.objects.sdf import (
+    MeshSDF,
+    cached_sdf_samples,
+    sample_sdf,
+    sample_surface_points,
+    sdf_cache_key,
+    sdf_torch,
+)
 
 R = 0.05
 HALF = np.array([0.05, 0.03, 0.02])  # box half extents (m)
@@ -176,3 +183,31 @@ def test_cache_hit_miss_and_corrupt_file(sphere, tmp_path, monkeypatch):
         cached_sdf_samples(sphere, tmp_path, **args)  # the rewritten file reads back
     with pytest.raises(ValueError, match="bad sample_sdf arguments"):
         cached_sdf_samples(sphere, tmp_path, n_pts=5)
+
+
+def test_closed_mesh_sign_from_pseudonormals_matches_exact_winding_number():
+    import igl
+
+    from chord.objects.categories import sample_instance
+
+    mesh = sample_instance("mug", 1).mesh  # handle and cavity, and a few near-degenerate slivers
+    msdf = MeshSDF(mesh)
+    assert msdf._pseudo is not None and msdf._pseudo.unsure.any()
+    rng = np.random.default_rng(3)
+    surface = sample_surface_points(msdf.vertices, msdf.faces, 4000, rng)
+    sliver_centres = mesh.triangles_center[msdf._pseudo.unsure]
+    p = np.concatenate([surface + rng.normal(0, 0.002, surface.shape),
+                        np.repeat(sliver_centres, 20, 0) + rng.normal(0, 0.002, (20 * len(sliver_centres), 3))])
+    exact = igl.winding_number(msdf.vertices, msdf.faces, p) > 0.5
+    np.testing.assert_array_equal(msdf.inside(p), exact)
+    sdf = msdf.signed_distance(p)
+    np.testing.assert_array_equal(sdf < 0, exact & (sdf != 0))
+
+
+def test_open_mesh_takes_the_winding_number(sphere):
+    open_faces = np.delete(sphere.faces, [0, 1], axis=0)
+    assert MeshSDF(sphere)._pseudo is not None
+    assert MeshSDF(sphere.vertices, open_faces)._pseudo is None
+    flipped = sphere.faces.copy()
+    flipped[0] = flipped[0, ::-1]  # one face against its neighbours: not consistently oriented
+    assert MeshSDF(sphere.vertices, flipped)._pseudo is None
