@@ -285,12 +285,20 @@ def synthesize_grasps(
     def full_angles():
         return torch.cat([torch.zeros(B, 1, 3), fingers], dim=1)
 
-    def posed():
+    rigid_hand = None  # the articulated hand while the finger angles are held (stage 1): posed once
+
+    def articulated():
+        """Hand vertices (B,V,3) and the 16 joints and 5 tips (B,21,3) in the hand's own frame."""
+        if rigid_hand is not None:
+            return rigid_hand
         out = hand.articulate(anatomical_to_pose(full_angles(), limits), shape)
+        return out.vertices, torch.cat([out.transforms[:, :, :3, 3], out.vertices[:, hand.tip_vertex_ids]], dim=1)
+
+    def posed():
+        vertices, keypoints = articulated()
         R = axis_angle_to_matrix(omega) @ R0
-        keypoints = torch.cat([out.transforms[:, :, :3, 3], out.vertices[:, hand.tip_vertex_ids]], dim=1)
         shift = (t0 + delta)[:, None]
-        return out.vertices @ R.transpose(1, 2) + shift, keypoints @ R.transpose(1, 2) + shift
+        return vertices @ R.transpose(1, 2) + shift, keypoints @ R.transpose(1, 2) + shift
 
     def capsule_distance(surface_pts, a, ab):
         """Distance of points (..., 3) to the segments ``a + [0,1] ab`` (..., 3)."""
@@ -349,7 +357,10 @@ def synthesize_grasps(
 
     rigid = [{"params": [omega], "lr": s.lr_rot}, {"params": [delta], "lr": s.lr_transl}]
     joints = [{"params": [fingers], "lr": s.lr_angles}]
+    with torch.no_grad():  # stage 1 moves the hand rigidly: the same articulation at every step
+        rigid_hand = articulated()
     run(s.approach_iters, rigid, grid, s.w_penetration, False)
+    rigid_hand = None
     run(s.close_iters, rigid + joints, grid, s.w_penetration, True)
 
     band = SETTLE_BAND_SPACINGS * grid.spacing
