@@ -6,7 +6,8 @@ rotatable 3D view of the object (blue) and the hand (skin), downloads of both me
 metres) and a status line. Every request runs :func:`chord.recon.photo.reconstruct_image` with the
 networks :func:`build_app` loaded once, one request at a time (the models are not thread-safe), each
 writing into a new temporary folder. Bad input (no image, an unreadable file, no hand, malformed
-intrinsics) is a message in the status line. Nothing is fetched from the internet: gradio's
+intrinsics) is a message in the status line. Without intrinsics in the box the camera comes from the photo's
+EXIF, else the default guess (:func:`chord.recon.camera.photo_camera`); the status line names its source. Nothing is fetched from the internet: gradio's
 analytics are off and its front end (with local fonts) is served by the app itself.
 """
 
@@ -35,9 +36,10 @@ from PIL import Image  # noqa: E402
 
 from chord.data.comic_format import read_sample  # noqa: E402
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
+from chord.recon.camera import photo_camera  # noqa: E402
 from chord.recon.landmarks import HandLandmarker  # noqa: E402
 from chord.recon.loading import LoadedModels  # noqa: E402
-from chord.recon.photo import NoHandError, image_tensor, parse_intrinsics, read_photo, reconstruct_image  # noqa: E402
+from chord.recon.photo import NoHandError, image_tensor, read_photo, reconstruct_image  # noqa: E402
 from chord.recon.pipeline import PRESETS, ReconConfig, Reconstructor  # noqa: E402
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, write_reconstruction  # noqa: E402
 
@@ -160,12 +162,12 @@ def build_app(models: LoadedModels, landmarker_path: str | Path | None = None,
             return *nothing, NO_IMAGE
         try:
             rgb = read_upload(photo_file)
-            K = parse_intrinsics(intrinsics, rgb.shape[1], rgb.shape[0])
+            camera = photo_camera(photo_file.get("path"), rgb.shape[1], rgb.shape[0], intrinsics, "intrinsics box")
         except ValueError as e:
             return *nothing, str(e)
         if landmarker is None:
             return *nothing, f"The app cannot find hands: {landmarker_problem}"
-        rgb, K = shrink(rgb, K)
+        rgb, K = shrink(rgb, camera.K)
         with lock:
             start = time.perf_counter()
             try:
@@ -183,7 +185,7 @@ def build_app(models: LoadedModels, landmarker_path: str | Path | None = None,
         names = ("object.ply", "object.obj", "hand.ply", "hand.obj")
         files = [str(out / n) for n in names if (out / n).is_file()]
         side = "left hand (reconstructed mirrored)" if photo.left else "right hand"
-        pose = f"object pose: {photo.object_pose_source}"
+        pose = f"object pose: {photo.object_pose_source}; camera: {camera.source}"
         if photo.mesh is None:
             status = f"No object surface found ({photo.message}); showing the hand only. {seconds}; {side}; {pose}."
         else:
@@ -202,7 +204,7 @@ def build_app(models: LoadedModels, landmarker_path: str | Path | None = None,
                 category = gr.Dropdown(categories, value="bottle" if "bottle" in categories else categories[0],
                                        label="Category")
                 intrinsics = gr.Textbox(label="Intrinsics fx,fy,cx,cy (pixels)", value="",
-                                        placeholder="empty: a 32 mm-equivalent lens (focal 0.9 x the longer side)")
+                                        placeholder="empty: the photo's EXIF, else a 32 mm-equivalent lens (0.9 x the longer side)")
                 button = gr.Button("Reconstruct", variant="primary")
                 if examples:
                     gr.Examples(examples, [image, category, intrinsics],

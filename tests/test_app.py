@@ -24,8 +24,8 @@ gradio_client = pytest.importorskip("gradio_client")
 from chord.app import NO_HAND, NO_IMAGE, shrink, write_glb  # noqa: E402
 from chord.cli import main  # noqa: E402
 from chord.demo import SHIPPED_EXAMPLES  # noqa: E402
+from chord.recon.camera import parse_intrinsics  # noqa: E402
 from chord.recon.landmarks import default_bundle  # noqa: E402
-from chord.recon.photo import parse_intrinsics  # noqa: E402
 
 # gradio 6.33's queue statistics on pandas 3 (gradio's own code, every request)
 pytestmark = pytest.mark.filterwarnings("ignore::pandas.errors.Pandas4Warning")

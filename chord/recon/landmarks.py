@@ -127,6 +127,16 @@ class HandLandmarks:
     right: bool
     score: float
 
+    @property
+    def box(self) -> np.ndarray:
+        """(4,) the landmarks' box ``(x0, y0, x1, y1)`` in pixels."""
+        return np.concatenate([self.uv.min(0), self.uv.max(0)])
+
+    @property
+    def side(self) -> str:
+        """``"right"`` or ``"left"``: the hand as seen in the image as given."""
+        return "right" if self.right else "left"
+
 
 class HandLandmarker:
     """MediaPipe's hand landmarker on RGB images (use as a context manager, or call :meth:`close`).

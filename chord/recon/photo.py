@@ -13,10 +13,12 @@ category (camera frame of the photo, metres):
    prior (:func:`chord.geometry.camera.hand_centred_box`), resampled to their image size;
 4. G_N and G_S on the crop (:class:`chord.recon.pipeline.Reconstructor`).
 
-Without intrinsics the camera has focal length :data:`DEFAULT_FOCAL` times the photo's longer
-side and its principal point at the centre (a 32 mm lens in 35 mm-film terms; the training
-renders' cameras span 0.75-1.1, phones' main cameras are about 0.75): CHORD's meshes are
-only as metric as that guess, so give ``K`` when it is known.
+The photo's camera (given, from its EXIF, or a default guess) is :mod:`chord.recon.camera`'s.
+
+With several hands in the photo, :func:`choose_hand` picks the one reconstructed: by default
+the largest in the image (the diagonal of its landmarks' box), which in a photo of a held
+object is the holding hand, nearest the camera; or the one the caller names by its index
+or its side.
 """
 
 from __future__ import annotations
@@ -32,14 +34,12 @@ import trimesh
 from chord.data.augment import warp_image
 from chord.geometry.camera import crop_intrinsics, hand_centred_box, project
 from chord.hand import HandModel
-from chord.io.validate import check_intrinsics, read_image
+from chord.io.validate import read_image
 from chord.models.iknet import IKNet, keypoints_to_hand
+from chord.recon.camera import default_intrinsics
 from chord.recon.landmarks import HandLandmarker, HandLandmarks, bone_length_sum, lift_landmarks, mirror_landmarks
 from chord.recon.loading import LoadedModels, networks_needed
 from chord.recon.pipeline import Estimate, Reconstruction, Reconstructor, estimate_from_image, hand_estimate
-
-DEFAULT_FOCAL = 0.9
-"""Focal length of a photo of unknown intrinsics, in units of its longer side."""
 
 
 class NoHandError(ValueError):
@@ -56,32 +56,6 @@ def read_photo(path) -> np.ndarray:
         that is refused.
     """
     return read_image(path)
-
-
-def default_intrinsics(width: int, height: int, focal: float = DEFAULT_FOCAL) -> np.ndarray:
-    """(3,3) K of a ``width`` x ``height`` photo: ``f = focal * max(width, height)``, centred principal point."""
-    f = focal * max(width, height)
-    return np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
-
-
-def parse_intrinsics(text: str | None, width: int, height: int) -> np.ndarray:
-    """(3,3) K from ``"fx,fy,cx,cy"`` (pixels); empty: :func:`default_intrinsics`.
-
-    Raises:
-        ValueError: not four numbers, or intrinsics :func:`chord.io.validate.check_intrinsics` refuses
-        (NaN or inf, a focal length not positive or absurdly long, a principal point far outside the image).
-    """
-    if not (text or "").strip():
-        return default_intrinsics(width, height)
-    try:
-        fx, fy, cx, cy = (float(v) for v in text.replace(" ", "").split(","))
-    except ValueError:
-        raise ValueError(f"Intrinsics must be four numbers fx,fy,cx,cy (pixels), got {text!r}.") from None
-    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    try:
-        return check_intrinsics(K, width, height, name="Intrinsics")
-    except ValueError as e:
-        raise ValueError(f"{e} (got {text!r}).") from None
 
 
 def mirror_intrinsics(K: np.ndarray, width: int) -> np.ndarray:
@@ -154,7 +128,9 @@ class PhotoReconstruction:
     """One image's result, camera frame of the image as given: ``mesh`` (None when no surface was found),
     ``hand_mesh``, ``K`` (3,3), the ``landmarks`` used (None where the hand did not come from them), whether the
     hand was ``left`` (mirrored), the crop ``box`` (x0, y0, x1, y1) in the (mirrored, for a left hand) image,
-    where the object pose came from (``object_pose_source``), timings and a ``message`` when no surface was found."""
+    where the object pose came from (``object_pose_source``), timings, a ``message`` when no surface was found, and
+    every hand the landmarker found (``hands``, most confident first; empty where the hand did not come from the
+    landmarks) with the index of the one used (``hand_index``; None likewise)."""
 
     mesh: trimesh.Trimesh | None
     hand_mesh: trimesh.Trimesh
@@ -166,6 +142,8 @@ class PhotoReconstruction:
     estimate: Estimate
     seconds: dict = field(default_factory=dict)
     message: str = ""
+    hands: list[HandLandmarks] = field(default_factory=list)
+    hand_index: int | None = None
 
 
 def source_names(hand_from: str | GivenHand, object_from: str | np.ndarray) -> tuple[str, str]:
@@ -184,20 +162,59 @@ def source_names(hand_from: str | GivenHand, object_from: str | np.ndarray) -> t
     return hand, obj
 
 
-def _detect(rgb: np.ndarray, landmarker: HandLandmarker | str | Path | None) -> HandLandmarks:
-    """The first hand MediaPipe finds (a landmarker, or the path of its bundle, opened for this image only).
+HAND_SIDES = ("left", "right")
+"""The sides :func:`choose_hand` can be asked for (MediaPipe's handedness, in the image as given)."""
+
+
+class HandChoiceError(ValueError):
+    """The hand asked for is not among those the landmarker found."""
+
+
+def describe_hands(hands: list[HandLandmarks]) -> str:
+    """One line naming detected hands: ``#0 right (score 0.97, box 12,30-200,240 px), #1 ...``."""
+    return ", ".join(f"#{i} {h.side} (score {h.score:.2f}, box {'{:.0f},{:.0f}-{:.0f},{:.0f}'.format(*h.box)} px)"
+                     for i, h in enumerate(hands))
+
+
+def choose_hand(hands: list[HandLandmarks], index: int | None = None, side: str | None = None) -> int:
+    """The index into ``hands`` (as the landmarker returns them, most confident first) of the hand to reconstruct:
+    ``index`` when given; else, of the hands on ``side`` (``"left"`` / ``"right"``; any side when None), the
+    largest in the image (its landmarks' box diagonal; the holding hand is the one nearest the camera), the more
+    confident of equal ones.
 
     Raises:
-        NoHandError: no hand. FileNotFoundError / ImportError / ValueError: no bundle, no mediapipe, a bad bundle.
+        NoHandError: no hands. HandChoiceError: no hand ``index``, or none on ``side`` (the message names the hands
+        found). ValueError: both ``index`` and ``side``, or a side that is not one of :data:`HAND_SIDES`.
     """
-    if isinstance(landmarker, HandLandmarker):
-        hands = landmarker.detect(rgb)
-    else:
-        with HandLandmarker(landmarker) as opened:
-            hands = opened.detect(rgb)
+    if index is not None and side is not None:
+        raise ValueError("choose the hand by its index or by its side, not both")
+    if side is not None and side not in HAND_SIDES:
+        raise ValueError(f"a hand's side is {' or '.join(HAND_SIDES)}, not {side!r}")
     if not hands:
         raise NoHandError("no hand found in the photo (MediaPipe's hand landmarker saw none)")
-    return hands[0]
+    found = f"MediaPipe found {len(hands)} hand{'s' if len(hands) > 1 else ''}: {describe_hands(hands)}"
+    if index is not None:
+        if not 0 <= index < len(hands):
+            raise HandChoiceError(f"no hand #{index}: {found}")
+        return index
+    candidates = [i for i, h in enumerate(hands) if side is None or h.side == side]
+    if not candidates:
+        raise HandChoiceError(f"no {side} hand: {found}")
+    size = lambda i: float(np.linalg.norm(hands[i].box[2:] - hands[i].box[:2]))  # noqa: E731
+    return max(candidates, key=lambda i: (size(i), hands[i].score, -i))
+
+
+def _detect(rgb: np.ndarray, landmarker: HandLandmarker | str | Path | None) -> list[HandLandmarks]:
+    """The hands MediaPipe finds, most confident first (a landmarker, or the path of its bundle, opened for this
+    image only).
+
+    Raises:
+        FileNotFoundError / ImportError / ValueError: no bundle, no mediapipe, a bad bundle.
+    """
+    if isinstance(landmarker, HandLandmarker):
+        return landmarker.detect(rgb)
+    with HandLandmarker(landmarker) as opened:
+        return opened.detect(rgb)
 
 
 def _preceding_estimate(models: LoadedModels, image: torch.Tensor, K: np.ndarray, category: str,
@@ -213,8 +230,8 @@ def _preceding_estimate(models: LoadedModels, image: torch.Tensor, K: np.ndarray
 
 def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstructor, models: LoadedModels,
                       hand_from: str | GivenHand = "landmarks", object_from: str | np.ndarray = "grasp",
-                      K: np.ndarray | None = None,
-                      landmarker: HandLandmarker | str | Path | None = None) -> PhotoReconstruction:
+                      K: np.ndarray | None = None, landmarker: HandLandmarker | str | Path | None = None,
+                      hand_index: int | None = None, hand_side: str | None = None) -> PhotoReconstruction:
     """Reconstruct the held object of an (H,W,3) uint8 RGB image (see the module docstring).
 
     Args:
@@ -228,14 +245,18 @@ def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstruct
         K: (3,3) intrinsics (default :func:`default_intrinsics`).
         landmarker: for ``hand_from="landmarks"``: an open :class:`HandLandmarker`, or its bundle's path (None:
             the default bundle), opened for this image.
+        hand_index, hand_side: which of several detected hands (:func:`choose_hand`; default the largest).
     Raises:
-        NoHandError: no hand in the photo. ValueError: a category the weights do not know; an unknown source, or
-        one whose network ``models`` lacks; a given pose with a left hand.
+        NoHandError: no hand in the photo. HandChoiceError: no hand of that index or side. ValueError: a category
+        the weights do not know; an unknown source, or one whose network ``models`` lacks; a given pose with a left
+        hand; a hand index or side without ``hand_from="landmarks"``.
     """
     if category not in reconstructor.models.priors:
         m = reconstructor.models
         raise ValueError(f"the weights know no {category!r} (they have {', '.join(m.categories)})")
     hand_source, object_source = source_names(hand_from, object_from)
+    if (hand_index is not None or hand_side is not None) and hand_source != "landmarks":
+        raise ValueError("a hand index or side chooses among MediaPipe's hands: it needs the hand from landmarks")
     config = reconstructor.config
     for name in sorted(networks_needed(hand_source, object_source, config.hand_pose.ik) - {"chord"}):
         if getattr(models, name.replace("-", "_")) is None:
@@ -243,10 +264,12 @@ def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstruct
                              f"{name} network, which was not loaded")
     H, W = rgb.shape[:2]
     K = default_intrinsics(W, H) if K is None else np.asarray(K, np.float64)
-    seconds, landmarks, left, K_work = {}, None, False, K
+    seconds, landmarks, hands, chosen, left, K_work = {}, None, [], None, False, K
     start = time.perf_counter()
     if hand_source == "landmarks":
-        landmarks = work_landmarks = _detect(rgb, landmarker)
+        hands = _detect(rgb, landmarker)
+        chosen = choose_hand(hands, hand_index, hand_side)
+        landmarks = work_landmarks = hands[chosen]
         seconds["landmarks"] = time.perf_counter() - start
         left = not landmarks.right
         if left and object_source == "given":
@@ -281,4 +304,4 @@ def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstruct
         hand_mesh = mirror_mesh(hand_mesh)
         mesh = mirror_mesh(mesh) if mesh is not None else None
     return PhotoReconstruction(mesh, hand_mesh, K, landmarks, left, box, source, estimate,
-                               {**seconds, **rec.seconds}, rec.message)
+                               {**seconds, **rec.seconds}, rec.message, hands, chosen)

@@ -19,6 +19,7 @@ from chord.io.atomic import atomic_path
 from chord.viz.recon import HAND_RGB, OBJECT_RGB, TARGET_RGB
 
 PLOTLY_JS = "plotly.min.js"
+REPORT = "report.html"
 METRIC_LABELS = {"cd_mm2": "CD (mm²)", "f5": "F@5mm", "f10": "F@10mm", "pd_cm": "PD (cm)", "pv_cm3": "PV (cm³)"}
 
 
@@ -52,7 +53,7 @@ _PAGE = """<!DOCTYPE html>
 <style>
 body {{ font-family: sans-serif; margin: 1.5em; color: #222; }}
 .example {{ display: flex; gap: 1em; align-items: flex-start; border-top: 1px solid #ccc; padding: 1em 0; }}
-.example img {{ width: 256px; height: 256px; image-rendering: auto; }}
+.example img {{ width: 256px; height: 256px; object-fit: contain; image-rendering: auto; }}
 .view {{ width: 420px; height: 360px; }}
 table {{ border-collapse: collapse; }} td, th {{ padding: 2px 8px; text-align: right; }}
 th {{ text-align: left; }}
@@ -72,7 +73,9 @@ for (const [id, traces] of Object.entries(scenes)) {{
 """
 
 
-def _metrics_table(metrics: dict, reference: dict | None) -> str:
+def _metrics_table(metrics: dict | None, reference: dict | None) -> str:
+    if metrics is None:  # nothing to score against (a photo)
+        return ""
     head = "<tr><th></th><th>CHORD</th>" + ("<th>prior at pose</th>" if reference else "") + "</tr>"
     rows = []
     for key, label in METRIC_LABELS.items():
@@ -84,12 +87,13 @@ def _metrics_table(metrics: dict, reference: dict | None) -> str:
 
 
 def write_report(out: str | Path, examples: list[dict], title: str = "chord reconstructions", intro: str = "") -> Path:
-    """Write ``out/report.html`` (and ``out/plotly.min.js``), atomically.
+    """Write ``out/report.html`` (:data:`REPORT`; and ``out/plotly.min.js``), atomically.
 
     Each example: ``name``, ``image`` and ``overlay`` (paths of PNGs: relative to ``out``, or
-    absolute paths inside it), ``metrics`` (dict of :data:`METRIC_LABELS` keys; may be empty),
+    absolute paths inside it), ``metrics`` (dict of :data:`METRIC_LABELS` keys; empty: no surface was found;
+    None: no ground truth to score against, no table),
     ``reference`` (the prior-at-pose metrics, or None), ``mesh`` (the reconstruction, or None),
-    ``hand``, ``target`` (trimesh, camera frame, metres; target may be None), ``note`` (str, optional).
+    ``hand``, ``target`` (trimesh, camera frame, metres; optional, may be None), ``note`` (str, optional).
     Returns the page's path.
     """
     from plotly.offline import get_plotlyjs
@@ -106,12 +110,12 @@ def write_report(out: str | Path, examples: list[dict], title: str = "chord reco
         name = html.escape(ex["name"])
         note = f"<p>{html.escape(ex['note'])}</p>" if ex.get("note") else ""
         blocks.append(
-            f'<div class="example"><div><h3>{name}</h3>{note}{_metrics_table(ex.get("metrics") or {}, ex.get("reference"))}'
+            f'<div class="example"><div><h3>{name}</h3>{note}{_metrics_table(ex.get("metrics", {}), ex.get("reference"))}'
             f'</div><img src="{html.escape(rel(ex["image"]))}" alt="input {name}">'
             f'<img src="{html.escape(rel(ex["overlay"]))}" alt="overlay {name}">'
             f'<div class="view" id="{view}"></div></div>')
     page = _PAGE.format(title=html.escape(title), intro=html.escape(intro), js=PLOTLY_JS, body="\n".join(blocks),
                         scenes=json.dumps(scenes, separators=(",", ":")))
-    with atomic_path(out / "report.html") as tmp:
+    with atomic_path(out / REPORT) as tmp:
         tmp.write_text(page, encoding="utf-8")
-    return out / "report.html"
+    return out / REPORT

@@ -121,7 +121,7 @@ def test_dataset_sizes_have_upper_bounds_before_anything_is_written(tmp_path, ca
 def test_the_app_refuses_bad_uploads_in_its_status_line(tmp_path, monkeypatch):
     pytest.importorskip("gradio")
     from chord import app
-    from chord.recon.photo import parse_intrinsics
+    from chord.recon.camera import parse_intrinsics
 
     with pytest.raises(ValueError, match="NaN or inf"):
         parse_intrinsics("nan,1,2,3", 64, 64)

@@ -7,6 +7,8 @@ landmarker``; ``.ci/run`` makes it) and skip without them.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import trimesh
@@ -14,8 +16,9 @@ from PIL import Image
 
 from chord.cli import main
 from chord.demo import SHIPPED_EXAMPLES
-from chord.recon.landmarks import default_bundle
-from chord.recon.photo import default_intrinsics, mirror_intrinsics, mirror_mesh
+from chord.recon.camera import default_intrinsics
+from chord.recon.landmarks import HandLandmarks, default_bundle
+from chord.recon.photo import HandChoiceError, NoHandError, choose_hand, mirror_intrinsics, mirror_mesh
 
 needs_landmarker = pytest.mark.skipif(
     not default_bundle().is_file(), reason="needs the hand landmarker: chord setup landmarker (and mediapipe)")
@@ -52,8 +55,11 @@ def test_a_photo_reconstructs_from_the_landmarks_and_the_grasp_pose(tmp_path, ca
     assert main(args + (["--turntable"] if not mirror else [])) == 0
     printed = capsys.readouterr().out
     assert "object pose: grasp pose" in printed and ("left hand, mirrored" in printed) == mirror
+    assert f"camera: fx={float(K.split(',')[0]):.1f} " in printed and "px (--K)" in printed
+    camera = json.loads((out / "camera.json").read_text())
+    assert camera["source"] == "--K" and np.allclose(camera["K"][0][0], float(K.split(",")[0]))
     names = {"object.ply", "object.obj", "hand.ply", "hand.obj", "overlay.png", "two_views.png", "weights.json",
-             ".chord-output"}
+             "camera.json", ".chord-output"}
     assert {p.name for p in out.iterdir()} == names | (set() if mirror else {"turntable.gif"})
     hand = trimesh.load(out / "hand.ply", process=False)
     # MediaPipe's keypoints, lifted and fitted: within 4 cm of the true hand (2.2 cm measured), same side
@@ -92,3 +98,62 @@ def test_malformed_intrinsics_are_a_one_line_error(tmp_path, capsys):
     image, _, _ = _example(tmp_path)
     assert main(["reconstruct", str(image), "--category", "bottle", "--K", "500,500,128", "--out", str(tmp_path / "o")]) == 2
     assert "--K: Intrinsics must be four numbers fx,fy,cx,cy (pixels), got '500,500,128'." in capsys.readouterr().err
+
+
+def _detection(x0: float, y0: float, side: float, right: bool, score: float):
+    """A synthetic detection: 21 landmarks spread over the square box (x0, y0) - (x0 + side, y0 + side)."""
+    t = np.linspace(0.0, 1.0, 21)
+    uv = np.stack([x0 + side * t, y0 + side * t[::-1]], axis=1)
+    return HandLandmarks(uv, np.zeros((21, 3)), right, score)
+
+
+def test_the_largest_hand_is_chosen_unless_an_index_or_a_side_names_another():
+    # most confident first, as the landmarker returns them: a small confident right hand, a large left one
+    hands = [_detection(10, 10, 40, True, 0.98), _detection(100, 50, 150, False, 0.90),
+             _detection(300, 20, 80, False, 0.95)]
+    assert choose_hand(hands) == 1  # the largest (the holding hand, nearest the camera), not the most confident
+    assert choose_hand(hands, side="right") == 0 and choose_hand(hands, side="left") == 1
+    assert choose_hand(hands, index=2) == 2
+    equal = [_detection(0, 0, 50, True, 0.7), _detection(100, 0, 50, True, 0.9)]
+    assert choose_hand(equal) == 1  # equal sizes: the more confident
+    assert np.allclose(hands[1].box, [100, 50, 250, 200]) and hands[1].side == "left"
+    with pytest.raises(HandChoiceError) as e:
+        choose_hand(hands, index=3)
+    assert str(e.value) == ("no hand #3: MediaPipe found 3 hands: #0 right (score 0.98, box 10,10-50,50 px), "
+                            "#1 left (score 0.90, box 100,50-250,200 px), #2 left (score 0.95, box 300,20-380,100 px)")
+    with pytest.raises(HandChoiceError, match=r"^no right hand: MediaPipe found 1 hand: #0 left"):
+        choose_hand(hands[1:2], side="right")
+    with pytest.raises(HandChoiceError, match="no hand #-1"):
+        choose_hand(hands, index=-1)
+    with pytest.raises(NoHandError):
+        choose_hand([], side="left")
+    with pytest.raises(ValueError, match="by its index or by its side, not both"):
+        choose_hand(hands, index=0, side="left")
+
+
+@needs_landmarker
+def test_with_two_hands_found_the_command_names_them_and_refuses_a_hand_not_there(tmp_path, capsys, monkeypatch):
+    from chord.recon.landmarks import HandLandmarker
+
+    real_detect = HandLandmarker.detect
+
+    def two_hands(self, rgb):  # MediaPipe's hand, and a small, more confident left hand in a corner
+        return [_detection(2, 2, 30, False, 0.99), *real_detect(self, rgb)]
+
+    monkeypatch.setattr(HandLandmarker, "detect", two_hands)
+    image, K, true_hand = _example(tmp_path)
+    out = tmp_path / "out"
+    assert main(["reconstruct", str(image), "--category", "bottle", "--K", K, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "2 hands found: #0 left (score 0.99, box 2,2-32,32 px), #1 right (score" in printed
+    assert "; reconstructed #1" in printed and "left hand, mirrored" not in printed
+    hand = trimesh.load(out / "hand.ply", process=False)
+    assert np.linalg.norm(hand.vertices - true_hand, axis=1).mean() < 0.04  # MediaPipe's hand, not the corner one
+    for flags, expected in ((["--hand-index", "2"], "no hand #2: MediaPipe found 2 hands: #0 left"),
+                            (["--hand-side", "right", "--hand-from", "preceding"], "they need --hand-from landmarks")):
+        assert main(["reconstruct", str(image), "--category", "bottle", *flags, "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err
+        assert expected in err and len(err.strip().splitlines()) == 1 and err.startswith("chord: error:")
+    monkeypatch.setattr(HandLandmarker, "detect", lambda self, rgb: real_detect(self, rgb)[:1])  # one right hand
+    assert main(["reconstruct", str(image), "--category", "bottle", "--hand-side", "left", "--out", str(out)]) == 2
+    assert f"{image}: no left hand: MediaPipe found 1 hand: #0 right" in capsys.readouterr().err
