@@ -204,7 +204,7 @@ def test_every_command_is_registered_once_and_explains_every_flag(capsys):
 
     commands = load_commands()
     paths = [c.path for c in commands]
-    assert len(paths) == len(set(paths)) == 24
+    assert len(paths) == len(set(paths)) == 25
     leaves = dict(_leaf_parsers(build_parser()))
     assert set(leaves) == set(paths)  # every command of the parser is one registered command, and back
     for path, parser in leaves.items():

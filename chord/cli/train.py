@@ -1,11 +1,12 @@
-"""``chord train``: the networks (PyTorch Lightning; resumable; CPU or many GPUs): preceding, CHORD, IKNet."""
+"""``chord train``: the networks (PyTorch Lightning; resumable; CPU or many GPUs): preceding, the 2D hand estimator,
+CHORD, IKNet."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
 
-from chord.cli.options import add_run_options
+from chord.cli.options import add_run_options, write_json
 from chord.cli.registry import Settings, command, group, resolve_config
 
 group("train", "train the networks (PyTorch Lightning; resumable; CPU or many GPUs)")
@@ -47,6 +48,49 @@ def cmd_train_preceding(args) -> int:
     experiment = resolve_config(args)
     print_run(args.out, train_preceding(args.data, args.out, experiment, resume=args.resume,
                                         progress=not args.no_progress))
+    return 0
+
+
+def _hand2d_arguments(p) -> None:
+    _data_arguments(p)
+    p.add_argument("--evaluate", choices=("val", "test"), default=None,
+                   help="after training, score the run's best checkpoint (else its last) on this split: the mean and "
+                   "median 2D keypoint error (crop pixels) and root-aligned MPJPE (mm), printed and written to "
+                   "RUN/eval_SPLIT.json (with --resume on a finished run: evaluate it without training)")
+
+
+def _hand2d_presets():
+    from chord.train.hand2d import PRESETS
+
+    return PRESETS
+
+
+@command("train hand2d", help="train the 2D hand estimator: 21 keypoint heatmaps and their depths relative to the wrist",
+         description="Train the 2D hand estimator (chord.models.hand2d: a from-scratch ResNet on the hand crop, "
+         "21 keypoint heatmaps trained towards Gaussians and decoded to sub-pixel positions, and location maps of "
+         "each keypoint's depth relative to the wrist) on the train split of a chord dataset, validating on its val "
+         "split. Logged besides the loss: uv_px (2D error, crop pixels) and mpjpe_rr_mm (root-relative MPJPE after "
+         "lifting with the true wrist depth and K). RUN gets config.yaml, checkpoints/last.ckpt and best.ckpt, CSV "
+         "and TensorBoard logs and logs/curves.png. Presets: cpu (default), tiny (seconds; tests).",
+         arguments=_hand2d_arguments,
+         settings=Settings(_hand2d_presets, "cpu", "train.hand2d",
+                           what="the experiment (Hand2DExperiment: model, augment, train)",
+                           example="train.epochs=10 model.sigma=2 model.backbone.depth=34"))
+def cmd_train_hand2d(args) -> int:
+    """``chord train hand2d``: train the 2D hand estimator on a dataset (and score it with --evaluate)."""
+    from chord.models.hand2d import load_hand2d
+    from chord.train.hand2d import evaluate_hand2d, train_hand2d
+
+    experiment = resolve_config(args)
+    result = train_hand2d(args.data, args.out, experiment, resume=args.resume, progress=not args.no_progress)
+    print_run(args.out, result)
+    if args.evaluate is not None:
+        ckpt = result.best if result.best is not None and result.best.is_file() else result.last
+        report = evaluate_hand2d(load_hand2d(ckpt), args.data, args.evaluate, experiment.categories)
+        write_json(args.out / f"eval_{args.evaluate}.json", {**report, "checkpoint": str(ckpt)})
+        uv, rr = report["uv_px"], report["mpjpe_rr_mm"]
+        print(f"{args.evaluate} split, {report['samples']} samples, {ckpt.name}: 2D error {uv['mean']:.2f} px mean "
+              f"({uv['median']:.2f} median), root-aligned MPJPE {rr['mean']:.1f} mm mean ({rr['median']:.1f} median)")
     return 0
 
 
