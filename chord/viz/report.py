@@ -53,8 +53,8 @@ _PAGE = """<!DOCTYPE html>
 <style>
 body {{ font-family: sans-serif; margin: 1.5em; color: #222; }}
 .example {{ display: flex; gap: 1em; align-items: flex-start; border-top: 1px solid #ccc; padding: 1em 0; }}
-.example img {{ width: 256px; height: 256px; object-fit: contain; image-rendering: auto; }}
-.view {{ width: 420px; height: 360px; }}
+.example img {{ width: 256px; height: 256px; flex: none; object-fit: contain; image-rendering: auto; }}
+.view {{ width: 420px; height: 360px; flex: none; }}
 table {{ border-collapse: collapse; }} td, th {{ padding: 2px 8px; text-align: right; }}
 th {{ text-align: left; }}
 </style></head><body>
