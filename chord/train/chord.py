@@ -80,6 +80,15 @@ class ChordDataConfig(Config):
     """Colour jitter of the training images (geometric augmentations would stale the rendered maps: off)."""
     categories: tuple[str, ...] = ()
     """Train on these categories only (empty: every category of the dataset)."""
+    store: str = ""
+    """Folder for samples prepared on disk: one file per sample (and instance), under a subfolder named by the
+    hash of what they are made from (:func:`samples_key`), so training holds a batch, not the split, in memory
+    and a later run with the same inputs (a resumed run, the next stage's rerun, another bench row) reads them
+    instead of preparing them again. Given, every split goes there; empty, a split of more than
+    ``memory_samples`` samples goes to ``<run folder>/samples`` (beside RUN/gn and RUN/gs)."""
+    memory_samples: int = setting(4000, ge=0)
+    """Without ``store``, splits of at most this many samples are prepared in memory (about 0.45 MB each per
+    variant at 128^2; a large set's 24,000 would need 11 GB)."""
     object_maps: str = setting("gn", choices=("gn", "gt"))
     """G_S's object depth and normal maps in training: 'gn' the run's trained G_N's predictions (RUN/gn, what
     G_S gets at test time), 'gt' the ground truth's."""
@@ -237,8 +246,21 @@ def samples_key(data: str | Path, stage: StageExperiment, categories: list[str],
 
     d = stage.data
     priors = [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior") for c in categories]
-    return json.dumps([str(Path(data).resolve()), fmt.read_manifest(Path(data)).get("sha256sums"), to_dict(d),
+    settings = {k: v for k, v in to_dict(d).items() if k not in ("store", "memory_samples")}  # where, not what
+    return json.dumps([str(Path(data).resolve()), fmt.read_manifest(Path(data)).get("sha256sums"), settings,
                        stage.stage, stage.train.seed, priors, stamp(gn_path) if gn_path else None], sort_keys=True)
+
+
+def samples_store(out: str | Path, data: ChordDataConfig, key: str) -> tuple[Path, int | None]:
+    """Where a stage's samples of ``key`` go on disk, and the split size above which they do (None: always):
+    ``data.store`` (always) or ``<run folder>/samples`` (above ``data.memory_samples``), in a subfolder named by
+    the first 16 hex digits of the key's SHA-256."""
+    import hashlib
+
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    if data.store:
+        return Path(data.store) / digest, None
+    return Path(out).parent / "samples" / digest, data.memory_samples
 
 
 def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resume: bool = False,
@@ -260,13 +282,17 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
         gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
 
+    key = samples_key(data, stage, categories, gn_path)
+    store, memory_samples = samples_store(out, d, key)
+
     def prepare() -> tuple[Dataset, Dataset | None]:
-        train = ChordSamples(data, "train", augment=d.augment, **common)
-        val = validation_samples(data, categories, f"stage {stage.stage}",
-                                 lambda: ChordSamples(data, "val", **{**common, "variants": 1}))
+        train = ChordSamples(data, "train", augment=d.augment, store=store / "train", memory_samples=memory_samples,
+                             **common)
+        val = validation_samples(data, categories, f"stage {stage.stage}", lambda: ChordSamples(
+            data, "val", **{**common, "variants": 1}, store=store / "val", memory_samples=memory_samples))
         return train, val
 
-    train, val = (cache or SampleCache()).get(samples_key(data, stage, categories, gn_path), prepare)
+    train, val = (cache or SampleCache()).get(key, prepare)
     loss = GNLoss(stage.gn) if stage.stage == "gn" else functools.partial(gs_loss, config=stage.gs)
     return fit(lambda: TaskModule(build_network(stage, meshes), loss, t),
                DataModule(train, val, t, collate=collate, tag_epoch=True), stage, out, resume=resume, progress=progress)

@@ -1,5 +1,6 @@
 """The training samples of G_N and G_S: a split of a chord dataset at the networks' resolution,
-with perturbed poses and the maps rendered from them, computed once and held in memory.
+with perturbed poses and the maps rendered from them, computed once and held in memory, or, for a
+split too large for that, written to a store on disk and read back one sample at a time.
 
 Per sample and per perturbation ``variant`` (drawn from ``(seed, variant, sample)``):
 
@@ -19,6 +20,11 @@ prediction from that draw's image and perturbed prior maps, computed once per dr
 renders. At test time the object maps come from G_N; training on its predictions shows G_S
 the same kind of maps (measured in docs/chord.md: with the ground truth's it learns to trust
 maps G_N cannot give it).
+
+The store (``store``): one uncompressed ``.npz`` per sample (``<index>.npz``: its arrays, each variant's
+under ``v<k>/``) and, for G_S, one per instance (``banks/<instance id>.npz``: its SDF samples and its far-field
+bank), each written atomically; a preparation cut short resumes with the files that are missing. About
+0.45 MB per sample and variant at 128^2 (a 24,000-sample split: 11 GB on disk instead of in memory).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from chord.engine.sampling import untag
 from chord.geometry.mesh import bounding_sphere
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
+from chord.io.atomic import atomic_path
 from chord.models.batches import GNBatch, GSBatch, gn_sample, gs_sample
 from chord.models.gn import NormalDepthNet
 from chord.objects.sdf import MeshSDF
@@ -63,6 +70,9 @@ class ChordSamples(Dataset):
         gn: a trained G_N (stage "gs" only): G_S's object maps are its predictions, not the ground truth.
         far_fraction, far_radius: the far-field share of each item's SDF samples and its ball's radius (prior
             radii); see :class:`chord.train.chord.ChordDataConfig`.
+        store: a folder for the prepared samples on disk (see the module docstring; the caller keeps one folder
+            per set of inputs), used when the split has more than ``memory_samples`` samples (None: always);
+            without a store they are held in memory.
     """
 
     FAR_BANK = 8192
@@ -71,7 +81,8 @@ class ChordSamples(Dataset):
     def __init__(self, root: str | Path, split: str, stage: str, size: int, priors: PriorRenderer, hand: HandModel,
                  perturb: PerturbConfig | None = None, variants: int = 1, sdf_points: int = 1024, seed: int = 0,
                  augment: AugmentConfig | None = None, categories: tuple[str, ...] = (), progress: bool = True,
-                 gn: NormalDepthNet | None = None, far_fraction: float = 0.0, far_radius: float = 2.4):
+                 gn: NormalDepthNet | None = None, far_fraction: float = 0.0, far_radius: float = 2.4,
+                 store: str | Path | None = None, memory_samples: int | None = None):
         if stage not in ("gn", "gs"):
             raise ValueError(f"stage must be 'gn' or 'gs', got {stage!r}")
         if gn is not None and stage != "gs":
@@ -84,17 +95,49 @@ class ChordSamples(Dataset):
         self.n_far = int(round(far_fraction * sdf_points)) if stage == "gs" else 0
         perturb = perturb if perturb is not None else PerturbConfig()
         self.gn = gn.eval() if gn is not None else None
-        self.items = [self._prepare(i, priors, hand, perturb) for i in
-                      tqdm(range(len(self.data)), desc=f"preparing {split} ({stage})", disable=not progress, unit="sample")]
-        self.sdf_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self.far_banks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        on_disk = store is not None and (memory_samples is None or len(self.data) > memory_samples)
+        self.store = Path(store) if on_disk else None
+        todo = [i for i in range(len(self.data)) if self.store is None or not self._item_path(i).is_file()]
+        prepared = {}
+        for i in tqdm(todo, desc=f"preparing {split} ({stage})", disable=not progress or not todo, unit="sample"):
+            item = self._prepare(i, priors, hand, perturb)
+            if self.store is None:
+                prepared[i] = item
+            else:
+                _write_arrays(self._item_path(i), _flatten(item))
+        self.items = [prepared[i] for i in range(len(self.data))] if self.store is None else None
+        self.banks: dict[str, dict[str, np.ndarray]] = {}
         if stage == "gs":
             for k, iid in enumerate(self.data.instance_ids):
+                if self.store is not None and self._bank_path(iid).is_file():
+                    continue
                 inst = self.data._instance(iid)
-                self.sdf_banks[iid] = (inst["sdf_points"].astype(np.float32), inst["sdf"].astype(np.float32))
+                bank = {"sdf_points": inst["sdf_points"].astype(np.float32), "sdf": inst["sdf"].astype(np.float32)}
                 if self.n_far:
-                    self.far_banks[iid] = far_field_samples(inst, priors.meshes[str(inst["category"])], far_radius,
-                                                            self.FAR_BANK, np.random.default_rng((seed, k, 3)))
+                    bank["far_points"], bank["far_sdf"] = far_field_samples(
+                        inst, priors.meshes[str(inst["category"])], far_radius, self.FAR_BANK,
+                        np.random.default_rng((seed, k, 3)))
+                if self.store is None:
+                    self.banks[iid] = bank
+                else:
+                    _write_arrays(self._bank_path(iid), bank)
+
+    def _item_path(self, i: int) -> Path:
+        return self.store / f"{i:06d}.npz"
+
+    def _bank_path(self, instance_id: str) -> Path:
+        return self.store / "banks" / f"{instance_id}.npz"
+
+    def _item(self, i: int) -> dict:
+        """Sample ``i``'s prepared item (from memory, or read from the store)."""
+        return self.items[i] if self.store is None else _unflatten(_read_arrays(self._item_path(i)))
+
+    def bank(self, instance_id: str) -> dict[str, np.ndarray]:
+        """An instance's SDF samples (``sdf_points`` (N,3), ``sdf`` (N,)) and, with a far field, its far-field bank
+        (``far_points``, ``far_sdf``): object frame, m, float32 (stage gs)."""
+        if self.store is None:
+            return self.banks[instance_id]
+        return _read_arrays(self._bank_path(instance_id))
 
     def _prepare(self, i: int, priors: PriorRenderer, hand: HandModel, perturb: PerturbConfig) -> dict:
         s = self.data[i]
@@ -142,11 +185,11 @@ class ChordSamples(Dataset):
         return {"obj_depth": out.obj_depth[0].half(), "obj_normal": out.obj_normal[0].half()}
 
     def __len__(self) -> int:
-        return len(self.items)
+        return len(self.data)
 
     def __getitem__(self, k: int) -> GNBatch | GSBatch:
-        i, epoch = untag(k, len(self.items)) if self.augment is not None else (k, 0)
-        item = self.items[i]
+        i, epoch = untag(k, len(self)) if self.augment is not None else (k, 0)
+        item = self._item(i)
         var = item["variants"][epoch % self.variants]
         image = item["image"].float() / 255.0
         if self.augment is not None:
@@ -155,9 +198,10 @@ class ChordSamples(Dataset):
             return self._gn_input(image, var, item)
         maps = var if "obj_depth" in var else item  # G_N's prediction of this draw, else the ground truth
         rng = np.random.default_rng((self.seed, epoch, i, 2))
-        pts, sdf = subsample_sdf(*self.sdf_banks[item["instance_id"]], self.sdf_points - self.n_far, rng)
+        bank = self.bank(item["instance_id"])
+        pts, sdf = subsample_sdf(bank["sdf_points"], bank["sdf"], self.sdf_points - self.n_far, rng)
         if self.n_far:
-            far_pts, far_sdf = subsample_sdf(*self.far_banks[item["instance_id"]], self.n_far, rng)
+            far_pts, far_sdf = subsample_sdf(bank["far_points"], bank["far_sdf"], self.n_far, rng)
             pts, sdf = np.concatenate([pts, far_pts]), np.concatenate([sdf, far_sdf])
         T = item["T_cam_obj"]
         return gs_sample(image, item["K"], var["T_cam_prior"], var["hand_transforms"], var["hand_keypoints"],
@@ -181,3 +225,41 @@ def far_field_samples(instance: dict, prior: trimesh.Trimesh, radius: float, n: 
     points = centre + direction * (radius * r * rng.uniform(0, 1, (n, 1)) ** (1 / 3))  # uniform in the ball
     sdf = MeshSDF(trimesh.Trimesh(instance["vertices"], instance["faces"], process=False)).signed_distance(points)
     return points.astype(np.float32), sdf.astype(np.float32)
+
+
+_STRINGS = ("category", "instance_id")
+
+
+def _flatten(item: dict) -> dict[str, np.ndarray]:
+    """A prepared item as flat numpy arrays: its own under their names, variant ``k``'s under ``v<k>/<name>``."""
+    flat = {k: (np.array(v) if k in _STRINGS else v.numpy()) for k, v in item.items() if k != "variants"}
+    for k, variant in enumerate(item["variants"]):
+        flat.update({f"v{k}/{name}": value.numpy() for name, value in variant.items()})
+    return flat
+
+
+def _unflatten(flat: dict[str, np.ndarray]) -> dict:
+    """The item :func:`_flatten` wrote (tensors, the strings as ``str``, the variants in order)."""
+    item, variants = {}, {}
+    for key, value in flat.items():
+        if "/" in key:
+            k, name = key.split("/", 1)
+            variants.setdefault(int(k[1:]), {})[name] = torch.from_numpy(value)
+        else:
+            item[key] = str(value) if key in _STRINGS else torch.from_numpy(value)
+    item["variants"] = [variants[k] for k in sorted(variants)]
+    return item
+
+
+def _write_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as e:
+        raise ValueError(f"{path}: an unreadable prepared sample ({type(e).__name__}: {e}); delete it and rerun to "
+                         "prepare it again") from None

@@ -102,7 +102,7 @@ def test_gs_items_mix_in_far_field_samples_from_a_ball_around_the_extraction_cub
     prior = meshes[raw["category"]]
     centre = (prior.vertices.min(0) + prior.vertices.max(0)) / 2
     radius = np.linalg.norm(prior.vertices - centre, axis=1).max()
-    bank = ds.far_banks[raw["instance_id"]][0]  # 8192 points, uniform in the ball of 2.4 prior radii
+    bank = ds.bank(raw["instance_id"])["far_points"]  # 8192 points, uniform in the ball of 2.4 prior radii
     reach = np.linalg.norm(bank - centre, axis=1) / radius
     assert reach.max() <= 2.4 + 1e-6 and reach.max() > 2.35  # past the cube's corners (1.3 sqrt(3) = 2.25)
     assert np.median(reach) == pytest.approx(2.4 * 0.5 ** (1 / 3), abs=0.03)  # uniform: half the volume inside
@@ -114,6 +114,33 @@ def test_gs_items_mix_in_far_field_samples_from_a_ball_around_the_extraction_cub
     again = ChordSamples(tiny_dataset, "train", far_fraction=0.25, far_radius=2.4, **common)[0]
     assert torch.equal(again.points_cam, item.points_cam)  # same seed, same draw
     assert len(ChordSamples(tiny_dataset, "train", far_fraction=0.0, **common)[0].points_cam) == 64
+
+
+def test_samples_on_disk_equal_those_in_memory_and_resume(tiny_dataset, tiny_priors, tmp_path, monkeypatch):
+    meshes = prior_meshes(tiny_priors, "dit", ["box", "bottle"])
+    common = dict(stage="gs", size=32, priors=PriorRenderer(meshes), hand=load_hand_model("open"), perturb=PerturbConfig(),
+                  variants=2, sdf_points=64, far_fraction=0.25, progress=False)
+    memory = ChordSamples(tiny_dataset, "train", **common)
+    disk = ChordSamples(tiny_dataset, "train", store=tmp_path / "s", **common)
+    assert memory.store is None and disk.store == tmp_path / "s" and disk.items is None
+    files = sorted((tmp_path / "s").glob("*.npz"))
+    assert len(files) == len(disk) == len(memory) and len(list((tmp_path / "s" / "banks").glob("*.npz"))) > 0
+    for k in range(len(disk)):
+        a, b = memory[k], disk[k]
+        for name in ("image", "T_cam_prior", "hand_depth", "obj_depth", "points_cam", "sdf"):
+            assert torch.equal(getattr(a, name), getattr(b, name)), name
+    # small splits stay in memory below memory_samples
+    assert ChordSamples(tiny_dataset, "train", store=tmp_path / "m", memory_samples=10_000, **common).store is None
+    # resume: only the missing sample is prepared again
+    files[1].unlink()
+    calls = []
+    original = ChordSamples._prepare
+    monkeypatch.setattr(ChordSamples, "_prepare", lambda self, i, *a: calls.append(i) or original(self, i, *a))
+    again = ChordSamples(tiny_dataset, "train", store=tmp_path / "s", **common)
+    assert calls == [1] and torch.equal(again[1].sdf, memory[1].sdf)
+    files[0].write_bytes(b"not an npz")
+    with pytest.raises(ValueError, match=r"000000\.npz: an unreadable prepared sample .*delete it and rerun"):
+        again[0]
 
 
 def _clamped_l1(pred: np.ndarray, target: np.ndarray, clamp: float) -> float:
@@ -216,3 +243,14 @@ def test_gs_stage_asks_for_the_gn_stage_first(tiny_dataset, tiny_priors, tmp_pat
     e = replace(e, data=replace(e.data, object_maps="gn"))
     with pytest.raises(ValueError, match=r"no trained G_N .* train --stage gn first"):
         train_chord(tiny_dataset, tmp_path / "run", e, stage="gs", progress=False)
+
+
+def test_samples_store_location_by_setting(tmp_path):
+    import hashlib
+
+    from chord.train.chord import ChordDataConfig, samples_store
+
+    digest = hashlib.sha256(b"key").hexdigest()[:16]
+    assert samples_store(tmp_path / "run" / "gs", ChordDataConfig(), "key") == (tmp_path / "run" / "samples" / digest, 4000)
+    given = ChordDataConfig(store=str(tmp_path / "shared"), memory_samples=7)
+    assert samples_store(tmp_path / "run" / "gs", given, "key") == (tmp_path / "shared" / digest, None)
