@@ -86,7 +86,7 @@ class ChordDataConfig(Config):
     and a later run with the same inputs (a resumed run, the next stage's rerun, another bench row) reads them
     instead of preparing them again. Given, every split goes there; empty, a split of more than
     ``memory_samples`` samples goes to ``<run folder>/samples`` (beside RUN/gn and RUN/gs)."""
-    memory_samples: int = setting(4000, ge=0)
+    memory_samples: int = setting(4000, ge=0, le=10_000_000)
     """Without ``store``, splits of at most this many samples are prepared in memory (about 0.45 MB each per
     variant at 128^2; a large set's 24,000 would need 11 GB)."""
     object_maps: str = setting("gn", choices=("gn", "gt"))
