@@ -113,6 +113,19 @@ def test_a_photo_gives_the_overlay_the_3d_view_the_meshes_and_the_status(server,
     assert scene.bounds[:, 2].mean() == pytest.approx(-obj.vertices[:, 2].mean(), abs=0.1)
     assert status.startswith("Reconstructed a bottle: ") and "right hand" in status
     assert "object pose: grasp pose" in status and f"{len(obj.vertices):,} vertices" in status
+    assert status.endswith("; camera: intrinsics box.")
+
+
+@needs_landmarker
+def test_without_intrinsics_the_camera_comes_from_the_uploads_exif(server, bottle, tmp_path):
+    from PIL import ExifTags
+
+    exif = Image.Exif()
+    exif.get_ifd(ExifTags.IFD.Exif)[41989] = 26  # a 26 mm-equivalent lens
+    Image.open(bottle[0]).save(tmp_path / "exif.jpg", exif=exif, quality=95)
+    Image.open(bottle[0]).save(tmp_path / "plain.jpg", quality=95)
+    assert _call(server[1], tmp_path / "exif.jpg")[3].endswith("; camera: EXIF 35 mm equivalent.")
+    assert _call(server[1], tmp_path / "plain.jpg")[3].endswith("; camera: default 0.9 x longer side.")
 
 
 @needs_landmarker
