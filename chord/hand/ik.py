@@ -19,6 +19,7 @@ Method (batched, any device, any backend):
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -146,6 +147,7 @@ def fit_keypoints(
     angle_prior: float = 1e-4,
     limit_weight: float = 1.0,
     tol: float = 1e-12,
+    keypoint_residual: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> IKResult:
     """Fit a hand model to 3D keypoints.
 
@@ -159,6 +161,10 @@ def fit_keypoints(
         shape_prior, angle_prior: prior weights in metres per unit / per radian.
         limit_weight: weight (metres per radian) of the limit excess for PCA models.
         tol: stop when no sample's squared-residual sum improves by more than this.
+        keypoint_residual: optional residuals of the model's keypoints, (B,21,3) -> (B,M) in
+            metres (differentiable, batched), that LM minimises instead of ``kp - joints``;
+            ``joints`` then only initialise the fit (e.g. :mod:`chord.hand.fit2d`'s image
+            residuals).
     Returns:
         :class:`IKResult` with ``pose``, ``shape``, ``transl`` (the names the model takes),
         ``full_pose`` and per-sample ``residual`` (mean keypoint error, metres).
@@ -206,7 +212,8 @@ def fit_keypoints(
         fp = finger_pose(f)
         R = torch.cat([R_root.unsqueeze(1), axis_angle_to_matrix(fp)], 1)
         kp = hand.keypoints_from_rotations(R, beta, t)
-        parts = [(kp - target).reshape(-1, 63), shape_prior * beta]
+        data = (kp - target).reshape(-1, 63) if keypoint_residual is None else keypoint_residual(kp)
+        parts = [data, shape_prior * beta]
         angles = f.reshape(-1, 15, 3) if not hand.use_pca else torch.einsum("jab,Bja->Bjb", frames[1:], fp)
         parts.append(angle_prior * angles.reshape(-1, 45))
         if hand.use_pca:
