@@ -129,6 +129,9 @@ class Hand2DNet(nn.Module):
         skips = tuple(self.backbone.channels[-2::-1]) if config.pyramid_head else ()
         self.head = VolumetricHead(self.backbone.channels[-1], 2 * N_KEYPOINTS - 1, 1, config.head_channels,
                                    layers=layers, skip_channels=skips)
+        with torch.no_grad():  # SimpleBaselines' start: near-zero maps (the all-zero heatmaps' loss, about 1)
+            nn.init.normal_(self.head.out.weight, std=1e-3)
+            nn.init.zeros_(self.head.out.bias)
 
     def forward(self, batch: PrecedingBatch) -> Hand2DOutput:
         maps = self.head(self.backbone.encode_image(batch.image, self.config.input_size))[:, :, 0]
