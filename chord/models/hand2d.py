@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from chord.config import Config, ConfigError, from_dict, setting
+from chord.hand.fit2d import backproject_keypoints
 from chord.hand.joints import OPENPOSE_NAMES
 from chord.metrics.pose import mpjpe_mm
 from chord.models.backbone import BackboneConfig, ResNetBackbone
@@ -153,8 +154,9 @@ def lift_root_aligned(uv: torch.Tensor, rel_depth: torch.Tensor, wrist_depth: to
                       K: torch.Tensor) -> torch.Tensor:
     """Keypoints in the camera frame from their pixels and relative depths, given the wrist's depth.
 
-    ``X_k = (z_wrist + dz_k) K^-1 [u_k, v_k, 1]``: the root-aligned protocol's lifting (the true
-    wrist depth and K are given); the exact inverse of projecting ``X_k`` with K.
+    ``X_k = (z_wrist + dz_k) K^-1 [u_k, v_k, 1]`` (:func:`chord.hand.fit2d.backproject_keypoints`): the
+    root-aligned protocol's lifting (the true wrist depth and K are given); the exact inverse of projecting
+    ``X_k`` with K.
 
     Args:
         uv: (B,J,2) pixels of the image K belongs to. rel_depth: (B,J) depths minus the wrist's, m.
@@ -162,8 +164,7 @@ def lift_root_aligned(uv: torch.Tensor, rel_depth: torch.Tensor, wrist_depth: to
     Returns:
         (B,J,3) camera-frame points, m.
     """
-    rays = torch.cat([uv, torch.ones_like(uv[..., :1])], dim=-1) @ torch.linalg.inv(K).transpose(1, 2)
-    return rays / rays[..., 2:] * (wrist_depth[:, None] + rel_depth)[..., None]
+    return backproject_keypoints(K, uv, rel_depth, wrist_depth)
 
 
 def hand2d_targets(batch: PrecedingBatch, size: tuple[int, int], config: Hand2DConfig
