@@ -298,7 +298,8 @@ def _reconstruct_many(args, paths: list[Path], config) -> int:
             hands = _hands_line(photo)
             note = f"{_summary(photo, args.category)}; camera {camera.describe()}" + (f"; {hands}" if hands else "")
             tqdm.write(f"{path}: {note} -> {args.out / name}")
-            examples.append({"name": path.name, "image": Path(name, "input.png"), "overlay": Path(name, "overlay.png"),
+            label = path.name if name == path.stem else f"{path.name} ({name}/)"  # a stem met before: its folder
+            examples.append({"name": label, "image": Path(name, "input.png"), "overlay": Path(name, "overlay.png"),
                              "metrics": None, "mesh": photo.mesh, "hand": photo.hand_mesh, "note": note})
         intro = (f"chord reconstruct on {len(paths)} photos ({args.category.replace('_', ' ')}): "
                  f"{len(examples)} reconstructed" + "".join(f"; {p.name} failed: {why}" for p, why in failed) +
