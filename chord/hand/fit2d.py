@@ -16,19 +16,24 @@ where nothing fixes the wrist's depth ``Z`` but the hand's size. Method (batched
 2. 3D initialisation: the existing IK's analytic start (:func:`chord.hand.ik.initial_guess`,
    Kabsch on the palm and bone directions) on the back-projected keypoints ``X_k(Z)``.
 3. Refinement by the IK's projected Levenberg-Marquardt (:func:`chord.hand.ik.fit_keypoints`,
-   same parametrisation, exact Jacobians, joint limits and shape prior) on image residuals
-   instead of 3D ones: the reprojection error in pixels times ``Z / f`` (a pixel's size in
-   metres at the hand's depth, so the IK's priors keep their meaning) and the error of the
-   relative depths ``(z_k - z_0) - dz_k`` times ``depth_weight``, both weighted by the square
-   root of the confidences; in the root-aligned protocol the model's wrist is tied to the
-   given one (weight ``root_weight``). The translation is free in all three axes, so the
-   wrist depth is refined too: in a perspective image a hand's lateral extent scales with
-   its depth while its relative depths do not, which fixes ``Z`` with the shape.
+   same parametrisation, exact Jacobians, joint limits and priors) on image residuals instead
+   of 3D ones: the reprojection errors over ``pixel_sigma`` and the relative-depth errors
+   ``(z_k - z_0) - dz_k`` over ``depth_sigma``, times the square roots of the confidences;
+   in the root-aligned protocol the model's wrist is tied to the given one (within 0.1 mm).
+   Residuals are in units of 1 mm per sigma, so the IK's shape prior of 1e-3 per unit makes
+   the shape coefficients standard normal: the sigmas set how far the data may pull the
+   hand's size from the mean. The translation is free in all three axes, so the wrist depth
+   is refined too: in a perspective image a hand's lateral extent scales with its depth
+   while its relative depths do not, which fixes ``Z`` together with the shape.
 
-Measured (open hand, 8 random hands within the limits, random shape, 0.3-0.7 m, f = 600 px;
-``tests/hand/test_fit2d.py``): exact input, camera protocol, step 1 alone leaves the wrist
-depth off by up to several per cent; after step 3 keypoints are within 0.1 mm and the wrist
-depth within 0.1 %. See docs/models.md, "Geometric fits".
+Measured (open hand, random poses within the limits, random shapes, wrist 0.3-0.7 m away,
+f = 600 px; ``tests/hand/test_fit2d.py``'s seeds). Exact input (sigmas 0.05 px, 0.1 mm): camera
+protocol, step 1 leaves the wrist depth 1.2-8.5 % off, step 3 ends within 0.04 mm (keypoints) and
+0.008 % (depth); root-aligned within 0.005 mm. With 2 px / 5 mm Gaussian noise and the default
+sigmas (8 hands): root-aligned 3.4 mm mean keypoint error against 4.5 mm for the 3D IK on the
+back-projected keypoints (steps 1-2); camera protocol 5.3 mm root-relative error (8.9 mm after
+steps 1-2) and a wrist depth 3.9 % off on average (step 1: 10.3 %). See docs/models.md,
+"Geometric fits".
 """
 
 from __future__ import annotations

@@ -79,8 +79,8 @@ def test_root_aligned_protocol_recovers_the_hand_from_exact_input(hand):
 
 
 def test_noisy_input_gives_bounded_errors(hand):
-    # 2 px and 5 mm Gaussian noise; measured (seed 4, 8 hands): root-aligned mean 3.0 mm (max 3.7);
-    # camera: root-relative 5.4 mm mean, wrist depth 4.0 % mean (max 7.4 %)
+    # 2 px and 5 mm Gaussian noise; measured (seed 4, 8 hands): root-aligned mean 3.4 mm (max 4.4);
+    # camera: root-relative 5.3 mm mean, wrist depth 3.9 % mean (max 8.8 %)
     kp, uv, dz = _views(hand, 8, seed=4, noise=True)
     err, _, _ = _errors(fit_image_keypoints(hand, K, uv, dz, protocol="root-aligned", wrist=kp[:, 0]), kp)
     assert err.mean() < 4.0 and err.max() < 5.0
