@@ -56,7 +56,7 @@ PRESETS = {
     "cpu": Hand2DExperiment(),
     "tiny": Hand2DExperiment(
         model=Hand2DConfig(backbone=BackboneConfig(width=8), input_size=64, head_channels=16, sigma=1.0),
-        augment=NO_AUGMENT, train=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_milestones=(1000,), num_workers=0,
+        augment=NO_AUGMENT, train=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_milestones=(), num_workers=0,
                                               log_every_steps=1)),
 }
 """Named experiments (``chord config show train.hand2d.cpu``)."""
