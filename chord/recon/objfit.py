@@ -168,14 +168,14 @@ def fit_object_pose(
         raise ValueError(f"huber must be positive, got {huber}")
     basis = _rotation_basis(symmetry)
     k = basis.shape[1]
-    radius = (p - p.mean(0)).norm(dim=1).max().clamp_min(1e-3)
 
-    def evaluate(T: torch.Tensor, grad: bool) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+    def evaluate(T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """SDF values (N,), their gradients (N,3) and the canonical points (N,3) at pose T."""
         q = transform_points(invert_transform(T), p)
-        q32 = q.float().requires_grad_(grad)  # SDFs are float32 (an SdfGrid is 100x slower in float64)
-        with torch.set_grad_enabled(grad):
+        q32 = q.float().requires_grad_(True)  # SDFs are float32 (an SdfGrid is 100x slower in float64)
+        with torch.enable_grad():
             r = sdf(q32)
-            g = torch.autograd.grad(r.sum(), q32)[0].double() if grad else None
+            g = torch.autograd.grad(r.sum(), q32)[0].double()
         return r.detach().double(), g, q
 
     def robust(r: torch.Tensor) -> torch.Tensor:
@@ -186,7 +186,7 @@ def fit_object_pose(
         return T @ make_transform(axis_angle_to_matrix(basis @ step[:k]), step[k:])
 
     T0 = T
-    r, g, q = evaluate(T, True)
+    r, g, q = evaluate(T)
     cost, mu, done = robust(r), 1e-3, 0
     for done in range(1, iterations + 1):  # noqa: B007 (reported as ObjectFit.iterations)
         w = torch.where(r.abs() <= huber, 1.0, huber / r.abs().clamp_min(1e-12))  # IRLS weights of Huber's loss
@@ -195,11 +195,11 @@ def fit_object_pose(
         b = J.T @ (w * r)
         step = torch.linalg.solve(H + mu * torch.diag(torch.diagonal(H).clamp_min(1e-12)), -b)
         T_new = apply(T, step)
-        r_new, g_new, q_new = evaluate(T_new, True)
+        r_new, g_new, q_new = evaluate(T_new)
         cost_new = robust(r_new)
         if cost_new < cost:
             T, r, g, q, cost, mu = T_new, r_new, g_new, q_new, cost_new, max(mu * 0.3, 1e-9)
-            if step[:k].norm() * radius + step[k:].norm() < tol:
+            if step[:k].norm() * q.norm(dim=1).max() + step[k:].norm() < tol:  # the largest point move
                 break
         else:
             mu *= 10.0
