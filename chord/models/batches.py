@@ -8,6 +8,7 @@ misspelt input is an error where the batch is built (``TypeError: unexpected key
 batch             network                                     built by
 ================= =========================================== ===================================
 PrecedingBatch    the preceding model (chord.models.preceding) :func:`preceding_sample`
+                  and the 2D hand estimator (chord.models.hand2d)
 GNBatch           G_N (chord.models.gn)                       :func:`gn_sample`
 GSBatch           G_S (chord.models.gs)                       :func:`gs_sample`
 IKBatch           IKNet (chord.models.iknet)                  its constructor (one tensor, no

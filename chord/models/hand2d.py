@@ -89,7 +89,7 @@ class Hand2DOutput:
 
     Attributes:
         uv: (B,21,2) keypoints in pixels of the input crop (OpenPose order).
-        confidence: (B,21) each heatmap's peak value (about 1 where the network is sure).
+        confidence: (B,21) each heatmap's peak value, at least 0 (about 1 where the network is sure).
         rel_depth: (B,21) each keypoint's depth minus the wrist's, m (0 for the wrist).
         heatmaps: (B,21,h,w) the raw heatmaps; depth_maps: (B,20,h,w) the location maps of keypoints 1-20
             (units of ``depth_scale``), for the loss.

@@ -65,7 +65,8 @@ def decode_heatmaps(heatmaps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]
         heatmaps: (B,J,h,w), ``h, w >= 3``; higher is likelier (any scale; not differentiated).
     Returns:
         points (B,J,2): ``(u, v)`` in heatmap pixels (continuous, the module's convention), inside
-        ``[0, w] x [0, h]``; confidence (B,J): each map's peak value.
+        ``[0, w] x [0, h]``; confidence (B,J): each map's peak value, at least 0 (a map with no positive
+        value is no evidence; fits weight keypoints by it).
     Raises:
         ValueError: not (B,J,h,w), or a side under 3 pixels.
     """
@@ -74,7 +75,7 @@ def decode_heatmaps(heatmaps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]
     B, J, h, w = heatmaps.shape
     hm = heatmaps.detach()
     flat = hm.reshape(B, J, h * w)
-    confidence, index = flat.max(dim=-1)
+    peak_value, index = flat.max(dim=-1)
     iy, ix = index // w, index % w
     cy, cx = iy.clamp(1, h - 2), ix.clamp(1, w - 2)  # the 3x3 window's centre, inside the map
     d = torch.arange(-1, 2, device=hm.device)
@@ -92,4 +93,4 @@ def decode_heatmaps(heatmaps: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]
     ok = peak & ((x - ix).abs() <= 1) & ((y - iy).abs() <= 1)
     x, y = torch.where(ok, x, ix.to(x.dtype)), torch.where(ok, y, iy.to(y.dtype))
     points = torch.stack([(x + 0.5).clamp(0, w), (y + 0.5).clamp(0, h)], dim=-1)
-    return points, confidence
+    return points, peak_value.clamp_min(0.0)

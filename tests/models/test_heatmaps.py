@@ -73,6 +73,8 @@ def test_refinement_beats_the_argmax_on_a_noisy_gaussian_and_falls_back_on_flat_
     decoded, _ = decode_heatmaps(ridge)
     torch.testing.assert_close(decoded[0, 0], torch.tensor([3.5, 2.5]))
     assert torch.isfinite(decoded).all() and (decoded[0, 1] >= 0).all() and (decoded[0, 1] <= 5).all()
+    _, confidence = decode_heatmaps(-0.5 - torch.rand(1, 1, 5, 5, generator=g))  # no positive value: no evidence
+    assert confidence.item() == 0.0
 
 def test_bad_shapes_are_one_line_errors():
     with pytest.raises(ValueError, match=r"keypoints must be \(B,J,2\)"):
