@@ -144,6 +144,8 @@ def fit_image_keypoints(
     depth_sigma: float = 0.005,
     shape_prior: float = _UNIT,
     angle_prior: float = 1e-4,
+    wrist_depth_prior: torch.Tensor | None = None,
+    wrist_depth_sigma: float = 0.05,
 ) -> Fit2DResult:
     """Fit pose, shape and translation of a hand model to image keypoints and relative depths.
 
@@ -163,6 +165,10 @@ def fit_image_keypoints(
         shape_prior, angle_prior: the priors' weights in the same units: 1e-3 per shape unit
             makes the shape coefficients standard normal; 1e-4 per radian only fixes the
             twists that keypoints cannot see.
+        wrist_depth_prior: camera protocol only: optional (B,) depths (m) of the wrist from another
+            estimate (e.g. the PnP lift of MediaPipe's world landmarks, whose depth is the better one on
+            renders: docs/models.md). The fit then starts at that depth instead of step 1's and keeps the
+            wrist near it, a residual of its relative error over ``wrist_depth_sigma`` (0.05: 5 %).
     Returns:
         :class:`Fit2DResult`, camera frame; dtype that of ``uv``.
 
@@ -189,6 +195,12 @@ def fit_image_keypoints(
         _check("confidence", confidence, (B, 21))
         if (confidence < 0).any() or (confidence.sum(1) <= 0).any():
             raise ValueError("confidence must be non-negative with a positive value in every sample")
+    if wrist_depth_prior is not None:
+        if wrist is not None:
+            raise ValueError("wrist_depth_prior belongs to the camera protocol (the root-aligned one gives the wrist)")
+        _check("wrist_depth_prior", wrist_depth_prior, (B,))
+        if (wrist_depth_prior <= 0).any() or not wrist_depth_sigma > 0:
+            raise ValueError("wrist_depth_prior must be positive depths and wrist_depth_sigma positive")
     if wrist is not None:
         _check("wrist", wrist, (B, 3))
         if (wrist[:, 2] <= 0).any():
@@ -196,13 +208,14 @@ def fit_image_keypoints(
     out_dtype = uv.dtype if uv.is_floating_point() else torch.float32
     f64 = lambda x: None if x is None else x.to(device=hand.v_template.device, dtype=torch.float64)  # noqa: E731
     K, uv, rel_depth, conf, wrist = f64(K), f64(uv), f64(rel_depth), f64(confidence), f64(wrist)
+    depth_prior = f64(wrist_depth_prior)
     dz = torch.cat([torch.zeros_like(rel_depth[:, :1]), rel_depth[:, 1:]], 1)
     w = torch.ones_like(dz) if conf is None else conf / conf.amax(1, keepdim=True)
 
     if wrist is None:
         rest = rest_keypoints(hand)
         bones = (rest[_CHILD] - rest[_PARENT]).norm(dim=-1)
-        Z0 = wrist_depth_from_bones(K, uv, dz, bones, w)
+        Z0 = wrist_depth_from_bones(K, uv, dz, bones, w) if depth_prior is None else depth_prior
     else:
         Z0 = wrist[:, 2]
         if (Z0[:, None] + dz <= 0).any():
@@ -219,6 +232,8 @@ def fit_image_keypoints(
         parts = [reproj.reshape(B, 42), depth]
         if wrist is not None:
             parts.append((kp[:, 0] - wrist) * (_UNIT / _WRIST_SIGMA))
+        if depth_prior is not None:
+            parts.append(((kp[:, 0, 2] - depth_prior) / depth_prior * (_UNIT / wrist_depth_sigma))[:, None])
         return torch.cat(parts, 1)
 
     ik = fit_keypoints(hand, X0, limits=limits, fit_shape=fit_shape, iterations=iterations,

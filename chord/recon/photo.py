@@ -34,6 +34,7 @@ import trimesh
 from chord.data.augment import warp_image
 from chord.geometry.camera import crop_intrinsics, hand_centred_box, project
 from chord.hand import HandModel
+from chord.hand.fit2d import fit_image_keypoints
 from chord.io.validate import read_image
 from chord.models.iknet import IKNet, keypoints_to_hand
 from chord.recon.camera import default_intrinsics
@@ -78,7 +79,15 @@ def hand_from_landmarks(landmarks: HandLandmarks, K: np.ndarray, hand: HandModel
     with torch.no_grad():
         mean = hand(torch.zeros(1, 16, 3), torch.zeros(1, hand.num_betas), torch.zeros(1, 3))
     joints = lift_landmarks(landmarks, K, bone_length_sum(mean.joints[0].double().numpy()))
-    fit = keypoints_to_hand(torch.from_numpy(joints)[None], hand, config.hand_pose, iknet)
+    if config.landmarks_fit == "lift":
+        fit = keypoints_to_hand(torch.from_numpy(joints)[None], hand, config.hand_pose, iknet)
+    else:  # the landmarks' pixels and the lift's relative depths, the wrist near the lift's depth
+        fit = fit_image_keypoints(hand, torch.from_numpy(np.asarray(K, np.float64)),
+                                  torch.from_numpy(np.asarray(landmarks.uv, np.float64))[None],
+                                  torch.from_numpy(joints[:, 2] - joints[0, 2])[None], protocol="camera",
+                                  iterations=config.hand_pose.iterations,
+                                  wrist_depth_prior=torch.tensor([float(joints[0, 2])], dtype=torch.float64),
+                                  wrist_depth_sigma=config.landmarks_depth_sigma)
     return hand_estimate(hand, fit.pose[0].detach(), fit.shape[0].detach(), fit.transl[0].detach())
 
 

@@ -61,6 +61,13 @@ class ReconConfig(Config):
     next on the crop around the previous keypoints."""
     hand_pose: HandPoseConfig = setting(factory=HandPoseConfig)
     """The IK from estimated keypoints to the hand model."""
+    landmarks_fit: str = setting("image", choices=("image", "lift"))
+    """How a photo's MediaPipe landmarks become the hand: 'image' fits the hand model to their pixels and the
+    relative depths of their PnP lift, the wrist kept within about 2 % of the lift's depth
+    (:func:`chord.hand.fit2d.fit_image_keypoints`; on renders 30 / 16 mm median root-relative / PA-MPJPE against the
+    lift's 33 / 18, docs/models.md); 'lift': the lift's 3D keypoints through ``hand_pose``'s IK."""
+    landmarks_depth_sigma: float = setting(0.02, gt=0, le=1)
+    """With ``landmarks_fit=image``: how far (relative) the fitted wrist's depth may leave the PnP lift's."""
 
 
 PRESETS = {"default": ReconConfig()}

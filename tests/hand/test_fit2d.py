@@ -88,6 +88,18 @@ def test_noisy_input_gives_bounded_errors(hand):
     assert rel.mean() < 7.0 and z.mean() < 6.0 and z.max() < 10.0
 
 
+def test_a_wrist_depth_prior_holds_the_camera_protocol_depth(hand):
+    # noisy input (2 px, 5 mm): without a prior the depth comes from the mean hand's bone lengths; a prior
+    # at the true depth within 1 % keeps it there, one 10 % too far pulls it most of the way there
+    kp, uv, dz = _views(hand, 4, seed=6, noise=True)
+    true = kp[:, 0, 2]
+    held = fit_image_keypoints(hand, K, uv, dz, wrist_depth_prior=true, wrist_depth_sigma=0.01)
+    assert ((held.wrist_depth / true - 1).abs() < 0.02).all()
+    assert torch.equal(held.initial_wrist_depth, true)
+    far = fit_image_keypoints(hand, K, uv, dz, wrist_depth_prior=1.1 * true, wrist_depth_sigma=0.01)
+    assert ((far.wrist_depth / true - 1) > 0.07).all()
+
+
 def test_bad_input_is_refused(hand):
     kp, uv, dz = _views(hand, 2, seed=5)
     cases = [
@@ -103,6 +115,8 @@ def test_bad_input_is_refused(hand):
         (dict(protocol="root-aligned", wrist=kp[:, 0], rel_depth=dz - 1.0), "behind the camera"),
         (dict(confidence=-torch.ones(2, 21)), "non-negative"),
         (dict(pixel_sigma=0.0), "must be positive"),
+        (dict(protocol="root-aligned", wrist=kp[:, 0], wrist_depth_prior=kp[:, 0, 2]), "belongs to the camera"),
+        (dict(wrist_depth_prior=-kp[:, 0, 2]), "positive depths"),
     ]
     for change, message in cases:
         args = dict(K=K, uv=uv, rel_depth=dz) | change
