@@ -36,8 +36,10 @@ from chord.metrics.chamfer import surface_distances
 from chord.metrics.contact import intersection_volume_cm3, penetration_depth_cm
 from chord.metrics.pose import mpjpe_mm
 from chord.metrics.surface import mesh_topology, normal_consistency
+from chord.models.grasp_pose import GraspPose
 from chord.models.iknet import IKNet
 from chord.models.preceding import PrecedingModel
+from chord.recon.objfit import PriorSDFs, refine_prior_pose
 from chord.recon.pipeline import (
     Estimate,
     ReconConfig,
@@ -56,6 +58,10 @@ HAND_METRICS = ("mpjpe_mm",)
 """The hand estimate's metrics (the model's rows only)."""
 
 
+ESTIMATE_SOURCES = ("preceding", "true")
+"""Where an evaluation's estimated hand can come from (the prior's pose also from ``"grasp"``)."""
+
+
 @dataclass(frozen=True)
 class ChordEvalConfig(Config):
     """How ``chord eval chord`` reconstructs and scores."""
@@ -72,6 +78,15 @@ class ChordEvalConfig(Config):
     object_maps: str = setting("gn", choices=("gn", "gt"))
     """G_S's object depth and normal maps: G_N's predictions ('gn', the method) or the sample's true ones ('gt',
     as the paper's Table E evaluates its appearance variants)."""
+    hand_from: str = setting("preceding", choices=ESTIMATE_SOURCES)
+    """With pose=est, the hand: the preceding network's keypoints on the crop around the true keypoints, fitted by
+    the IK ('preceding'), or the true hand ('true': the object's pose alone is estimated)."""
+    object_from: str = setting("preceding", choices=(*ESTIMATE_SOURCES, "grasp"))
+    """With pose=est, the prior's pose: the preceding network's, the category's typical grasp relative to the
+    estimated hand ('grasp', :class:`chord.models.grasp_pose.GraspPose`), or the truth ('true')."""
+    object_fit_rounds: int = setting(0, ge=0, le=10)
+    """With pose=est, rounds of G_N at the current prior pose and a fit of the prior's SDF to G_N's object depth
+    (:func:`chord.recon.objfit.refine_prior_pose`) after the prior's pose is estimated (0: none)."""
 
 
 PRESETS = {"gt": ChordEvalConfig(), "est": ChordEvalConfig(pose="est"),
@@ -101,10 +116,30 @@ def with_wrist_at(estimate: Estimate, wrist_cam: np.ndarray) -> Estimate:
                    hand_transl=estimate.hand_transl + shift)
 
 
+def estimated_poses(sample: dict, hand: HandModel, config: ChordEvalConfig, preceding: PrecedingModel | None,
+                    iknet: IKNet | None, grasp_pose: GraspPose | None) -> Estimate:
+    """A dataset sample's +Est.pose estimate from the sources ``config.hand_from`` and ``config.object_from``, under
+    ``config.protocol`` (root-aligned: the estimated hand, and the prior's pose estimated with it, moved onto the
+    true wrist; a true prior pose stays where it is), before any fit refines the prior's pose."""
+    truth = estimate_from_sample(sample, hand)
+    net = None
+    if "preceding" in (config.hand_from, config.object_from):
+        box = hand_box(sample["joints_cam"], sample["K"], preceding.config.crop_expand or 1.5)
+        net = estimate_from_image(preceding, sample["image"], sample["K"], sample["category"], hand, config.recon,
+                                  iknet, box)
+    est = net if config.hand_from == "preceding" else truth
+    if config.protocol == "root_aligned":  # the estimate (with the network's prior pose) moved onto the true wrist
+        est = with_wrist_at(est, sample["joints_cam"][0].double().numpy())
+    if config.object_from == "grasp":  # relative to the (moved) estimated hand
+        return replace(est, T_cam_prior=grasp_pose.predict(est.hand_transforms[0], sample["category"]))
+    return est if config.object_from == "preceding" else replace(est, T_cam_prior=truth.T_cam_prior)
+
+
 def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Path, split: str = "test",
                    config: ChordEvalConfig = ChordEvalConfig(), preceding: PrecedingModel | None = None,
                    iknet: IKNet | None = None, meshes_dir: Path | None = None, progress: bool = True,
-                   dataset: PublicTestSet | None = None) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
+                   dataset: PublicTestSet | None = None,
+                   grasp_pose: GraspPose | None = None) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
     """Per-sample rows of the reconstructions and of the prior-at-pose reference.
 
     ``dataset``: a public dataset's test split (:class:`chord.bench.public.PublicTestSet`) instead of chord's
@@ -119,8 +154,11 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
     """
     from tqdm import tqdm
 
-    if config.pose == "est" and preceding is None:
+    if config.pose == "est" and preceding is None and "preceding" in (config.hand_from, config.object_from):
         raise ValueError("pose=est needs the preceding model (--preceding, or the shipped one)")
+    if config.pose == "est" and config.object_from == "grasp" and grasp_pose is None:
+        raise ValueError("object_from=grasp needs the grasp pose (--grasp-pose, or the shipped one)")
+    fit_sdfs = PriorSDFs(reconstructor.models.priors)
     splits = ("train", "val", "test") if split == "all" else (split,)
     if dataset is not None:
         splits = ("test",)
@@ -137,10 +175,9 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             elif config.pose == "gt":
                 est = estimate_from_sample(s, hand)
             else:
-                box = hand_box(s["joints_cam"], s["K"], preceding.config.crop_expand or 1.5)
-                est = estimate_from_image(preceding, s["image"], s["K"], s["category"], hand, config.recon, iknet, box)
-                if config.protocol == "root_aligned":
-                    est = with_wrist_at(est, s["joints_cam"][0].double().numpy())
+                est = estimated_poses(s, hand, config, preceding, iknet, grasp_pose)
+                if config.object_fit_rounds:
+                    est = refine_prior_pose(reconstructor, s["image"], s["K"], est, fit_sdfs, config.object_fit_rounds)
             if config.object_maps == "gt":
                 est.obj_maps = (s["obj_depth"].numpy(), s["obj_normal"].numpy())
             rec = reconstructor.reconstruct(s["image"], s["K"], est)

@@ -69,6 +69,8 @@ def _chord_arguments(p) -> None:
     add_ckpt_option(p)
     p.add_argument("--preceding", type=Path, default=None,
                    help="preceding-model checkpoint for pose=est (default: the shipped one)")
+    p.add_argument("--grasp-pose", type=Path, default=None,
+                   help="grasp-pose file for pose=est object_from=grasp (default: the shipped one)")
 
 
 def _chord_presets():
@@ -101,11 +103,13 @@ def cmd_eval_chord(args) -> int:
     from chord.viz.recon import reconstruction_sheet
 
     config = resolve_config(args)
-    models = load_models(args, evaluation_networks(config.pose, config.recon.hand_pose.ik), IK_HINT)
+    needs = evaluation_networks(config.pose, config.recon.hand_pose.ik, config.hand_from, config.object_from)
+    models = load_models(args, needs, IK_HINT)
     with atomic_dir(args.out, "chord eval chord") as out:  # a reused --out never mixes runs; a failed run leaves none
         rows, refs, results = evaluate_chord(Reconstructor(models.chord, models.hand, config.recon), models.hand,
                                              args.data, args.split, config, models.preceding, models.iknet,
-                                             meshes_dir=out / "meshes", progress=not args.no_progress)
+                                             meshes_dir=out / "meshes", progress=not args.no_progress,
+                                             grasp_pose=models.grasp_pose)
         metrics = write_chord_report(rows, refs, out, config, {"ckpt": str(args.ckpt), "weights": models.weights.entries,
                                                                "data": str(args.data), "split": args.split})
         picks = results[:: max(1, len(results) // 12)][:12]

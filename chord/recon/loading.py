@@ -110,11 +110,14 @@ def eval_pose(pose: str, preceding_given: bool) -> str:
     return pose if pose != "auto" else ("est" if preceding_given else "gt")
 
 
-def evaluation_networks(pose: str, ik: str) -> set[str]:
-    """The :data:`NETWORKS` reconstructing a dataset's images needs: G_N and G_S, and with ``pose="est"`` the
-    preceding network (and IKNet for ``ik="iknet"``); ``"gt"`` takes the true hand and pose."""
-    source = "preceding" if pose == "est" else "given"
-    return networks_needed(source, source, ik)
+def evaluation_networks(pose: str, ik: str, hand_from: str = "preceding", object_from: str = "preceding") -> set[str]:
+    """The :data:`NETWORKS` reconstructing a dataset's images needs: G_N and G_S, and with ``pose="est"`` those of
+    the estimate's sources (``hand_from``: ``"preceding"`` or ``"true"``; ``object_from``: also ``"grasp"``; IKNet
+    for ``ik="iknet"``); ``"gt"`` takes the true hand and pose."""
+    if pose != "est":
+        return networks_needed("given", "given", ik)
+    given = lambda source: "given" if source == "true" else source  # noqa: E731
+    return networks_needed(given(hand_from), given(object_from), ik)
 
 
 def load_models(needs: Collection[str] = ("chord",), *, ckpt: str | Path | None = None,

@@ -210,3 +210,46 @@ def fit_object_pose(
     inliers = r.abs() <= huber
     rms = float(r[inliers].pow(2).mean().sqrt()) if inliers.any() else float("nan")
     return ObjectFit(T_cam_obj=T.numpy(), rms_sdf=rms, inlier_fraction=float(inliers.double().mean()), iterations=done)
+
+
+class PriorSDFs:
+    """The priors' SDFs for :func:`fit_object_pose`: an :class:`~chord.objects.sdf_grid.SdfGrid` (2 mm, 3 cm margin)
+    of each prior mesh (canonical frame, m), built on first use (0.4-1.5 s each on a CPU) and kept."""
+
+    SPACING = 0.002
+    MARGIN = 0.03
+
+    def __init__(self, priors: dict):
+        self.priors, self.grids = priors, {}
+
+    def __getitem__(self, category: str):
+        if category not in self.grids:
+            from chord.objects.sdf_grid import SdfGrid
+
+            self.grids[category] = SdfGrid.from_mesh(self.priors[category], spacing=self.SPACING, margin=self.MARGIN)
+        return self.grids[category]
+
+
+def refine_prior_pose(reconstructor, image: torch.Tensor, K: torch.Tensor, estimate, sdfs: PriorSDFs,
+                      rounds: int = 1):
+    """``estimate`` (a :class:`chord.recon.pipeline.Estimate`) with its prior pose refined: ``rounds`` times, G_N
+    runs with the prior at the current pose (:meth:`chord.recon.pipeline.Reconstructor.gn_maps`), and
+    :func:`fit_object_pose` fits the prior's SDF to the points of G_N's object depth (its mask: depth > 0), the
+    category's symmetry left to the start. A round whose maps hold fewer than 6 points leaves the pose.
+
+    Args:
+        image: (3,H,W) in [0,1]; K: (3,3) its intrinsics; sdfs: the priors' SDFs (:class:`PriorSDFs`).
+    """
+    from dataclasses import replace
+
+    from chord.objects.categories import get_category
+
+    symmetry = get_category(estimate.category).symmetry
+    for _ in range(rounds):
+        depth, K_maps = reconstructor.gn_maps(image, K, estimate)
+        points = object_points(depth, depth > 0, K_maps)
+        if len(points) < 6:
+            break
+        fit = fit_object_pose(points, sdfs[estimate.category], estimate.T_cam_prior, symmetry=symmetry)
+        estimate = replace(estimate, T_cam_prior=fit.T_cam_obj)
+    return estimate

@@ -255,6 +255,19 @@ class Reconstructor:
         seconds["gs_encode"] = time.perf_counter() - start
         return ctx, gn, seconds
 
+    def gn_maps(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
+        """G_N's object depth (H,W) (m, 0 off the object) at the networks' resolution for one (3,H,W) image with
+        intrinsics K (3,3), the hand and prior at ``estimate``'s poses, and that resolution's intrinsics (3,3).
+
+        Raises:
+            ValueError: weights without G_N.
+        """
+        if self.models.gn is None:
+            raise ValueError("these weights have no G_N to predict the object's maps")
+        gn = self.encode(image, K, estimate)[1]
+        _, K_s = resize_image(image, K, self.models.image_size)
+        return gn.obj_depth[0].double().cpu().numpy(), K_s.double().numpy()
+
     def sdf_function(self, ctx) -> Callable[[np.ndarray], np.ndarray]:
         """G_S of one encoded image: (N,3) camera-frame points -> (N,) signed distances (m), numpy."""
         def sdf(points: np.ndarray) -> np.ndarray:

@@ -57,3 +57,70 @@ def test_the_report_names_the_protocol_at_its_top(tmp_path):
         stored = json.loads((tmp_path / name / "metrics.json").read_text())
         assert list(stored)[0] == "protocol" and stored["protocol"] == protocol == metrics["protocol"]
         assert stored["config"]["pose"] == "est" and stored["model"]["overall"]["nc"]["mean"] == 1.0
+
+
+def _sample(hand):
+    """A dataset-like sample of a posed hand holding a box (camera frame), without an image."""
+    import numpy as np
+    import torch
+
+    g = torch.Generator().manual_seed(1)
+    T = np.eye(4)
+    T[:3, 3] = [0.02, 0.01, 0.45]
+    joints = hand(0.2 * torch.randn(1, 16, 3, generator=g), torch.zeros(1, hand.num_betas),
+                  torch.tensor([[0.0, 0.0, 0.42]])).joints[0]
+    return {"category": "box", "T_cam_obj": torch.from_numpy(T).float(), "hand_pose": 0.2 * torch.randn(16, 3, generator=g),
+            "hand_shape": torch.zeros(hand.num_betas), "hand_transl": torch.tensor([0.0, 0.0, 0.42]),
+            "joints_cam": joints.detach()}
+
+
+def test_estimate_sources_combine_the_true_hand_with_the_grasp_prior_or_the_truth():
+    import numpy as np
+
+    from chord.bench.chord import ChordEvalConfig, estimated_poses
+    from chord.hand import load_hand_model
+    from chord.models.grasp_pose import GraspPose
+
+    hand = load_hand_model()
+    s = _sample(hand)
+    offset = np.eye(4)
+    offset[:3, 3] = [0.0, 0.05, 0.0]
+    grasp = GraspPose({"box": offset}, {"box": 1})
+    true = estimated_poses(s, hand, ChordEvalConfig(pose="est", hand_from="true", object_from="true"), None, None, None)
+    np.testing.assert_allclose(true.T_cam_prior, s["T_cam_obj"].double().numpy(), atol=1e-6)
+    est = estimated_poses(s, hand, ChordEvalConfig(pose="est", hand_from="true", object_from="grasp"), None, None, grasp)
+    np.testing.assert_allclose(est.T_cam_prior, est.hand_transforms[0] @ offset, atol=1e-6)  # relative to the wrist
+    np.testing.assert_allclose(est.joints_cam, true.joints_cam)
+
+
+def test_refining_the_prior_pose_from_object_maps_recovers_it():
+    from dataclasses import replace
+
+    import numpy as np
+    import torch
+    import trimesh
+
+    from chord.bench.chord import ChordEvalConfig, estimated_poses
+    from chord.geometry import axis_angle_to_matrix
+    from chord.hand import load_hand_model
+    from chord.recon.objfit import PriorSDFs, refine_prior_pose
+    from chord.render.maps import render_surface_maps
+
+    hand = load_hand_model()
+    s = _sample(hand)
+    box = trimesh.creation.box(extents=[0.08, 0.12, 0.05])
+    truth = estimated_poses(s, hand, ChordEvalConfig(pose="est", hand_from="true", object_from="true"), None, None, None)
+    K = np.array([[300.0, 0, 64], [0, 300, 64], [0, 0, 1]])
+
+    class MapsOfTheTruth:  # G_N stand-in: the box's true depth map, whatever the prior's pose
+        def gn_maps(self, image, K_in, estimate):
+            T = truth.T_cam_prior
+            return render_surface_maps(box.vertices @ T[:3, :3].T + T[:3, 3], box.faces, K, 128, 128).depth, K
+
+    start = truth.T_cam_prior.copy()
+    turn = axis_angle_to_matrix(torch.tensor([[0.1, -0.15, 0.05]], dtype=torch.float64))[0].numpy()  # 10 deg
+    start[:3, :3] = turn @ start[:3, :3]
+    start[:3, 3] += [0.008, -0.01, 0.006]
+    refined = refine_prior_pose(MapsOfTheTruth(), None, None, replace(truth, T_cam_prior=start), PriorSDFs({"box": box}), 2)
+    np.testing.assert_allclose(refined.T_cam_prior, truth.T_cam_prior, atol=2e-3)
+    assert np.abs(start - truth.T_cam_prior).max() > 0.05
