@@ -15,8 +15,9 @@ pose from the hand's), the rows are:
 
 Each row: the symmetry-aware rotation error (deg, :func:`chord.metrics.pose.rotation_error_deg`) and the error of
 the prior's centre (its bounding-sphere centre) relative to the wrist (mm), mean and median, overall and per
-category, and the fit's time. The SDF is an :class:`chord.objects.sdf_grid.SdfGrid` (2 mm) of each prior mesh the
-weights carry.
+category, and the time of a round. The SDF is :class:`chord.recon.objfit.PriorSDFs`' grid (2 mm) of each prior
+mesh the weights carry; a round is :func:`chord.recon.objfit.refine_prior_pose`, which ``chord eval chord --set
+pose=est hand_from=true object_from=grasp object_fit_rounds=K`` also runs before reconstructing.
 """
 
 from __future__ import annotations
@@ -66,15 +67,14 @@ def main() -> None:
     from chord.geometry.mesh import bounding_sphere
     from chord.hand import load_hand_model
     from chord.objects.categories import get_category
-    from chord.objects.sdf_grid import SdfGrid
     from chord.recon.loading import load_models
-    from chord.recon.objfit import fit_object_pose, object_points
-    from chord.recon.pipeline import Reconstructor, estimate_from_sample, resize_image
+    from chord.recon.objfit import PriorSDFs, fit_object_pose, object_points, refine_prior_pose
+    from chord.recon.pipeline import Reconstructor, estimate_from_sample
 
     models = load_models({"chord", "grasp-pose"}, ckpt=args.ckpt, grasp_pose=args.grasp_pose)
     hand = load_hand_model()
     rec = Reconstructor(models.chord, hand)
-    sdfs = {c: SdfGrid.from_mesh(m, spacing=0.002, margin=0.03) for c, m in models.chord.priors.items()}
+    sdfs = PriorSDFs(models.chord.priors)
     data = ComicDataset(args.data, args.split, sdf_points=0)
     n = len(data)
     picks = np.unique(np.linspace(0, n - 1, args.limit).round().astype(int)) if args.limit and args.limit < n else range(n)
@@ -97,22 +97,17 @@ def main() -> None:
                 fit_object_pose(pts, sdfs[cat], T, symmetry=symmetry).T_cam_obj, truth, centre, symmetry)
         else:
             errors["grasp + fit (true maps)"] = errors["grasp"]
-        current = T
+        current = replace(est, T_cam_prior=T)
         for k in range(1, args.rounds + 1):
-            ctx, gn, _ = rec.encode(s["image"], s["K"], replace(est, T_cam_prior=current))
-            _, K_s = resize_image(s["image"], s["K"], models.chord.image_size)
-            depth = gn.obj_depth[0].numpy()
             t0 = time.perf_counter()
-            pts = object_points(depth, depth > 0, K_s.double().numpy())
-            if len(pts) >= 6:
-                current = fit_object_pose(pts, sdfs[cat], current, symmetry=symmetry).T_cam_obj
+            current = refine_prior_pose(rec, s["image"], s["K"], current, sdfs, rounds=1)
             fit_seconds.append(time.perf_counter() - t0)
-            errors[f"grasp + fit (G_N maps) x{k}"] = _errors(current, truth, centre, symmetry)
+            errors[f"grasp + fit (G_N maps) x{k}"] = _errors(current.T_cam_prior, truth, centre, symmetry)
         rows.append({"sample_id": s["sample_id"], "category": cat, "errors": errors})
         print(s["sample_id"], {k: f"{v[0]:.1f} deg {v[1]:.1f} mm" for k, v in errors.items()}, flush=True)
     overall = _summary(rows)
     per_category = {c: _summary([r for r in rows if r["category"] == c]) for c in sorted({r["category"] for r in rows})}
-    print(f"\n{len(rows)} samples of {args.data} ({args.split}), true hand; fit {np.median(fit_seconds) * 1000:.0f} ms "
+    print(f"\n{len(rows)} samples of {args.data} ({args.split}), true hand; G_N + fit {np.median(fit_seconds) * 1000:.0f} ms "
           "median per round")
     print("| row | rotation mean / median (deg) | centre rel. wrist mean / median (mm) | rot <= 20 deg | centre <= 20 mm |")
     print("|---|---|---|---|---|")
