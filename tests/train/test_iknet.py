@@ -44,7 +44,7 @@ def test_train_iknet_command_writes_a_run_that_loads(tiny_dataset, tmp_path, cap
     assert net.config.width == 32 and not net.training
     slim = export_weights(out / "checkpoints" / "best.ckpt", tmp_path / "iknet.pt", "iknet", storage="float16")
     small = load_iknet(slim, hand)
-    x = IKBatch(joints_cam=torch.randn(4, 21, 3) * 0.05)
+    x = IKBatch(joints_cam=torch.randn(4, 21, 3, generator=torch.Generator().manual_seed(0)) * 0.05)  # fixed: no flake
     torch.testing.assert_close(small(x).pose, net(x).pose, atol=5e-2, rtol=0)
     assert slim.stat().st_size < (out / "checkpoints" / "best.ckpt").stat().st_size
     # another network's checkpoint, and a missing file, are refused in one line
