@@ -58,8 +58,8 @@ HAND_METRICS = ("mpjpe_mm",)
 """The hand estimate's metrics (the model's rows only)."""
 
 
-ESTIMATE_SOURCES = ("preceding", "true")
-"""Where an evaluation's estimated hand can come from (the prior's pose also from ``"grasp"``)."""
+ESTIMATE_SOURCES = ("preceding", "landmarks", "true")
+"""Where an evaluation's estimated hand can come from (the prior's pose: not ``"landmarks"``, also ``"grasp"``)."""
 
 
 @dataclass(frozen=True)
@@ -80,8 +80,10 @@ class ChordEvalConfig(Config):
     as the paper's Table E evaluates its appearance variants)."""
     hand_from: str = setting("preceding", choices=ESTIMATE_SOURCES)
     """With pose=est, the hand: the preceding network's keypoints on the crop around the true keypoints, fitted by
-    the IK ('preceding'), or the true hand ('true': the object's pose alone is estimated)."""
-    object_from: str = setting("preceding", choices=(*ESTIMATE_SOURCES, "grasp"))
+    the IK ('preceding'); MediaPipe's landmarks on the image, the largest hand fitted as a right hand as the photo
+    path fits them (``recon.landmarks_fit``; a sample where it finds none is counted in ``no_hand`` and not
+    scored) ('landmarks'); or the true hand ('true': the object's pose alone is estimated)."""
+    object_from: str = setting("preceding", choices=("preceding", "grasp", "true"))
     """With pose=est, the prior's pose: the preceding network's, the category's typical grasp relative to the
     estimated hand ('grasp', :class:`chord.models.grasp_pose.GraspPose`), or the truth ('true')."""
     object_fit_rounds: int = setting(0, ge=0, le=10)
@@ -117,7 +119,7 @@ def with_wrist_at(estimate: Estimate, wrist_cam: np.ndarray) -> Estimate:
 
 
 def estimated_poses(sample: dict, hand: HandModel, config: ChordEvalConfig, preceding: PrecedingModel | None,
-                    iknet: IKNet | None, grasp_pose: GraspPose | None) -> Estimate:
+                    iknet: IKNet | None, grasp_pose: GraspPose | None, landmarker=None) -> Estimate:
     """A dataset sample's +Est.pose estimate from the sources ``config.hand_from`` and ``config.object_from``, under
     ``config.protocol`` (root-aligned: the estimated hand, and the prior's pose estimated with it, moved onto the
     true wrist; a true prior pose stays where it is), before any fit refines the prior's pose."""
@@ -128,6 +130,13 @@ def estimated_poses(sample: dict, hand: HandModel, config: ChordEvalConfig, prec
         net = estimate_from_image(preceding, sample["image"], sample["K"], sample["category"], hand, config.recon,
                                   iknet, box)
     est = net if config.hand_from == "preceding" else truth
+    if config.hand_from == "landmarks":  # raises NoHandError where MediaPipe finds none
+        from chord.recon.photo import choose_hand, hand_from_landmarks
+
+        rgb = (sample["image"].permute(1, 2, 0) * 255.0).round().to(torch.uint8).numpy()
+        hands = landmarker.detect(rgb)
+        fields = hand_from_landmarks(hands[choose_hand(hands)], sample["K"].double().numpy(), hand, config.recon, iknet)
+        est = Estimate(category=sample["category"], T_cam_prior=truth.T_cam_prior, **fields)
     if config.protocol == "root_aligned":  # the estimate (with the network's prior pose) moved onto the true wrist
         est = with_wrist_at(est, sample["joints_cam"][0].double().numpy())
     if config.object_from == "grasp":  # relative to the (moved) estimated hand
@@ -139,11 +148,15 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
                    config: ChordEvalConfig = ChordEvalConfig(), preceding: PrecedingModel | None = None,
                    iknet: IKNet | None = None, meshes_dir: Path | None = None, progress: bool = True,
                    dataset: PublicTestSet | None = None,
-                   grasp_pose: GraspPose | None = None) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
+                   grasp_pose: GraspPose | None = None, landmarker=None,
+                   no_hand: list[str] | None = None) -> tuple[list[dict], list[dict], list[tuple[dict, Reconstruction]]]:
     """Per-sample rows of the reconstructions and of the prior-at-pose reference.
 
     ``dataset``: a public dataset's test split (:class:`chord.bench.public.PublicTestSet`) instead of chord's
     ``root``/``split``; there +GT.pose is the prior's fitted pose and the hand fitted to the true keypoints.
+    ``grasp_pose``, ``landmarker``: what ``object_from=grasp`` and ``hand_from=landmarks`` estimate with (a
+    :class:`chord.recon.landmarks.HandLandmarker`); the samples in which the landmarker finds no hand are not
+    scored, their ids appended to ``no_hand``.
 
     Returns:
         (rows, reference rows, results): rows carry ``sample_id``, ``split``, ``category``,
@@ -158,12 +171,16 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
         raise ValueError("pose=est needs the preceding model (--preceding, or the shipped one)")
     if config.pose == "est" and config.object_from == "grasp" and grasp_pose is None:
         raise ValueError("object_from=grasp needs the grasp pose (--grasp-pose, or the shipped one)")
+    if config.pose == "est" and config.hand_from == "landmarks" and landmarker is None:
+        raise ValueError("hand_from=landmarks needs MediaPipe's hand landmarker (chord setup landmarker)")
+    from chord.recon.photo import NoHandError
     fit_sdfs = PriorSDFs(reconstructor.models.priors)
     splits = ("train", "val", "test") if split == "all" else (split,)
     if dataset is not None:
         splits = ("test",)
     faces = hand.faces.numpy()
     rows, refs, results = [], [], []
+    no_hand = no_hand if no_hand is not None else []
     for sp in splits:
         ds = dataset or ComicDataset(root, sp, sdf_points=0, categories=reconstructor.models.categories)
         ids = range(len(ds)) if not config.limit else np.unique(np.linspace(0, len(ds) - 1, config.limit).round().astype(int))
@@ -175,7 +192,11 @@ def evaluate_chord(reconstructor: Reconstructor, hand: HandModel, root: str | Pa
             elif config.pose == "gt":
                 est = estimate_from_sample(s, hand)
             else:
-                est = estimated_poses(s, hand, config, preceding, iknet, grasp_pose)
+                try:
+                    est = estimated_poses(s, hand, config, preceding, iknet, grasp_pose, landmarker)
+                except NoHandError:
+                    no_hand.append(s["sample_id"])
+                    continue
                 if config.object_fit_rounds:
                     est = refine_prior_pose(reconstructor, s["image"], s["K"], est, fit_sdfs, config.object_fit_rounds)
             if config.object_maps == "gt":

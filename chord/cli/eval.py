@@ -71,6 +71,9 @@ def _chord_arguments(p) -> None:
                    help="preceding-model checkpoint for pose=est (default: the shipped one)")
     p.add_argument("--grasp-pose", type=Path, default=None,
                    help="grasp-pose file for pose=est object_from=grasp (default: the shipped one)")
+    p.add_argument("--landmarker", type=Path, default=None,
+                   help="MediaPipe hand landmarker .task bundle for pose=est hand_from=landmarks (default: the one "
+                   "`chord setup landmarker` wrote)")
 
 
 def _chord_presets():
@@ -105,18 +108,30 @@ def cmd_eval_chord(args) -> int:
     config = resolve_config(args)
     needs = evaluation_networks(config.pose, config.recon.hand_pose.ik, config.hand_from, config.object_from)
     models = load_models(args, needs, IK_HINT)
-    with atomic_dir(args.out, "chord eval chord") as out:  # a reused --out never mixes runs; a failed run leaves none
-        rows, refs, results = evaluate_chord(Reconstructor(models.chord, models.hand, config.recon), models.hand,
-                                             args.data, args.split, config, models.preceding, models.iknet,
-                                             meshes_dir=out / "meshes", progress=not args.no_progress,
-                                             grasp_pose=models.grasp_pose)
-        metrics = write_chord_report(rows, refs, out, config, {"ckpt": str(args.ckpt), "weights": models.weights.entries,
-                                                               "data": str(args.data), "split": args.split})
-        picks = results[:: max(1, len(results) // 12)][:12]
-        items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
-        save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
+    landmarker, no_hand = None, []
+    if config.pose == "est" and config.hand_from == "landmarks":
+        from chord.recon.landmarks import HandLandmarker
+
+        landmarker = HandLandmarker(args.landmarker)
+    try:
+        with atomic_dir(args.out, "chord eval chord") as out:  # a reused --out never mixes runs; a failed run leaves none
+            rows, refs, results = evaluate_chord(Reconstructor(models.chord, models.hand, config.recon), models.hand,
+                                                 args.data, args.split, config, models.preceding, models.iknet,
+                                                 meshes_dir=out / "meshes", progress=not args.no_progress,
+                                                 grasp_pose=models.grasp_pose, landmarker=landmarker, no_hand=no_hand)
+            meta = {"ckpt": str(args.ckpt), "weights": models.weights.entries, "data": str(args.data),
+                    "split": args.split, **({"no_hand": len(no_hand), "no_hand_ids": no_hand} if landmarker is not None else {})}
+            metrics = write_chord_report(rows, refs, out, config, meta)
+            picks = results[:: max(1, len(results) // 12)][:12]
+            items = [{**s, "mesh": rec.mesh, "label": f"{s['sample_id']}"} for s, rec in picks]
+            save_image_atomic(reconstruction_sheet(items), out / "contact_sheet.png")
+    finally:
+        if landmarker is not None:
+            landmarker.close()
     print(mean_table(metrics))
-    print(f"({metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface; pose {config.pose}) "
+    missed = f", {len(no_hand)} without a hand MediaPipe finds" if landmarker is not None else ""
+    print(f"({metrics['model']['samples']} reconstructed, {metrics['no_surface']} without a surface{missed}; "
+          f"pose {config.pose}) "
           f"wrote {args.out}/metrics.json, samples.csv, meshes/, contact_sheet.png")
     return 0
 

@@ -124,3 +124,37 @@ def test_refining_the_prior_pose_from_object_maps_recovers_it():
     refined = refine_prior_pose(MapsOfTheTruth(), None, None, replace(truth, T_cam_prior=start), PriorSDFs({"box": box}), 2)
     np.testing.assert_allclose(refined.T_cam_prior, truth.T_cam_prior, atol=2e-3)
     assert np.abs(start - truth.T_cam_prior).max() > 0.05
+
+
+def test_the_landmarks_source_fits_the_detected_hand_and_a_missing_hand_is_refused():
+    import numpy as np
+    import torch
+
+    from chord.bench.chord import ChordEvalConfig, estimated_poses
+    from chord.hand import load_hand_model
+    from chord.recon.landmarks import HandLandmarks
+    from chord.recon.photo import NoHandError
+
+    hand = load_hand_model()
+    s = _sample(hand)
+    K = np.array([[500.0, 0, 128], [0, 500, 128], [0, 0, 1]])
+    s.update(image=torch.zeros(3, 256, 256), K=torch.from_numpy(K).float())
+    truth = estimated_poses(s, hand, ChordEvalConfig(pose="est", hand_from="true", object_from="true"), None, None, None)
+    joints = truth.joints_cam.astype(np.float64)
+    p = joints @ K.T
+
+    class Detector:  # MediaPipe stand-in: the true keypoints' pixels, its world landmarks about the hand's middle
+        def __init__(self, hands):
+            self.hands = hands
+
+        def detect(self, rgb):
+            assert rgb.shape == (256, 256, 3) and rgb.dtype == np.uint8
+            return self.hands
+
+    found = Detector([HandLandmarks(p[:, :2] / p[:, 2:], joints - joints.mean(0), True, 0.9)])
+    config = ChordEvalConfig(pose="est", hand_from="landmarks", object_from="true", protocol="camera")
+    est = estimated_poses(s, hand, config, None, None, None, found)
+    assert np.linalg.norm(est.joints_cam - joints, axis=1).mean() < 0.005  # metres
+    np.testing.assert_allclose(est.T_cam_prior, truth.T_cam_prior)
+    with pytest.raises(NoHandError):
+        estimated_poses(s, hand, config, None, None, None, Detector([]))
