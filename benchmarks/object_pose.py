@@ -9,7 +9,8 @@ pose from the hand's), the rows are:
 - ``grasp``: the category's typical grasp relative to the wrist (:class:`chord.models.grasp_pose.GraspPose`,
   the shipped one unless ``--grasp-pose``);
 - ``grasp + fit (true maps)``: that pose refined by :func:`chord.recon.objfit.fit_object_pose` to the object
-  points of the sample's true depth map where the object is visible (the best G_N could give: an oracle);
+  points of the sample's true depth map where the object is visible (the best G_N could give: an oracle); and
+  from the category's ``pose_fit_turns`` starts (:func:`chord.recon.objfit.fit_object_pose_turns`: the mug's 4);
 - ``grasp + fit (G_N maps) x k``: refined to the points of G_N's predicted object depth and mask, G_N run with
   the prior at the current pose, ``k`` = 1 .. ``--rounds`` rounds of (G_N, fit).
 
@@ -68,7 +69,7 @@ def main() -> None:
     from chord.hand import load_hand_model
     from chord.objects.categories import get_category
     from chord.recon.loading import load_models
-    from chord.recon.objfit import PriorSDFs, fit_object_pose, object_points, refine_prior_pose
+    from chord.recon.objfit import PriorSDFs, fit_object_pose, fit_object_pose_turns, object_points, refine_prior_pose
     from chord.recon.pipeline import Reconstructor, estimate_from_sample
 
     models = load_models({"chord", "grasp-pose"}, ckpt=args.ckpt, grasp_pose=args.grasp_pose)
@@ -95,8 +96,11 @@ def main() -> None:
         if len(pts) >= 6:
             errors["grasp + fit (true maps)"] = _errors(
                 fit_object_pose(pts, sdfs[cat], T, symmetry=symmetry).T_cam_obj, truth, centre, symmetry)
+            errors["grasp + fit (true maps), category's turns"] = _errors(fit_object_pose_turns(
+                pts, sdfs[cat], T, symmetry=symmetry, turns=get_category(cat).pose_fit_turns).T_cam_obj, truth, centre,
+                symmetry)
         else:
-            errors["grasp + fit (true maps)"] = errors["grasp"]
+            errors["grasp + fit (true maps)"] = errors["grasp + fit (true maps), category's turns"] = errors["grasp"]
         current = replace(est, T_cam_prior=T)
         for k in range(1, args.rounds + 1):
             t0 = time.perf_counter()

@@ -69,6 +69,11 @@ class Category:
     principal_axes: tuple[int, int, int] | None
     frame: str
     generator: str
+    pose_fit_turns: int = 1
+    """Starts about canonical y of the object-pose fit (:func:`chord.recon.objfit.fit_object_pose_turns`): 4 for
+    the mug, whose nearly round body leaves the handle's side to a local minimum (measured: 65.7 -> 24.2 degrees
+    median from the true depth, docs/models.md); 1 elsewhere, where turned starts find wrong fits as often as
+    right ones."""
 
     def generate(self) -> Callable:
         module, func = self.generator.rsplit(".", 1)
@@ -85,6 +90,7 @@ CATEGORIES: dict[str, Category] = {
             None,
             "+y up through the body axis, handle towards +x, open top at +y",
             "chord.objects.families.mug.build",
+            pose_fit_turns=4,
         ),
         Category(
             "bottle",

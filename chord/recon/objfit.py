@@ -234,8 +234,8 @@ def refine_prior_pose(reconstructor, image: torch.Tensor, K: torch.Tensor, estim
                       rounds: int = 1):
     """``estimate`` (a :class:`chord.recon.pipeline.Estimate`) with its prior pose refined: ``rounds`` times, G_N
     runs with the prior at the current pose (:meth:`chord.recon.pipeline.Reconstructor.gn_maps`), and
-    :func:`fit_object_pose` fits the prior's SDF to the points of G_N's object depth (its mask: depth > 0), the
-    category's symmetry left to the start. A round whose maps hold fewer than 6 points leaves the pose.
+    :func:`fit_object_pose_turns` fits the prior's SDF to the points of G_N's object depth (its mask: depth > 0), the
+    category's symmetry left to the start, from its ``pose_fit_turns`` starts. A round whose maps hold fewer than 6 points leaves the pose.
 
     Args:
         image: (3,H,W) in [0,1]; K: (3,3) its intrinsics; sdfs: the priors' SDFs (:class:`PriorSDFs`).
@@ -244,12 +244,35 @@ def refine_prior_pose(reconstructor, image: torch.Tensor, K: torch.Tensor, estim
 
     from chord.objects.categories import get_category
 
-    symmetry = get_category(estimate.category).symmetry
+    category = get_category(estimate.category)
+    symmetry = category.symmetry
     for _ in range(rounds):
         depth, K_maps = reconstructor.gn_maps(image, K, estimate)
         points = object_points(depth, depth > 0, K_maps)
         if len(points) < 6:
             break
-        fit = fit_object_pose(points, sdfs[estimate.category], estimate.T_cam_prior, symmetry=symmetry)
+        fit = fit_object_pose_turns(points, sdfs[estimate.category], estimate.T_cam_prior, symmetry=symmetry,
+                                    turns=category.pose_fit_turns)
         estimate = replace(estimate, T_cam_prior=fit.T_cam_obj)
     return estimate
+
+
+def fit_object_pose_turns(points_cam, sdf: Callable[[torch.Tensor], torch.Tensor], T_cam_obj, *, turns: int = 1,
+                          symmetry: Symmetry = NO_SYMMETRY, **fit_args) -> ObjectFit:
+    """:func:`fit_object_pose` from ``turns`` starts: ``T_cam_obj`` turned about the canonical y axis by multiples of
+    360 / ``turns`` degrees (a mug's handle, whose side a grasp does not fix); the fit with the most inliers, then
+    the least RMS, is kept. ``turns=1`` is :func:`fit_object_pose` itself.
+
+    Raises:
+        ValueError: ``turns < 1``, or what :func:`fit_object_pose` refuses.
+    """
+    if turns < 1:
+        raise ValueError(f"turns must be at least 1, got {turns}")
+    T = np.asarray(T_cam_obj.detach().cpu() if isinstance(T_cam_obj, torch.Tensor) else T_cam_obj, np.float64)
+    fits = []
+    for j in range(turns):
+        a = 2.0 * np.pi * j / turns
+        turn = np.eye(4)
+        turn[[0, 0, 2, 2], [0, 2, 0, 2]] = [np.cos(a), np.sin(a), -np.sin(a), np.cos(a)]
+        fits.append(fit_object_pose(points_cam, sdf, T @ turn, symmetry=symmetry, **fit_args))
+    return max(fits, key=lambda f: (round(f.inlier_fraction, 3), -f.rms_sdf))

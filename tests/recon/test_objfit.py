@@ -120,3 +120,27 @@ def test_bad_input_is_refused():
         args = dict(points_cam=pts, sdf=_cylinder_sdf, T_cam_obj=np.eye(4)) | change
         with pytest.raises(ValueError, match=message):
             fit_object_pose(**args)
+
+
+def test_turned_starts_find_a_handle_on_the_far_side():
+    from chord.objects.categories import get_category
+    from chord.recon.objfit import fit_object_pose_turns
+
+    body = trimesh.creation.cylinder(radius=RADIUS, height=2 * HALF_HEIGHT)
+    body.apply_transform(_pose([1, 0, 0], -90, [0, 0, 0]))  # axis z -> canonical y
+    handle = trimesh.creation.box(extents=(0.04, 0.08, 0.015))
+    handle.apply_translation([RADIUS + 0.015, 0, 0])  # towards +x, as the mug's canonical frame has it
+    mug = trimesh.util.concatenate([body, handle])
+    T_true = _pose([0.3, 0.2, 0.1], 20, [0.0, 0.0, 0.45])
+    posed = mug.copy()
+    posed.apply_transform(T_true)
+    points = trimesh.sample.sample_surface(posed, 3000, seed=0)[0]  # all round: the handle is seen
+    T0 = T_true @ _pose([0, 1, 0], 160, [0, 0, 0])  # the handle on the far side of the start
+    sdf = SdfGrid.from_mesh(mug, spacing=0.003)
+    one = fit_object_pose(points, sdf, T0)
+    four = fit_object_pose_turns(points, sdf, T0, turns=4)
+    assert _rot_err(one.T_cam_obj, T_true) > 30  # a local minimum: the body fits, the handle does not
+    assert _rot_err(four.T_cam_obj, T_true) < 2.0 and four.inlier_fraction > one.inlier_fraction
+    assert get_category("mug").pose_fit_turns == 4 and get_category("box").pose_fit_turns == 1
+    with pytest.raises(ValueError, match="turns must be at least 1"):
+        fit_object_pose_turns(points, sdf, T0, turns=0)
