@@ -72,8 +72,8 @@ class Category:
     pose_fit_turns: int = 1
     """Starts about canonical y of the object-pose fit (:func:`chord.recon.objfit.fit_object_pose_turns`): 4 for
     the mug, whose nearly round body leaves the handle's side to a local minimum (measured: 65.7 -> 24.2 degrees
-    median from the true depth, docs/models.md); 1 elsewhere, where turned starts find wrong fits as often as
-    right ones."""
+    median from the true depth, docs/models.md); 1 elsewhere (four for every category made the mean rotation
+    error worse, 25.3 -> 29.0 degrees)."""
 
     def generate(self) -> Callable:
         module, func = self.generator.rsplit(".", 1)
