@@ -21,15 +21,13 @@ import torch
 from chord.config import Config, setting
 from chord.data.augment import AugmentConfig
 from chord.engine.config import TrainConfig
-from chord.engine.datamodule import DataModule
 from chord.engine.module import TaskModule
-from chord.engine.trainer import FitResult, fit
+from chord.engine.trainer import FitResult
 from chord.models.backbone import BackboneConfig
 from chord.models.batches import PrecedingBatch, collate
 from chord.models.hand2d import Hand2DConfig, Hand2DNet, Hand2DOutput, hand2d_errors, hand2d_loss
 from chord.train.preceding import PRESETS as PRECEDING_PRESETS
-from chord.train.preceding import PrecedingSamples
-from chord.train.validation import validation_samples
+from chord.train.preceding import PrecedingSamples, fit_on_crops
 
 NO_AUGMENT = AugmentConfig(brightness=0, contrast=0, saturation=0, channel_gain=0, noise=0, scale=0, shift=0,
                            rotation_deg=0)
@@ -83,13 +81,8 @@ def build_module(experiment: Hand2DExperiment) -> TaskModule:
 def train_hand2d(data: str | Path, out: str | Path, experiment: Hand2DExperiment = PRESETS["cpu"],
                  resume: bool = False, progress: bool = True) -> FitResult:
     """Train on the ``train`` split of the dataset ``data`` (validating on ``val``) in the run folder ``out``."""
-    t, crop = experiment.train, crop_of(experiment.model)
-    train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache, crop)
-    val = validation_samples(data, experiment.categories, "the 2D hand estimator",
-                             lambda: PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache,
-                                                      crop=crop))
-    return fit(lambda: build_module(experiment), DataModule(train, val, t, collate=collate, tag_epoch=True),
-               experiment, out, resume=resume, progress=progress)
+    return fit_on_crops(data, out, experiment, crop_of(experiment.model), lambda: build_module(experiment),
+                        "the 2D hand estimator", resume, progress)
 
 
 def evaluate_hand2d(net: Hand2DNet, data: str | Path, split: str = "test", categories: tuple[str, ...] = (),

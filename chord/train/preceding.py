@@ -9,6 +9,7 @@ default, sized for a 2-core CPU) and ``paper`` (Appendix A: ResNet-34, 256^2 cro
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -110,12 +111,21 @@ def build_module(experiment: PrecedingExperiment) -> TaskModule:
 def train_preceding(data: str | Path, out: str | Path, experiment: PrecedingExperiment = PRESETS["cpu"],
                     resume: bool = False, progress: bool = True) -> FitResult:
     """Train on the ``train`` split of the dataset ``data`` (validating on ``val``) in the run folder ``out``."""
-    t = experiment.train
     m = experiment.model
     crop = (m.input_size, m.crop_expand) if m.crop_expand > 0 else None
+    return fit_on_crops(data, out, experiment, crop, lambda: build_module(experiment), "the preceding model", resume,
+                        progress)
+
+
+def fit_on_crops(data: str | Path, out: str | Path, experiment, crop: tuple[int, float] | None,
+                 module: Callable[[], TaskModule], what: str, resume: bool, progress: bool) -> FitResult:
+    """Train ``module()`` on the train split's :class:`PrecedingSamples` (validating on val) with ``experiment``'s
+    categories, augmentation, cache and ``train`` settings, in the run folder ``out``: the preceding model's and
+    the 2D hand estimator's training."""
+    t = experiment.train
     train = PrecedingSamples(data, "train", experiment.categories, experiment.augment, t.seed, experiment.cache, crop)
-    val = validation_samples(data, experiment.categories, "the preceding model",
+    val = validation_samples(data, experiment.categories, what,
                              lambda: PrecedingSamples(data, "val", experiment.categories, cache=experiment.cache,
                                                       crop=crop))
-    return fit(lambda: build_module(experiment), DataModule(train, val, t, collate=collate, tag_epoch=True),
-               experiment, out, resume=resume, progress=progress)
+    return fit(module, DataModule(train, val, t, collate=collate, tag_epoch=True), experiment, out, resume=resume,
+               progress=progress)
