@@ -1,0 +1,142 @@
+"""``benchmarks/photos.py``: the polygon masks against closed forms, the gallery's manifest, the skipping of
+photos that are not there, and the overall figures."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+
+from chord.io.checksum import sha256_file
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "photos.py"
+
+
+@pytest.fixture(scope="module")
+def mod():
+    spec = importlib.util.spec_from_file_location("photos_benchmark", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def square(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
+
+
+def test_a_square_covers_its_area_and_offset_squares_have_the_closed_form_iou(mod):
+    m = mod.polygon_mask([square(2, 3, 7, 9)], 10, 12)
+    assert m.sum() == 5 * 6
+    assert m[3:9, 2:7].all() and m.sum() == m[3:9, 2:7].sum()  # exactly those pixels
+    assert mod.polygon_mask([square(2, 3, 7, 9)[::-1]], 10, 12).sum() == 30  # either winding
+    a = mod.polygon_mask([square(0, 0, 4, 4)], 8, 8)
+    b = mod.polygon_mask([square(2, 0, 6, 4)], 8, 8)
+    assert mod.mask_iou(a, b) == pytest.approx(8 / 24)
+    assert mod.mask_iou(a, a) == 1.0 and mod.mask_iou(a, ~a) == 0.0
+
+
+def test_a_triangle_covers_about_its_area_and_holes_and_scaling_follow(mod):
+    tri = np.array([[0.0, 0.0], [200.0, 0.0], [0.0, 100.0]])
+    assert abs(int(mod.polygon_mask([tri], 200, 100).sum()) - 10000) <= 100  # half of 200 x 100, up to the edge
+    ring = mod.PolygonMask("x", (20, 20), [square(0, 0, 10, 10)], [square(2, 2, 6, 6)])
+    assert ring.raster().sum() == 100 - 16
+    assert ring.raster(40, 40).sum() == 4 * (100 - 16)  # a copy twice the size: the polygons scale with it
+
+
+def test_the_silhouette_of_a_mesh_is_its_projected_faces(mod):
+    v = np.array([[-0.1, -0.1, 1.0], [0.1, -0.1, 1.0], [0.1, 0.1, 1.0], [-0.1, 0.1, 1.0]])
+    mesh = trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False)
+    K = np.array([[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]])
+    sil = mod.silhouette(mesh, K, 80, 100)
+    assert mod.mask_iou(sil, mod.polygon_mask([square(40, 30, 60, 50)], 100, 80)) == 1.0
+    assert not mod.silhouette(None, K, 80, 100).any()
+
+
+def test_read_mask_refuses_points_outside_the_image(mod, tmp_path):
+    p = tmp_path / "m.json"
+    p.write_text(json.dumps({"image": "a.png", "size": [10, 10], "polygons": [[[0, 0], [11, 0], [5, 5]]]}))
+    with pytest.raises(ValueError, match="outside the 10x10 image"):
+        mod.read_mask(p)
+    p.write_text(json.dumps({"image": "a.png", "size": [10, 10], "polygons": [[[0, 0], [5, 5]]]}))
+    with pytest.raises(ValueError, match="at least 3"):
+        mod.read_mask(p)
+
+
+def test_the_gallery_manifest_is_valid(mod):
+    from chord.objects.categories import category_names
+
+    photos = mod.read_manifest(mod.GALLERY)
+    assert len(photos) >= 8 and len({p.category for p in photos}) >= 4
+    assert {p.category for p in photos} <= set(category_names())
+    listed = {p.file for p in photos if p.shipped} | {p.mask for p in photos} | {"manifest.json", "NOTICE.md"}
+    assert {f.name for f in mod.GALLERY.iterdir()} == listed  # nothing unlisted, nothing missing
+    for p in photos:
+        mask = mod.read_mask(mod.GALLERY / p.mask)  # inside its image (read_mask checks)
+        assert mask.image == p.file and mask.raster().any()
+        if p.shipped:
+            path = mod.GALLERY / p.file
+            assert sha256_file(path) == (p.shipped_sha256 or p.sha256), p.file
+            w, h = Image.open(path).size
+            if p.downscaled:
+                assert max(w, h) <= 1024 and abs(w / h - mask.size[0] / mask.size[1]) < 0.01
+            else:
+                assert (w, h) == mask.size and not p.shipped_sha256
+        else:
+            assert p.why_not_shipped and not (mod.GALLERY / p.file).exists()
+
+
+def _gallery(tmp_path: Path, sha: str) -> Path:
+    gallery = tmp_path / "gallery"
+    gallery.mkdir(parents=True)
+    entry = {"file": "held.png", "category": "mug", "object": "a mug", "shipped": False, "sha256": sha,
+             "mask": "held.mask.json", "why_not_shipped": "no licence",
+             "source": {"repository": "someone/repo", "commit": "abc123", "path": "img/held.png",
+                        "licence": "no licence"}}
+    (gallery / "manifest.json").write_text(json.dumps({"photos": [entry]}))
+    (gallery / "held.mask.json").write_text(json.dumps({"image": "held.png", "size": [8, 8],
+                                                        "polygons": [square(1, 1, 5, 5).tolist()]}))
+    return gallery
+
+
+def test_an_absent_unshipped_photo_is_skipped_with_where_it_comes_from(mod, tmp_path, capsys):
+    gallery, photos = _gallery(tmp_path, "0" * 64), tmp_path / "photos"
+    photos.mkdir()
+    out = tmp_path / "r.json"
+    assert mod.main(["--gallery", str(gallery), "--photos", str(photos), "--json", str(out)]) == 1  # none ran
+    err = capsys.readouterr().err
+    assert "held.png: skipped, not in" in err and "someone/repo@abc123:img/held.png" in err
+    report = json.loads(out.read_text())
+    assert report["photos"][0]["status"] == "skipped" and report["overall"]["skipped"] == ["held.png"]
+
+
+def test_a_photo_whose_bytes_differ_is_skipped(mod, tmp_path):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    Image.new("RGB", (8, 8)).save(photos / "held.png")
+    photo = mod.read_manifest(_gallery(tmp_path, "0" * 64))[0]
+    path, why = mod.locate(photo, tmp_path / "gallery", photos)
+    assert path is None and f"has sha256 {sha256_file(photos / 'held.png')}, not the manifest's" in why
+    photo = mod.read_manifest(_gallery(tmp_path / "b", sha256_file(photos / "held.png")))[0]
+    assert mod.locate(photo, tmp_path / "b" / "gallery", photos) == (photos / "held.png", "")
+
+
+def test_the_overall_figures_count_failures_as_zero(mod):
+    R = mod.PhotoResult
+    results = [R("a", "mug", True, "reconstructed", True, iou=0.6, seconds=3.0),
+               R("b", "mug", False, "no hand", False, iou=0.0, seconds=0.05),
+               R("c", "box", False, "reconstructed", True, iou=0.3, seconds=5.0),
+               R("d", "box", False, "skipped")]
+    s = mod.summary(results)
+    assert (s["run"], s["skipped"], s["hand_found"]) == (3, ["d"], 2)
+    assert s["hand_found_rate"] == pytest.approx(2 / 3) and s["mean_iou"] == pytest.approx(0.3)
+    assert s["mean_iou_reconstructed"] == pytest.approx(0.45)
+    assert (s["seconds_median"], s["seconds_max"]) == (4.0, 5.0)  # over the photos whose hand was found
+    assert s["per_category"]["box"] == {"photos": 1, "hand_found": 1, "mean_iou": 0.3}
+    assert s["targets"] == {"hand_found_rate": False, "mean_iou": False, "seconds_per_photo": True}
