@@ -15,7 +15,16 @@ MediaPipe's default confidences (0.5) and one hand. Reported per dataset:
 - ``right_rate``: where found, the fraction labelled a right hand (chord's hands are right), and
   ``error_px_right``: the mean error of those alone (a hand taken for a left one is fitted
   mirrored, thumb for little finger, and is far off);
+- ``error_px_mapped`` (mean, median): the same error after MediaPipe's landmarks are moved onto
+  chord's keypoint definitions (``chord.recon.landmarks.to_chord_keypoints``: MANO's wrist joint
+  is the centre of the wrist, MediaPipe's wrist landmark a fifth of the palm further towards the
+  fingers; the photo path applies the same map). Its offsets are calibrated on training-split
+  renders (``--calibrate``); measure on another split;
 - per category, the detection rate and the mean error.
+
+``--calibrate OUT.json`` fits those offsets (the per-keypoint median over right-labelled
+detections, :func:`chord.recon.landmarks.calibrate_offsets`) on the images measured, writes them
+and prints them as the array to paste into ``MEDIAPIPE_OFFSETS``.
 
 ``--sheet`` draws a contact sheet: each image with the true keypoints (green) and MediaPipe's
 (red, or a red frame where none was found), so the figures can be checked by eye.
@@ -41,6 +50,9 @@ class ImageResult:
     error_px: float | None = None
     right: bool | None = None
     score: float | None = None
+    error_px_mapped: float | None = None
+    detected_uv: list | None = field(default=None, repr=False)
+    true_uv: list | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -54,6 +66,8 @@ class RealismReport:
     error_px_median: float | None
     right_rate: float | None
     error_px_right: float | None = None
+    error_px_mapped_mean: float | None = None
+    error_px_mapped_median: float | None = None
     per_category: dict = field(default_factory=dict)
     results: list[ImageResult] = field(default_factory=list)
 
@@ -85,7 +99,7 @@ def project(joints_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 def measure(root: str | Path, n: int = 120, split: str = "all", landmarker=None) -> RealismReport:
     """Run the hand landmarker on ``n`` samples of the dataset at ``root``."""
-    from chord.recon.landmarks import HandLandmarker
+    from chord.recon.landmarks import HandLandmarker, to_chord_keypoints
 
     root = Path(root)
     own = landmarker is None
@@ -100,8 +114,11 @@ def measure(root: str | Path, n: int = 120, split: str = "all", landmarker=None)
                 results.append(ImageResult(sid, category, False))
                 continue
             h = hands[0]
-            err = float(np.linalg.norm(h.uv - project(z["joints_cam"], z["K"]), axis=1).mean())
-            results.append(ImageResult(sid, category, True, err, h.right, h.score))
+            true_uv = project(z["joints_cam"], z["K"])
+            err = float(np.linalg.norm(h.uv - true_uv, axis=1).mean())
+            mapped = float(np.linalg.norm(to_chord_keypoints(h.uv, h.right) - true_uv, axis=1).mean())
+            results.append(ImageResult(sid, category, True, err, h.right, h.score, mapped,
+                                       h.uv.round(2).tolist(), true_uv.round(2).tolist()))
     finally:
         if own:
             landmarker.close()
@@ -111,6 +128,7 @@ def measure(root: str | Path, n: int = 120, split: str = "all", landmarker=None)
 def report_of(name: str, results: list[ImageResult]) -> RealismReport:
     found = [r for r in results if r.found]
     errs = np.array([r.error_px for r in found])
+    mapped = np.array([r.error_px_mapped for r in found if r.error_px_mapped is not None])
     per_cat = {}
     for cat in sorted({r.category for r in results}):
         rs = [r for r in results if r.category == cat]
@@ -123,6 +141,8 @@ def report_of(name: str, results: list[ImageResult]) -> RealismReport:
         error_px_median=round(float(np.median(errs)), 2) if len(found) else None,
         right_rate=round(float(np.mean([r.right for r in found])), 3) if found else None,
         error_px_right=round(float(np.mean([r.error_px for r in found if r.right])), 2) if any(r.right for r in found) else None,
+        error_px_mapped_mean=round(float(mapped.mean()), 2) if len(mapped) else None,
+        error_px_mapped_median=round(float(np.median(mapped)), 2) if len(mapped) else None,
         per_category=per_cat, results=results,
     )
 
@@ -163,8 +183,11 @@ def main() -> None:
     ap.add_argument("--split", default="all", choices=("all", *fmt.SPLITS), help="which split's samples (default: all)")
     ap.add_argument("--sheet", type=Path, help="write a contact sheet PNG (8 images per dataset)")
     ap.add_argument("--json", type=Path, help="write the figures (and per-image results) as JSON")
+    ap.add_argument("--calibrate", type=Path, metavar="OUT.json",
+                    help="fit MediaPipe-to-chord keypoint offsets on the images measured (use --split train) and "
+                         "write them (see above)")
     args = ap.parse_args()
-    from chord.recon.landmarks import HandLandmarker
+    from chord.recon.landmarks import HandLandmarker, calibrate_offsets
 
     reports = []
     with HandLandmarker(max_hands=1, min_confidence=0.5) as lm:
@@ -174,12 +197,24 @@ def main() -> None:
             err = "-" if rep.error_px_mean is None else f"{rep.error_px_mean:.1f} px mean, {rep.error_px_median:.1f} median"
             print(f"{root}: {rep.images} images, hand found in {rep.detection_rate:.1%}, landmark error {err}, "
                   + ("" if rep.right_rate is None else
-                     f"called a right hand in {rep.right_rate:.1%} (their error {rep.error_px_right} px)"))
+                     f"called a right hand in {rep.right_rate:.1%} (their error {rep.error_px_right} px); "
+                     f"on chord's keypoint definitions {rep.error_px_mapped_mean} px mean, "
+                     f"{rep.error_px_mapped_median} median"))
             for cat, c in rep.per_category.items():
                 print(f"    {cat:16s} found {c['detection_rate']:.0%} of {c['images']}, error {c['error_px_mean']}")
         if args.sheet:
             contact_sheet(args.data, 8, args.sheet, lm)
             print(f"contact sheet: {args.sheet}")
+    if args.calibrate:
+        pairs = [x for r in reports for x in r.results if x.found and x.right]
+        offsets = calibrate_offsets(np.array([x.detected_uv for x in pairs]), np.array([x.true_uv for x in pairs]),
+                                    np.ones(len(pairs), bool))
+        args.calibrate.write_text(json.dumps({"detections": len(pairs), "data": [str(d) for d in args.data],
+                                              "split": args.split, "offsets": offsets.round(4).tolist()}, indent=1))
+        print(f"offsets from {len(pairs)} right-labelled detections ({args.calibrate}):")
+        print("MEDIAPIPE_OFFSETS = np.array([\n    "
+              + ",\n    ".join(", ".join(f"[{a:.4f}, {b:.4f}]" for a, b in offsets[i:i + 5]) for i in range(0, 21, 5))
+              + "])")
     if args.json:
         args.json.write_text(json.dumps([{**r.summary(), "results": [asdict(x) for x in r.results]} for r in reports],
                                         indent=1))

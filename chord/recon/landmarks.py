@@ -225,6 +225,56 @@ def lift_landmarks(landmarks: HandLandmarks, K: np.ndarray, bone_sum: float) -> 
     return joints
 
 
+def palm_frame(uv: np.ndarray, right: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
+    """The 2D frame of a hand in an image: ``a`` (2,) the unit vector from the wrist (keypoint 0) to the
+    middle finger's MCP (keypoint 9), ``b`` (2,) its perpendicular (towards the thumb's side of a right
+    hand's back, the other way for a left hand, so that one offset fits both), and ``s`` their distance
+    (pixels). ``uv``: (21,2) pixels, OpenPose order."""
+    uv = np.asarray(uv, np.float64)
+    a = uv[9] - uv[0]
+    s = float(np.linalg.norm(a))
+    if s < 1e-9:
+        raise ValueError("the hand's wrist and middle-finger knuckle coincide in the image")
+    a = a / s
+    b = np.array([-a[1], a[0]]) * (1.0 if right else -1.0)
+    return a, b, s
+
+
+MEDIAPIPE_OFFSETS = np.array([
+    [-0.1928, -0.0418], [0.0292, 0.0854], [0.0295, -0.0908], [-0.0382, -0.0869], [-0.0450, 0.2337],
+    [0.1248, -0.0225], [0.1578, -0.0215], [0.0933, -0.0147], [0.0016, -0.0191], [0.0770, 0.0092],
+    [0.1178, 0.0294], [0.0702, 0.0140], [0.0049, 0.0241], [0.0543, 0.0092], [0.0885, 0.0379],
+    [0.1175, 0.0299], [0.0506, -0.0030], [0.0517, 0.0377], [0.0791, 0.0372], [0.0686, 0.0306],
+    [0.0110, 0.0067]])
+"""(21,2) where chord's keypoints (MANO's definitions) lie relative to MediaPipe's landmarks of the same
+hand, in :func:`palm_frame` units (along ``a``, along ``b``, as fractions of ``s``): the median over
+correctly labelled detections on renders, where both are known. MediaPipe's wrist landmark sits about
+a fifth of the wrist-to-knuckle length towards the fingers from MANO's wrist joint (the centre of the
+wrist), its fingertips short of the mesh's tip vertices. Calibrated by ``benchmarks/realism.py
+--calibrate`` (docs/data_format.md, "How real the renders look") on training-split renders only."""
+
+
+def to_chord_keypoints(uv: np.ndarray, right: bool = True, offsets: np.ndarray = MEDIAPIPE_OFFSETS) -> np.ndarray:
+    """(21,2) pixels: MediaPipe landmarks ``uv`` (21,2) moved onto chord's keypoint definitions by ``offsets``
+    (:data:`MEDIAPIPE_OFFSETS`); ``right`` whether the hand is read as a right hand in this image."""
+    a, b, s = palm_frame(uv, right)
+    offsets = np.asarray(offsets, np.float64)
+    return np.asarray(uv, np.float64) + s * (offsets[:, :1] * a + offsets[:, 1:] * b)
+
+
+def calibrate_offsets(detected: np.ndarray, true: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(21,2) the :data:`MEDIAPIPE_OFFSETS` of paired detections: the per-keypoint median, in each detection's
+    :func:`palm_frame`, of ``true - detected``. ``detected``, ``true``: (N,21,2) pixels; ``right``: (N,) bool."""
+    rows = []
+    for d, t, r in zip(np.asarray(detected, np.float64), np.asarray(true, np.float64), right, strict=True):
+        a, b, s = palm_frame(d, bool(r))
+        e = (t - d) / s
+        rows.append(np.stack([e @ a, e @ b], 1))
+    if not rows:
+        raise ValueError("no detections to calibrate the landmark offsets on")
+    return np.median(np.stack(rows), 0)
+
+
 def mirror_landmarks(landmarks: HandLandmarks, width: int) -> HandLandmarks:
     """The landmarks of the horizontally mirrored image (``u -> width - u``, world ``x -> -x``), the other hand."""
     uv = landmarks.uv.copy()

@@ -38,7 +38,14 @@ from chord.hand.fit2d import fit_image_keypoints
 from chord.io.validate import read_image
 from chord.models.iknet import IKNet, keypoints_to_hand
 from chord.recon.camera import default_intrinsics
-from chord.recon.landmarks import HandLandmarker, HandLandmarks, bone_length_sum, lift_landmarks, mirror_landmarks
+from chord.recon.landmarks import (
+    HandLandmarker,
+    HandLandmarks,
+    bone_length_sum,
+    lift_landmarks,
+    mirror_landmarks,
+    to_chord_keypoints,
+)
 from chord.recon.loading import LoadedModels, networks_needed
 from chord.recon.pipeline import Estimate, Reconstruction, Reconstructor, estimate_from_image, hand_estimate
 
@@ -82,8 +89,9 @@ def hand_from_landmarks(landmarks: HandLandmarks, K: np.ndarray, hand: HandModel
     if config.landmarks_fit == "lift":
         fit = keypoints_to_hand(torch.from_numpy(joints)[None], hand, config.hand_pose, iknet)
     else:  # the landmarks' pixels and the lift's relative depths, the wrist near the lift's depth
+        uv = to_chord_keypoints(landmarks.uv) if config.landmarks_offsets else landmarks.uv
         fit = fit_image_keypoints(hand, torch.from_numpy(np.asarray(K, np.float64)),
-                                  torch.from_numpy(np.asarray(landmarks.uv, np.float64))[None],
+                                  torch.from_numpy(np.asarray(uv, np.float64))[None],
                                   torch.from_numpy(joints[:, 2] - joints[0, 2])[None], protocol="camera",
                                   iterations=config.hand_pose.iterations,
                                   wrist_depth_prior=torch.tensor([float(joints[0, 2])], dtype=torch.float64),

@@ -34,10 +34,11 @@ def test_samples_are_picked_evenly_and_the_report_adds_up(tiny_dataset):
     every = sorted(p.stem for p in (tiny_dataset / "samples").glob("*.npz"))
     assert len(ids) == 5 and ids[0] == every[0] and ids[-1] == every[-1]
     assert mod.pick_samples(tiny_dataset, 100) == every
-    results = [mod.ImageResult("a", "box", True, 4.0, True), mod.ImageResult("b", "box", True, 10.0, False),
-               mod.ImageResult("c", "bottle", False)]
+    results = [mod.ImageResult("a", "box", True, 4.0, True, error_px_mapped=3.0),
+               mod.ImageResult("b", "box", True, 10.0, False, error_px_mapped=6.0), mod.ImageResult("c", "bottle", False)]
     rep = mod.report_of("x", results)
     assert rep.detection_rate == pytest.approx(2 / 3, abs=1e-3) and rep.error_px_mean == 7.0
+    assert rep.error_px_mapped_mean == 4.5 and rep.error_px_mapped_median == 4.5
     assert rep.right_rate == 0.5 and rep.error_px_right == 4.0
     assert rep.per_category["bottle"]["detection_rate"] == 0.0
 
@@ -62,6 +63,12 @@ class _FakeLandmarker:
 def test_error_is_the_mean_keypoint_distance(tiny_dataset):
     rep = _module().measure(tiny_dataset, 4, landmarker=_FakeLandmarker(tiny_dataset))
     assert rep.detection_rate == 1.0 and rep.error_px_mean == pytest.approx(5.0, abs=1e-6)
+    from chord.recon.landmarks import to_chord_keypoints
+
+    first = rep.results[0]
+    true = np.array(first.true_uv)
+    expected = np.linalg.norm(to_chord_keypoints(true + [3.0, 4.0]) - true, axis=1).mean()
+    assert first.error_px_mapped == pytest.approx(expected, abs=0.05) and abs(expected - 5.0) > 0.1
 
 
 @needs_landmarker

@@ -16,8 +16,11 @@ from chord.recon.landmarks import (
     HandLandmarks,
     bone_length_sum,
     build_bundle,
+    calibrate_offsets,
     lift_landmarks,
     mirror_landmarks,
+    palm_frame,
+    to_chord_keypoints,
 )
 
 
@@ -77,3 +80,52 @@ def test_a_bone_sum_is_the_sum_of_the_twenty_bones():
 
     expected = sum(abs(k[i, 0] - k[p, 0]) for i, p in enumerate(OPENPOSE_PARENTS) if p >= 0)
     assert bone_length_sum(k) == pytest.approx(expected)
+
+
+def _image_hands(n: int, seed: int) -> np.ndarray:
+    """(n,21,2) pixel keypoints of hands at random places, scales and in-plane rotations."""
+    rng = np.random.default_rng(seed)
+    K = np.array([[500.0, 0, 128], [0, 500.0, 128], [0, 0, 1]])
+    base = project(_hand_keypoints(2), K)
+    out = []
+    for _ in range(n):
+        a = rng.uniform(-np.pi, np.pi)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        out.append((base - base[0]) @ R.T * rng.uniform(0.5, 2.0) + rng.uniform(50, 200, 2))
+    return np.stack(out)
+
+
+def test_the_palm_frame_is_the_wrist_to_knuckle_axis_and_its_perpendicular():
+    uv = np.zeros((21, 2))
+    uv[9] = [0.0, -40.0]  # middle knuckle straight up from the wrist
+    a, b, s = palm_frame(uv)
+    assert s == pytest.approx(40.0) and np.allclose(a, [0, -1]) and np.allclose(b, [1, 0])
+    assert np.allclose(palm_frame(uv, right=False)[1], [-1, 0])
+    with pytest.raises(ValueError, match="coincide"):
+        palm_frame(np.zeros((21, 2)))
+
+
+def test_offsets_calibrated_on_pairs_map_detections_onto_the_true_keypoints():
+    offsets = np.random.default_rng(0).normal(0, 0.1, (21, 2))
+    detected = _image_hands(12, seed=1)
+    # true keypoints ``offsets`` (in each detection's palm frame) away, written out independently
+    true = []
+    for d in detected:
+        a = (d[9] - d[0]) / np.linalg.norm(d[9] - d[0])
+        b = np.array([-a[1], a[0]])
+        true.append(d + np.linalg.norm(d[9] - d[0]) * (np.outer(offsets[:, 0], a) + np.outer(offsets[:, 1], b)))
+    true = np.stack(true)
+    fitted = calibrate_offsets(detected, true, np.ones(12, bool))
+    assert np.abs(fitted - offsets).max() < 1e-9
+    assert np.abs(to_chord_keypoints(detected[5], offsets=fitted) - true[5]).max() < 1e-9
+    assert np.abs(detected[5] - true[5]).max() > 1.0  # the map is not the identity
+
+
+def test_the_offsets_of_a_mirrored_image_are_those_of_the_left_hand_frame():
+    offsets = np.random.default_rng(3).normal(0, 0.1, (21, 2))
+    detected = _image_hands(1, seed=4)[0]
+    mirror = np.array([-1.0, 1.0])
+    mapped = to_chord_keypoints(detected * mirror, right=False, offsets=offsets)
+    assert np.abs(mapped * mirror - to_chord_keypoints(detected, offsets=offsets)).max() < 1e-9
+    with pytest.raises(ValueError, match="no detections"):
+        calibrate_offsets(np.zeros((0, 21, 2)), np.zeros((0, 21, 2)), np.zeros(0, bool))
