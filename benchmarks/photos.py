@@ -433,6 +433,15 @@ def _commit() -> str:
         return "unknown"
 
 
+def command_words(argv: list[str]) -> list[str]:
+    """The arguments as recorded with the results: the ``--photos`` folder (the user's own) written ``PHOTOS``."""
+    words, after_photos = [], False
+    for a in argv:
+        words.append("PHOTOS" if after_photos else "--photos=PHOTOS" if a.startswith("--photos=") else a)
+        after_photos = a == "--photos"
+    return words
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--photos", type=Path, default=None, metavar="DIR",
@@ -493,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
         startup, weights = None, []
     results = [run_results.get(p.file) or next(r for r in results if r.file == p.file) for p in photos]
     overall = summary(results)
-    command = "benchmarks/photos.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = " ".join(["benchmarks/photos.py", *command_words(argv if argv is not None else sys.argv[1:])])
     report = {"command": command.strip(), "commit": _commit(), "date": time.strftime("%Y-%m-%d", time.gmtime()),
               "machine": f"{platform.machine()}, {os.cpu_count()} cpus, {torch.get_num_threads() if todo else '?'} torch "
                          f"threads", "load_average": [round(v, 2) for v in load], "load_average_after": [
