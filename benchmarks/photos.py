@@ -426,11 +426,16 @@ def write_figure(path: Path, shown: list[Shown], results: list[PhotoResult], til
 
 
 def _commit() -> str:
+    """The repository's commit, marked where the package's files differ from it (the code measured is not it)."""
+    git = ["git", "-C", str(ROOT)]
     try:
-        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
+        head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+        changed = subprocess.run([*git, "status", "--porcelain", "--", "chord"], capture_output=True, text=True,
+                                 check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return f"{head} (chord/ modified)" if changed else head
 
 
 def command_words(argv: list[str]) -> list[str]:

@@ -140,3 +140,8 @@ def test_the_overall_figures_count_failures_as_zero(mod):
     assert (s["seconds_median"], s["seconds_max"]) == (4.0, 5.0)  # over the photos whose hand was found
     assert s["per_category"]["box"] == {"photos": 1, "hand_found": 1, "mean_iou": 0.3}
     assert s["targets"] == {"hand_found_rate": False, "mean_iou": False, "seconds_per_photo": True}
+
+
+def test_the_recorded_command_hides_the_users_photo_folder(mod):
+    assert mod.command_words(["--photos", "/home/me/p", "--only", "a.png"]) == ["--photos", "PHOTOS", "--only", "a.png"]
+    assert mod.command_words(["--photos=/home/me/p"]) == ["--photos=PHOTOS"]
