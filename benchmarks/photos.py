@@ -229,7 +229,7 @@ class PhotoResult:
     file: str
     category: str
     shipped: bool
-    status: str  # "reconstructed", "no hand", "no surface" or "skipped"
+    status: str  # "reconstructed", "no hand", "no surface", "error" (the pipeline refused the photo) or "skipped"
     hand_found: bool | None = None
     hand_side: str | None = None
     hands: int | None = None
@@ -296,9 +296,10 @@ class Runner:
         try:
             rec = reconstruct_image(rgb, photo.category, self.reconstructor, self.models, self.hand_from,
                                     self.object_from, K=camera.K, landmarker=self.landmarker)
-        except NoHandError as e:
+        except ValueError as e:  # NoHandError, or a photo the pipeline refuses: a failure, the others go on
             result.seconds = time.perf_counter() - start
-            result.status, result.hand_found, result.iou, result.message = "no hand", False, 0.0, str(e)
+            result.status = "no hand" if isinstance(e, NoHandError) else "error"
+            result.hand_found, result.iou, result.message = False if result.status == "no hand" else None, 0.0, str(e)
             return result, Shown(rgb, mask, None, np.zeros((H, W), bool))
         result.seconds = time.perf_counter() - start
         result.hand_found, result.hand_side, result.hands = True, "left" if rec.left else "right", len(rec.hands)
@@ -404,7 +405,7 @@ def tiles_of(shown: Shown, result: PhotoResult, tile: int) -> tuple[list[np.ndar
         draw.rectangle((0, 0, tile - 1, tile - 1), outline=FAIL_RGB, width=4)
         draw.text((8, 8), result.status.upper(), fill=FAIL_RGB)
     captions = [f"{result.file[:30]} ({result.category})",
-                f"hand {'yes' if result.hand_found else 'NO'}, IoU {result.iou:.2f}, {result.seconds:.1f} s"]
+                f"hand {({True: 'yes', False: 'NO'}).get(result.hand_found, '?')}, IoU {result.iou:.2f}, {result.seconds:.1f} s"]
     return [np.asarray(t) for t in out], captions
 
 
@@ -498,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
                 r, s = runner.run(p, path, read_mask(args.gallery / p.mask))
                 run_results[p.file] = r
                 shown.append(s)
-                print(f"{p.file}: {r.status}, hand {'found' if r.hand_found else 'not found'}, IoU {r.iou:.3f}, "
+                print(f"{p.file}: {r.status}, hand {({True: 'found', False: 'not found'}).get(r.hand_found, '?')}, IoU {r.iou:.3f}, "
                       f"{r.seconds:.2f} s" + (f" ({r.message})" if r.message else ""), flush=True)
         finally:
             runner.close()
