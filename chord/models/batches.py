@@ -195,6 +195,8 @@ class GSBatch(Batch):
         category_index: (B,) long (:func:`category_index`).
         obj_depth: (B,H,W) and obj_normal: (B,3,H,W) the object's maps (G_N's, or the truth's); None where G_S
             has no appearance stream and nothing gives them.
+        prior_depth: (B,H,W) and prior_normal: (B,3,H,W) the posed prior's rendered maps (read by the prior scale
+            head, ``GSConfig.prior_scale``; None where it is off).
         points_cam: (B,N,3) the query points (``forward``; :meth:`ChordSDF.encode` does not read them).
         sdf: (B,N) their true signed distances (m, negative inside), for the loss.
     """
@@ -211,6 +213,8 @@ class GSBatch(Batch):
     category_index: torch.Tensor
     obj_depth: torch.Tensor | None = None
     obj_normal: torch.Tensor | None = None
+    prior_depth: torch.Tensor | None = None
+    prior_normal: torch.Tensor | None = None
     points_cam: torch.Tensor | None = None
     sdf: torch.Tensor | None = None
 
@@ -219,14 +223,15 @@ def gs_sample(image: torch.Tensor, K: torch.Tensor, T_cam_prior: torch.Tensor, h
               hand_keypoints: torch.Tensor, hand_surface: torch.Tensor, hand_surface_normals: torch.Tensor,
               hand_depth: torch.Tensor, hand_normal: torch.Tensor, category: str | int,
               obj_depth: torch.Tensor | None = None, obj_normal: torch.Tensor | None = None,
-              points_cam: torch.Tensor | None = None, sdf: torch.Tensor | None = None) -> GSBatch:
+              points_cam: torch.Tensor | None = None, sdf: torch.Tensor | None = None,
+              prior_depth: torch.Tensor | None = None, prior_normal: torch.Tensor | None = None) -> GSBatch:
     """One G_S sample (float32; the shapes of :class:`GSBatch` without B; ``category`` a name or index)."""
     f = lambda x: None if x is None else torch.as_tensor(x).float()  # noqa: E731
     return GSBatch(image=f(image), K=f(K), T_cam_prior=f(T_cam_prior), hand_transforms=f(hand_transforms),
                    hand_keypoints=f(hand_keypoints), hand_surface=f(hand_surface),
                    hand_surface_normals=f(hand_surface_normals), hand_depth=f(hand_depth), hand_normal=f(hand_normal),
                    category_index=category_index(category), obj_depth=f(obj_depth), obj_normal=f(obj_normal),
-                   points_cam=f(points_cam), sdf=f(sdf))
+                   prior_depth=f(prior_depth), prior_normal=f(prior_normal), points_cam=f(points_cam), sdf=f(sdf))
 
 
 @dataclass(kw_only=True)

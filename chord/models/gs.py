@@ -41,6 +41,7 @@ from chord.hand.pose_features import POSE_FEATURES, pose_feature
 from chord.models.backbone import BackboneConfig, ResNetBackbone
 from chord.models.batches import GSBatch
 from chord.models.features import APPEARANCE_MAPS, appearance_features, map_pyramid, project_normalised, sample_maps
+from chord.models.prior_scale import PriorScaleHead, scaled_canonical
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
 
@@ -100,6 +101,15 @@ class GSConfig(Config):
     so an untrained decoder already returns the prior at its pose; off: the SDF alone (the paper's form)."""
     prior_grid: int = setting(48, ge=4, le=256)
     """Points per axis of that prior-SDF grid over the shape volume's cube."""
+    prior_scale: bool = False
+    """Scale the prior per axis and shift it (its canonical frame) by six numbers a small CNN reads from the image and
+    the hand, prior and object maps (:mod:`chord.models.prior_scale`) before the decoder corrects it (needs
+    ``prior_residual``). The paper has no such step: a measured choice for a CPU (docs/chord.md, "Surfaces")."""
+    scale_width: int = setting(24, ge=4, le=512)
+    """Channels of the scale head's first convolution."""
+    decoder: bool = True
+    """The per-point decoder and its feature streams; off (with ``prior_residual``): the SDF is the (scaled) posed
+    prior's alone, a smooth watertight surface of the prior's topology."""
     point_scale: float = setting(0.1, gt=0)
     """Metres per unit of the point and pose streams' coordinates."""
     clamp: float = setting(0.02, gt=0)
@@ -114,8 +124,11 @@ class GSConfig(Config):
     def check(self) -> None:
         from chord.config import ConfigError
 
-        if self.input_width() == 0:
+        if self.decoder and self.input_width() == 0:
             raise ConfigError("use_points", "every feature stream is off; G_S needs at least one")
+        if not self.prior_residual and (self.prior_scale or not self.decoder):
+            raise ConfigError("prior_residual", "prior_scale and decoder=false act on the prior's SDF: "
+                                                "they need prior_residual=true")
         if self.input_size % 32:
             raise ConfigError("input_size", f"must be a multiple of 32, got {self.input_size}")
         if self.shape_resolution % 2:
@@ -247,6 +260,9 @@ class GSContext:
     """(points, normals) of :func:`chord.hand.pose_features.hand_surface`, for the surface pose features."""
     maps: tuple[torch.Tensor, ...] | None = None
     volumes: torch.Tensor | None = None
+    prior_log_scale: torch.Tensor | None = None
+    """(B,3) the prior's log scale per canonical axis (``prior_scale``), and prior_shift (B,3) m its shift."""
+    prior_shift: torch.Tensor | None = None
 
 
 def stack_contexts(contexts: list[GSContext]) -> GSContext:
@@ -264,7 +280,8 @@ def stack_contexts(contexts: list[GSContext]) -> GSContext:
         hand_surface=None if first.hand_surface is None else tuple(
             torch.cat(s) for s in zip(*[c.hand_surface for c in contexts], strict=True)),
         maps=None if first.maps is None else tuple(torch.cat(m) for m in zip(*[c.maps for c in contexts], strict=True)),
-        volumes=cat([c.volumes for c in contexts]))
+        volumes=cat([c.volumes for c in contexts]), prior_log_scale=cat([c.prior_log_scale for c in contexts]),
+        prior_shift=cat([c.prior_shift for c in contexts]))
 
 
 class ChordSDF(nn.Module):
@@ -274,20 +291,23 @@ class ChordSDF(nn.Module):
         super().__init__()
         self.config = config
         c = config
-        if c.use_image:
+        if c.decoder and c.use_image:
             self.backbone = ResNetBackbone(c.backbone)
             self.image_map = nn.Linear(sum(self.backbone.channels), c.image_dim)
-        if c.use_shape:
+        if c.decoder and c.use_shape:
             self.shape = ShapeCodeVolume(frames.anchors, frames.cube_lo, frames.cube_side, c.code_dim, c.shape_dim,
                                          c.shape_resolution, c.shape_channels, c.shape_conv)
-        self.decoder = SDFDecoder(c.input_width(), c.width)
+        if c.prior_scale:
+            self.scale_head = PriorScaleHead(len(category_names()), c.scale_width)
+        self.decoder = SDFDecoder(c.input_width(), c.width) if c.decoder else None
         self.register_buffer("known_categories", frames.known.clone())
         self.register_buffer("prior_vertices", frames.vertices.clone())
         self.register_buffer("prior_faces", frames.faces.clone())
         self.register_buffer("prior_counts", frames.counts.clone())
         if c.prior_residual:  # the correction starts at zero: an untrained G_S returns the posed prior exactly
-            nn.init.zeros_(self.decoder.l5.weight)
-            nn.init.zeros_(self.decoder.l5.bias)
+            if self.decoder is not None:
+                nn.init.zeros_(self.decoder.l5.weight)
+                nn.init.zeros_(self.decoder.l5.bias)
             self.register_buffer("prior_sdf", frames.sdf_grids.clone())
             self.register_buffer("prior_cube_lo", frames.cube_lo.clone())
             self.register_buffer("prior_cube_side", frames.cube_side.clone())
@@ -309,6 +329,13 @@ class ChordSDF(nn.Module):
         T_cam_prior = batch.T_cam_prior
         ctx = GSContext(K=K, size=tuple(image.shape[-2:]), T_prior_cam=invert_transform(T_cam_prior),
                         prior_centre=T_cam_prior[:, :3, 3], category_index=batch.category_index)
+        if c.prior_scale:
+            ctx.prior_log_scale, ctx.prior_shift = self.scale_head(
+                image, batch.hand_depth, batch.hand_normal, batch.require("prior_depth", "G_S's prior scale"),
+                batch.require("prior_normal", "G_S's prior scale"), batch.require("obj_depth", "G_S's prior scale"),
+                batch.require("obj_normal", "G_S's prior scale"), T_cam_prior, batch.category_index)
+        if not c.decoder:
+            return ctx
         if c.use_image:
             ctx.pyramid = map_pyramid(self.backbone.encode_image(image, c.input_size), self.image_map.weight)
         if c.use_pose:
@@ -350,14 +377,31 @@ class ChordSDF(nn.Module):
         (beyond the grid, the value at its border: positive, away from the prior)."""
         R, t = ctx.T_prior_cam[:, None, :3, :3], ctx.T_prior_cam[:, None, :3, 3]
         points_can = (R @ points_cam[..., None]).squeeze(-1) + t
+        if ctx.prior_log_scale is not None:
+            points_can = scaled_canonical(points_can, ctx.prior_log_scale, ctx.prior_shift)
         k = ctx.category_index
         rel = (points_can - self.prior_cube_lo[k][:, None]) / self.prior_cube_side[k][:, None, None]
         grid = (2 * rel - 1).flip(-1)[:, :, None, None]  # (x->W, y->H, z->D); the grid is (ix, iy, iz)
         out = F.grid_sample(self.prior_sdf[k][:, None], grid, mode="bilinear", padding_mode="border", align_corners=False)
-        return out[:, 0, :, 0, 0]
+        out = out[:, 0, :, 0, 0]
+        if ctx.prior_log_scale is not None:  # distances of the unscaled frame, shrunk to a lower bound
+            out = out * torch.exp(ctx.prior_log_scale.min(dim=1).values)[:, None]
+        return out
+
+    @staticmethod
+    def prior_scaling(ctx: GSContext) -> tuple[np.ndarray, np.ndarray]:
+        """``(scale (B,3), shift (B,3) m)``: how the prior was scaled and shifted in its canonical frame
+        (``x~ -> scale * x~ + shift``; ones and zeros without ``prior_scale``)."""
+        if ctx.prior_log_scale is None:
+            B = len(ctx.category_index)
+            return np.ones((B, 3)), np.zeros((B, 3))
+        return (torch.exp(ctx.prior_log_scale).detach().double().cpu().numpy(),
+                ctx.prior_shift.detach().double().cpu().numpy())
 
     def query(self, ctx: GSContext, points_cam: torch.Tensor) -> torch.Tensor:
         """(B,N,3) camera-frame queries -> (B,N) signed distances (m)."""
+        if self.decoder is None:
+            return self.prior_distance(ctx, points_cam)
         out = self.decoder(self.features(ctx, points_cam)) * self.config.point_scale
         return out + self.prior_distance(ctx, points_cam) if self.config.prior_residual else out
 

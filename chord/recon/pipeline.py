@@ -207,9 +207,13 @@ class Reconstructor:
         self.hand_faces = hand.faces.numpy()
         self.renderer = PriorRenderer(models.priors)
 
-    def cube(self, estimate: Estimate) -> tuple[np.ndarray, np.ndarray]:
-        """The grid's cube (lo, hi) around the posed prior, camera frame."""
+    def cube(self, estimate: Estimate, scale: np.ndarray | None = None,
+             shift: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The grid's cube (lo, hi) around the posed prior, camera frame; the prior scaled per canonical axis by
+        ``scale`` (3,) and shifted by ``shift`` (3,) m when G_S scales it (:meth:`ChordSDF.prior_scaling`)."""
         centre_can, radius = bounding_sphere(self.models.priors[estimate.category].vertices)
+        if scale is not None:
+            centre_can, radius = centre_can * scale + shift, radius * float(np.max(scale))
         T = estimate.T_cam_prior
         centre = T[:3, :3] @ centre_can + T[:3, 3]
         half = radius * self.config.cube_scale
@@ -254,7 +258,7 @@ class Reconstructor:
                                                     self.hand_faces)
             batch = gs_sample(img, K_s, estimate.T_cam_prior, estimate.hand_transforms, estimate.joints_cam,
                               surface[0], surface_normals[0], maps.hand_depth, maps.hand_normal, estimate.category,
-                              obj_depth, obj_normal)
+                              obj_depth, obj_normal, prior_depth=maps.prior_depth, prior_normal=maps.prior_normal)
             ctx = m.gs.encode(batch.batched().to(self.device))
         seconds["gs_encode"] = time.perf_counter() - start
         return ctx, gn, seconds
@@ -315,7 +319,8 @@ class Reconstructor:
             return [y[k, : len(p)] for k, p in enumerate(points)]
 
         c = self.config
-        boxes = [self.cube(est) for est in estimates]
+        boxes = [self.cube(est, scale, shift) for est, scale, shift in zip(estimates, *self.models.gs.prior_scaling(ctx),
+                                                                           strict=True)]
         found = extract_meshes_coarse_to_fine(sdf_many, boxes, coarse=c.coarse, levels=c.levels, margin=c.margin)
         shared = (time.perf_counter() - start) / len(images)
         results = []

@@ -207,7 +207,8 @@ class ChordSamples(Dataset):
         return gs_sample(image, item["K"], var["T_cam_prior"], var["hand_transforms"], var["hand_keypoints"],
                          var["hand_surface"], var["hand_surface_normals"], var["hand_depth"], var["hand_normal"],
                          item["category"], maps["obj_depth"], maps["obj_normal"],
-                         points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf))
+                         points_cam=torch.from_numpy(pts) @ T[:3, :3].T + T[:3, 3], sdf=torch.from_numpy(sdf),
+                         prior_depth=var["prior_depth"], prior_normal=var["prior_normal"])
 
 
 def far_field_samples(instance: dict, prior: trimesh.Trimesh, radius: float, n: int,

@@ -237,3 +237,67 @@ def test_an_untrained_residual_form_returns_the_posed_prior():
     assert d[0].item() == pytest.approx(-0.02, abs=3e-3)  # 2 cm inside (trilinear on 4 mm cells) (the nearest faces: z = +-2 cm)
     assert abs(d[1].item()) < 3e-3 and d[2].item() == pytest.approx(-0.02, abs=3e-3)
     assert d[3].item() > 0.01  # beyond the grid: its positive border value, no spurious surface
+
+
+def _sphere_prior_net(**changes) -> tuple[ChordSDF, GSBatch]:
+    frames = prior_frames({"mug": trimesh.creation.icosphere(subdivisions=4, radius=0.03)}, anchors=16, margin=2.0,
+                          grid=48)
+    net = ChordSDF(replace(GSConfig(), input_size=64, prior_scale=True, decoder=False, **changes), frames)
+    batch = _batch(B=1, N=1)
+    batch.category_index = torch.tensor([category_names().index("mug")])
+    batch.prior_depth, batch.prior_normal = batch.hand_depth.clone(), batch.hand_normal.clone()
+    return net, batch
+
+
+def test_the_scaled_prior_is_stretched_along_its_own_axes():
+    net, batch = _sphere_prior_net()
+    ctx = net.encode(batch)
+    T = batch.T_cam_prior[0]
+    can = torch.tensor([[0.03, 0.0, 0.0], [0.06, 0.0, 0.0], [0.0, 0.03, 0.0], [0.0, 0.0, 0.0]])
+    x = (can @ T[:3, :3].T + T[:3, 3])[None]
+    untrained = net.query(ctx, x)[0]  # the head starts at zero: the prior itself (a 3 cm sphere)
+    assert abs(untrained[0].item()) < 1e-3 and untrained[1].item() == pytest.approx(0.03, abs=2e-3)  # 2.5 mm cells
+    ctx.prior_log_scale = torch.tensor([[float(np.log(2.0)), 0.0, 0.0]])  # twice as long along canonical x
+    ctx.prior_shift = torch.tensor([[0.0, 0.01, 0.0]])
+    d = net.query(ctx, x)[0]
+    assert abs(d[1].item()) < 2e-3  # the surface moved from x = 3 to 6 cm
+    assert d[2].item() == pytest.approx(-0.01, abs=2e-3)  # y = 3 cm is now 1 cm inside the shifted sphere ...
+    assert d[3].item() == pytest.approx(-0.02, abs=2e-3)  # ... whose centre is at y = 1 cm
+    scale, shift = ChordSDF.prior_scaling(ctx)
+    assert np.allclose(scale, [[2, 1, 1]]) and np.allclose(shift, [[0, 0.01, 0]])
+
+
+def test_a_short_training_run_teaches_the_scale_head_a_larger_instance():
+    torch.manual_seed(0)
+    net, batch = _sphere_prior_net(scale_width=8)
+    T = batch.T_cam_prior[0]
+    g = torch.Generator().manual_seed(2)
+    can = (torch.rand(256, 3, generator=g) - 0.5) * 0.1
+    batch.points_cam = (can @ T[:3, :3].T + T[:3, 3])[None]
+    batch.sdf = (can / torch.tensor([0.04, 0.03, 0.03]) - 0).norm(dim=-1)[None] * 0.03 - 0.03  # an ellipsoid, 4 cm on x
+    config = net.config
+    first = gs_loss(net(batch), batch, config)["total"].item()
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    for _ in range(60):
+        loss = gs_loss(net(batch), batch, config)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    last = gs_loss(net(batch), batch, config)["total"].item()
+    scale, _ = ChordSDF.prior_scaling(net.encode(batch))
+    assert last < 0.3 * first and scale[0, 0] == pytest.approx(4 / 3, abs=0.08)
+    assert scale[0, 1] == pytest.approx(1.0, abs=0.08) and scale[0, 2] == pytest.approx(1.0, abs=0.08)
+
+
+def test_the_prior_only_forms_need_the_prior_residual():
+    from chord.config import ConfigError
+
+    with pytest.raises(ConfigError, match="need prior_residual=true"):
+        replace(GSConfig(), prior_residual=False, prior_scale=True).check()
+    with pytest.raises(ConfigError, match="need prior_residual=true"):
+        replace(GSConfig(), prior_residual=False, decoder=False).check()
+    net, batch = _sphere_prior_net()
+    assert net.decoder is None and not hasattr(net, "backbone")
+    batch.prior_depth = None
+    with pytest.raises(ValueError, match="prior_depth"):
+        net.encode(batch)
