@@ -97,7 +97,8 @@ def cmd_train_hand2d(args) -> int:
 def _chord_arguments(p) -> None:
     p.add_argument("--data", type=Path, required=True, help="chord dataset folder (chord data generate --out)")
     p.add_argument("--priors", type=Path, default=None,
-                   help="folder of <category>_<data.prior_method>.prior files (sets data.priors)")
+                   help="folder of <category>_<data.prior_method>.prior files, or G_S weights (.pt/.ckpt) whose "
+                        "carried priors to use, e.g. chord/weights/chord-gs.pt (sets data.priors)")
     p.add_argument("--stage", choices=("gn", "gs", "all"), default="all",
                    help="which network to train: gn, gs or all (both, in order; default)")
     add_run_options(p)
@@ -115,7 +116,7 @@ def _chord_presets():
          "maps) into RUN/gn, then G_S (the implicit network) into RUN/gs. Both train on perturbed ground-truth poses "
          "(data.perturb.*); each stage is resumable. G_S's object maps are RUN/gn's predictions (train --stage gn "
          "first), or the ground truth's with --set data.object_maps=gt. The category priors come from --priors "
-         "(chord prior build files <category>_<method>.prior).",
+         "(chord prior build files <category>_<method>.prior), or those G_S weights carry.",
          arguments=_chord_arguments,
          settings=Settings(_chord_presets, "cpu", "train.chord", what="the experiment (ChordExperiment: data, gn, gs)",
                            example="gs.model.width=512 gs.train.epochs=50 data.prior_method=voxel"))

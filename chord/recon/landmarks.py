@@ -167,8 +167,21 @@ class HandLandmarker:
             raise ValueError(f"{bundle}: not a usable hand landmarker bundle ({' '.join(str(e).split())}); "
                              "run `chord setup landmarker` again") from None
 
-    def detect(self, rgb: np.ndarray) -> list[HandLandmarks]:
-        """The hands in an (H,W,3) uint8 RGB image, most confident first (empty when none)."""
+    def detect(self, rgb: np.ndarray, pad_retry: float = 0.0) -> list[HandLandmarks]:
+        """The hands in an (H,W,3) uint8 RGB image, most confident first (empty when none).
+
+        ``pad_retry`` > 0: where none is found, look again in the image grown on every side by that fraction of its
+        longer side, its border pixels repeated (the landmarks moved back into the image's pixels). MediaPipe's palm
+        detector misses hands that fill a close-up; on the gallery's close-ups a 0.5 border found 4 of 5 that it
+        missed (the README's real-photo gallery)."""
+        hands = self._detect(rgb)
+        if hands or pad_retry <= 0:
+            return hands
+        p = int(round(max(rgb.shape[:2]) * pad_retry))
+        grown = np.pad(np.asarray(rgb), ((p, p), (p, p), (0, 0)), mode="edge")
+        return [HandLandmarks(h.uv - p, h.world, h.right, h.score) for h in self._detect(grown)]
+
+    def _detect(self, rgb: np.ndarray) -> list[HandLandmarks]:
         import mediapipe as mp
 
         H, W = rgb.shape[:2]

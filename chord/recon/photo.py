@@ -221,17 +221,17 @@ def choose_hand(hands: list[HandLandmarks], index: int | None = None, side: str 
     return max(candidates, key=lambda i: (size(i), hands[i].score, -i))
 
 
-def _detect(rgb: np.ndarray, landmarker: HandLandmarker | str | Path | None) -> list[HandLandmarks]:
+def _detect(rgb: np.ndarray, landmarker: HandLandmarker | str | Path | None, pad_retry: float) -> list[HandLandmarks]:
     """The hands MediaPipe finds, most confident first (a landmarker, or the path of its bundle, opened for this
-    image only).
+    image only; ``pad_retry``: :meth:`HandLandmarker.detect`'s).
 
     Raises:
         FileNotFoundError / ImportError / ValueError: no bundle, no mediapipe, a bad bundle.
     """
     if isinstance(landmarker, HandLandmarker):
-        return landmarker.detect(rgb)
+        return landmarker.detect(rgb, pad_retry)
     with HandLandmarker(landmarker) as opened:
-        return opened.detect(rgb)
+        return opened.detect(rgb, pad_retry)
 
 
 def _preceding_estimate(models: LoadedModels, image: torch.Tensor, K: np.ndarray, category: str,
@@ -284,7 +284,7 @@ def reconstruct_image(rgb: np.ndarray, category: str, reconstructor: Reconstruct
     seconds, landmarks, hands, chosen, left, K_work = {}, None, [], None, False, K
     start = time.perf_counter()
     if hand_source == "landmarks":
-        hands = _detect(rgb, landmarker)
+        hands = _detect(rgb, landmarker, config.landmarks_pad_retry)
         chosen = choose_hand(hands, hand_index, hand_side)
         landmarks = work_landmarks = hands[chosen]
         seconds["landmarks"] = time.perf_counter() - start

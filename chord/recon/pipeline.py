@@ -68,6 +68,9 @@ class ReconConfig(Config):
     lift's 33 / 18, docs/models.md); 'lift': the lift's 3D keypoints through ``hand_pose``'s IK."""
     landmarks_depth_sigma: float = setting(0.02, gt=0, le=1)
     """With ``landmarks_fit=image``: how far (relative) the fitted wrist's depth may leave the PnP lift's."""
+    landmarks_pad_retry: float = setting(0.5, ge=0, le=4)
+    """Where MediaPipe finds no hand in a photo, look again with a border of this fraction of its longer side
+    (:meth:`chord.recon.landmarks.HandLandmarker.detect`; 0: no second look)."""
     landmarks_offsets: bool = setting(True)
     """With ``landmarks_fit=image``: move MediaPipe's landmark pixels onto chord's keypoint definitions first
     (:func:`chord.recon.landmarks.to_chord_keypoints`; MediaPipe's wrist lies a fifth of the palm towards the

@@ -39,7 +39,7 @@ from chord.models.gn import GNConfig, NormalDepthNet, PerceptualLoss, gn_loss
 from chord.models.gs import ChordSDF, GSConfig, gs_loss, prior_frames
 from chord.prior.base import prior_meshes
 from chord.recon.inputs import PriorRenderer
-from chord.recon.models import load_gn, stage_checkpoint
+from chord.recon.models import load_gn, load_gs, stage_checkpoint
 from chord.train.chord_data import ChordSamples
 from chord.train.perturb import PerturbConfig
 from chord.train.validation import validation_samples
@@ -52,7 +52,9 @@ class ChordDataConfig(Config):
     """What both stages train on."""
 
     priors: str = ""
-    """Folder of the category priors, ``<category>_<prior_method>.prior`` (chord prior build)."""
+    """Folder of the category priors, ``<category>_<prior_method>.prior`` (chord prior build), or G_S weights
+    (a ``.pt`` or ``.ckpt`` file, e.g. the shipped ``chord/weights/chord-gs.pt``): the priors they carry, as
+    they were re-extracted for them (``prior_method`` and ``prior_resolution`` then do not apply)."""
     prior_method: str = setting("dit", choices=("voxel", "deepsdf", "dit"))
     """Which prior files to use (the paper's best: dit)."""
     prior_resolution: int = setting(40, ge=0, le=256)
@@ -183,6 +185,12 @@ def load_priors(data: ChordDataConfig, categories) -> dict:
     if not data.priors:
         raise ValueError("no priors folder: pass --priors DIR (or --set data.priors=DIR) holding "
                          f"<category>_{data.prior_method}.prior files")
+    if Path(data.priors).suffix in (".pt", ".ckpt"):  # the priors trained weights carry
+        carried = load_gs(data.priors)[0].prior_meshes()
+        missing = sorted(set(categories) - set(carried))
+        if missing:
+            raise ValueError(f"{data.priors} carries no prior of {', '.join(missing)} (it has {', '.join(sorted(carried))})")
+        return {c: carried[c] for c in categories}
     return prior_meshes(data.priors, data.prior_method, list(categories), data.prior_resolution)
 
 
@@ -245,7 +253,9 @@ def samples_key(data: str | Path, stage: StageExperiment, categories: list[str],
         return [str(path), path.stat().st_mtime_ns]
 
     d = stage.data
-    priors = [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior") for c in categories]
+    carried = Path(d.priors).suffix in (".pt", ".ckpt")  # the priors G_S weights carry: that file
+    priors = [stamp(Path(d.priors))] if carried else [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior")
+                                                     for c in categories]
     settings = {k: v for k, v in to_dict(d).items() if k not in ("store", "memory_samples")}  # where, not what
     return json.dumps([str(Path(data).resolve()), fmt.read_manifest(Path(data)).get("sha256sums"), settings,
                        stage.stage, stage.train.seed, priors, stamp(gn_path) if gn_path else None], sort_keys=True)

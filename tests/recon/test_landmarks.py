@@ -13,6 +13,7 @@ from chord.geometry.camera import project
 from chord.hand import load_hand_model
 from chord.recon.landmarks import (
     BUNDLE_MEMBERS,
+    HandLandmarker,
     HandLandmarks,
     bone_length_sum,
     build_bundle,
@@ -129,3 +130,24 @@ def test_the_offsets_of_a_mirrored_image_are_those_of_the_left_hand_frame():
     assert np.abs(mapped * mirror - to_chord_keypoints(detected, offsets=offsets)).max() < 1e-9
     with pytest.raises(ValueError, match="no detections"):
         calibrate_offsets(np.zeros((0, 21, 2)), np.zeros((0, 21, 2)), np.zeros(0, bool))
+
+
+class _CloseUpBlindLandmarker(HandLandmarker):
+    """Finds one hand, at the centre of the image, only in images larger than 300 px (no MediaPipe needed)."""
+
+    def __init__(self):
+        self._landmarker = None
+
+    def _detect(self, rgb):
+        H, W = rgb.shape[:2]
+        if max(H, W) <= 300:
+            return []
+        return [HandLandmarks(np.full((21, 2), [W / 2, H / 2]), np.zeros((21, 3)), True, 0.9)]
+
+
+def test_a_missed_close_up_is_looked_at_again_with_a_border_and_mapped_back():
+    lm = _CloseUpBlindLandmarker()
+    rgb = np.zeros((200, 240, 3), np.uint8)
+    assert lm.detect(rgb) == []
+    found = lm.detect(rgb, pad_retry=0.5)  # a 120 px border: 480 x 440, the centre there is (240, 220)
+    assert len(found) == 1 and np.allclose(found[0].uv, [120.0, 100.0])  # ... the image's own centre
