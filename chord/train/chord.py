@@ -180,12 +180,17 @@ class GNLoss(nn.Module):
         return gn_loss(out, batch, self.config, vgg)
 
 
+def priors_are_weights(data: ChordDataConfig) -> bool:
+    """Whether ``data.priors`` names G_S weights (whose carried priors to use) rather than a folder of prior files."""
+    return Path(data.priors).suffix in (".pt", ".ckpt")
+
+
 def load_priors(data: ChordDataConfig, categories) -> dict:
     """The prior meshes of ``categories`` from ``data.priors``."""
     if not data.priors:
         raise ValueError("no priors folder: pass --priors DIR (or --set data.priors=DIR) holding "
                          f"<category>_{data.prior_method}.prior files")
-    if Path(data.priors).suffix in (".pt", ".ckpt"):  # the priors trained weights carry
+    if priors_are_weights(data):
         carried = load_gs(data.priors)[0].prior_meshes()
         missing = sorted(set(categories) - set(carried))
         if missing:
@@ -253,8 +258,7 @@ def samples_key(data: str | Path, stage: StageExperiment, categories: list[str],
         return [str(path), path.stat().st_mtime_ns]
 
     d = stage.data
-    carried = Path(d.priors).suffix in (".pt", ".ckpt")  # the priors G_S weights carry: that file
-    priors = [stamp(Path(d.priors))] if carried else [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior")
+    priors = [stamp(Path(d.priors))] if priors_are_weights(d) else [stamp(Path(d.priors) / f"{c}_{d.prior_method}.prior")
                                                      for c in categories]
     settings = {k: v for k, v in to_dict(d).items() if k not in ("store", "memory_samples")}  # where, not what
     return json.dumps([str(Path(data).resolve()), fmt.read_manifest(Path(data)).get("sha256sums"), settings,

@@ -190,6 +190,14 @@ def test_both_stages_train_and_resume_and_log_the_validation_loss_of_their_weigh
     assert chord_training.samples_key(tiny_dataset, other_seed, ["box", "bottle"], gn_ckpt) != key
     assert chord_training.samples_key(tiny_dataset, gs, ["box", "bottle"], None) != key
     assert stage_experiment(e, "gs").gs.width == 16 and stage_experiment(e, "gn").gn.channels == 4
+    # a later run may take its priors from G_S weights: the meshes they carry, keyed by the weights file
+    from_weights = replace(e.data, priors=str(runs["gs"].last))
+    carried = chord_training.load_priors(from_weights, ["box", "bottle"])
+    for name, mesh in net.prior_meshes().items():
+        assert np.array_equal(carried[name].vertices, mesh.vertices) and np.array_equal(carried[name].faces, mesh.faces)
+    with pytest.raises(ValueError, match="carries no prior of mug"):
+        chord_training.load_priors(from_weights, ["mug"])
+    assert chord_training.samples_key(tiny_dataset, replace(gs, data=from_weights), ["box", "bottle"], gn_ckpt) != key
 
 
 def test_a_few_steps_lower_each_stage_loss_on_a_fixed_batch_and_the_loss_is_the_clamped_l1(tiny_dataset, tiny_priors):
