@@ -1,8 +1,8 @@
 """The gallery of real photos: does ``chord reconstruct`` find the hand, and where does it put the object?
 
 Usage: .venv/bin/python benchmarks/photos.py [--photos DIR] [--gallery docs/gallery] [--only NAME,...]
-       [--json benchmarks/results/photos.json] [--figure docs/photo_gallery.png] [--threads N]
-       [--landmarker BUNDLE]
+       [--json benchmarks/results/photos.json] [--figure docs/photo_gallery.png] [--figure-all-pixels]
+       [--threads N] [--landmarker BUNDLE]
 
 The gallery (``docs/gallery/manifest.json``) lists real photos of a hand holding an object of
 one of chord's categories, taken from public repositories (the repository, commit, path and
@@ -37,6 +37,12 @@ It writes the results as JSON (``--json``) and a figure (``--figure``): per phot
 cropped around the object with the mask's outline (green), and the reconstruction over it
 (object blue, hand skin-coloured; the mask's outline green), captioned with the category,
 whether the hand was found, the IoU and the time; a failure is framed in red and says why.
+The figure shows the pixels of the shipped photos only (it is committed, and the others'
+licences do not allow redistributing them): an unshipped photo's tiles are drawn on a grey
+canvas of its size, the first with the mask filled green and MediaPipe's landmarks (yellow),
+the second with the reconstructed hand (skin) and the object's silhouette (blue, the one the
+IoU scores), both with the mask's outline and "photo not redistributed". ``--figure-all-pixels``
+draws every photo (for a figure kept to oneself, from one's own copies).
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
 GALLERY = ROOT / "docs" / "gallery"
@@ -348,6 +355,8 @@ def summary(results: list[PhotoResult]) -> dict:
 
 MASK_RGB = (40, 200, 60)
 FAIL_RGB = (220, 40, 40)
+GREY = (128, 128, 128)
+KEYPOINT_RGB = (255, 240, 60)
 
 
 def crop_square(shown: Shown, margin: float = 0.15) -> tuple[float, float, float]:
@@ -370,21 +379,11 @@ def crop_square(shown: Shown, margin: float = 0.15) -> tuple[float, float, float
     return float(centre[0] - side / 2), float(centre[1] - side / 2), side
 
 
-def tiles_of(shown: Shown, result: PhotoResult, tile: int) -> tuple[list[np.ndarray], list[str]]:
-    """Two (tile,tile,3) uint8 tiles for one photo (the photo with the mask outline; the reconstruction over it)
-    and their captions."""
-    from PIL import Image, ImageDraw
-
+def _photo_tiles(shown: Shown, box: tuple[int, int, int, int], tile: int) -> tuple[Image.Image, Image.Image]:
+    """The photo and the reconstruction's meshes shaded over it (object blue, hand skin), cropped to ``box``."""
     from chord.recon.photo import image_tensor
     from chord.viz.recon import HAND_RGB, OBJECT_RGB, overlay
 
-    x0, y0, side = crop_square(shown)
-    box = (round(x0), round(y0), round(x0 + side), round(y0 + side))
-    scale = tile / (box[2] - box[0])
-    H, W = shown.rgb.shape[:2]
-    outline = [[(float((x - box[0]) * scale), float((y - box[1]) * scale)) for x, y in p]
-               for p in shown.mask.polygons + shown.mask.holes
-               for p in [p * np.array([W / shown.mask.size[0], H / shown.mask.size[1]])]]
     rec = shown.photo
     if rec is not None:
         import torch
@@ -393,13 +392,72 @@ def tiles_of(shown: Shown, result: PhotoResult, tile: int) -> tuple[list[np.ndar
         over = overlay(image_tensor(shown.rgb), torch.from_numpy(rec.K).float(), parts)
     else:
         over = (0.5 * shown.rgb + 0.5 * 128).astype(np.uint8)
-    out = []
-    for img in (shown.rgb, over):
-        im = Image.fromarray(img).crop(box).resize((tile, tile), Image.BILINEAR)
+    return tuple(Image.fromarray(img).crop(box).resize((tile, tile), Image.BILINEAR) for img in (shown.rgb, over))
+
+
+def _blend(img: np.ndarray, where: np.ndarray, rgb: tuple[int, int, int], alpha: float) -> np.ndarray:
+    """(H,W,3) uint8: ``img`` with the pixels of the (H,W) bool ``where`` blended towards ``rgb``."""
+    out = img.astype(float)
+    out[where] = (1 - alpha) * out[where] + alpha * np.array(rgb, float)
+    return (out + 0.5).astype(np.uint8)
+
+
+def _pixel_free_tiles(shown: Shown, box: tuple[int, int, int, int], tile: int) -> tuple[Image.Image, Image.Image]:
+    """The two tiles without the photo's pixels, on a grey canvas of the photo's size: the hand-drawn mask filled
+    (green) with the hand's detected landmarks; the reconstructed hand shaded (skin) with the object's silhouette,
+    the one the IoU scores, filled over it (blue)."""
+    from chord.recon.photo import image_tensor
+    from chord.viz.recon import HAND_RGB, OBJECT_RGB, overlay
+
+    H, W = shown.rgb.shape[:2]
+    grey = np.full((H, W, 3), GREY, np.uint8)
+    found = _blend(grey, shown.mask.raster(W, H), MASK_RGB, 0.6)
+    rec = shown.photo
+    if rec is not None:
+        import torch
+
+        hand = overlay(image_tensor(grey), torch.from_numpy(rec.K).float(), [(rec.hand_mesh, HAND_RGB)])
+        made = _blend(hand, shown.sil, tuple(round(255 * c) for c in OBJECT_RGB), 0.75)
+    else:
+        made = grey
+    return tuple(Image.fromarray(img).crop(box).resize((tile, tile), Image.BILINEAR) for img in (found, made))
+
+
+def tiles_of(shown: Shown, result: PhotoResult, tile: int, pixels: bool) -> tuple[list[np.ndarray], list[str]]:
+    """Two (tile,tile,3) uint8 tiles for one photo and their captions: with ``pixels``, the photo with the mask's
+    outline and the reconstruction over it; without, the same drawn on grey without the photo
+    (:func:`_pixel_free_tiles`, the detected landmarks on the first, a note that the photo is not redistributed)."""
+    from PIL import ImageDraw
+
+    from chord.hand.joints import OPENPOSE_PARENTS
+
+    x0, y0, side = crop_square(shown)
+    box = (round(x0), round(y0), round(x0 + side), round(y0 + side))
+    scale = tile / (box[2] - box[0])
+    H, W = shown.rgb.shape[:2]
+
+    def to_tile(p: np.ndarray) -> list[tuple[float, float]]:  # (N,2) photo pixels -> tile pixels
+        return [(float((x - box[0]) * scale), float((y - box[1]) * scale)) for x, y in p]
+
+    outline = [to_tile(p * np.array([W / shown.mask.size[0], H / shown.mask.size[1]]))
+               for p in shown.mask.polygons + shown.mask.holes]
+    out = list((_photo_tiles if pixels else _pixel_free_tiles)(shown, box, tile))
+    for im in out:
         draw = ImageDraw.Draw(im)
         for pts in outline:
             draw.line(pts + pts[:1], fill=MASK_RGB, width=2)
-        out.append(im)
+    if not pixels:
+        draw = ImageDraw.Draw(out[0])
+        if shown.photo is not None and shown.photo.landmarks is not None:
+            uv = to_tile(shown.photo.landmarks.uv)
+            for i, parent in enumerate(OPENPOSE_PARENTS):
+                if parent >= 0:
+                    draw.line([uv[parent], uv[i]], fill=KEYPOINT_RGB, width=2)
+            for x, y in uv:
+                draw.ellipse((x - 2, y - 2, x + 2, y + 2), fill=KEYPOINT_RGB)
+        draw.rectangle((0, tile - 30, tile - 1, tile - 1), fill=(60, 60, 60))
+        draw.text((6, tile - 27), "photo not redistributed", fill=(255, 255, 255))
+        draw.text((6, tile - 15), "(see docs/gallery/manifest.json)", fill=(255, 255, 255))
     draw = ImageDraw.Draw(out[1])
     if result.status != "reconstructed":
         draw.rectangle((0, 0, tile - 1, tile - 1), outline=FAIL_RGB, width=4)
@@ -410,13 +468,15 @@ def tiles_of(shown: Shown, result: PhotoResult, tile: int) -> tuple[list[np.ndar
 
 
 def write_figure(path: Path, shown: list[Shown], results: list[PhotoResult], tile: int = 220,
-                 per_row: int = 3) -> Path:
-    """The gallery figure: per photo, two tiles (:func:`tiles_of`), ``per_row`` photos a row, as PNG."""
+                 per_row: int = 3, all_pixels: bool = False) -> Path:
+    """The gallery figure: per photo, two tiles (:func:`tiles_of`), ``per_row`` photos a row, as PNG. The photo's
+    pixels are drawn only for the shipped photos, unless ``all_pixels`` (for a figure kept to oneself: the others'
+    licences do not allow redistributing them)."""
     from chord.viz.contact_sheet import grid_image, save_image_atomic
 
     tiles, labels = [], []
     for s, r in zip(shown, results, strict=True):
-        t, c = tiles_of(s, r, tile)
+        t, c = tiles_of(s, r, tile, pixels=all_pixels or r.shipped)
         tiles += t
         labels += c
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -460,6 +520,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="where the results go (default benchmarks/results/photos.json)")
     ap.add_argument("--figure", type=Path, default=ROOT / "docs" / "photo_gallery.png",
                     help="where the figure goes (default docs/photo_gallery.png); 'none' for no figure")
+    ap.add_argument("--figure-all-pixels", action="store_true",
+                    help="draw the pixels of every photo in the figure, the unshipped ones too (not for "
+                    "redistribution: by default only the shipped photos' pixels are drawn)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own)")
     ap.add_argument("--landmarker", type=Path, default=None,
                     help="MediaPipe hand landmarker .task bundle (default: the one `chord setup landmarker` wrote)")
@@ -520,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {args.json}")
     if str(args.figure) != "none" and shown:
         figure_results = [run_results[p.file] for p, _ in todo]
-        print(f"wrote {write_figure(args.figure, shown, figure_results)}")
+        print(f"wrote {write_figure(args.figure, shown, figure_results, all_pixels=args.figure_all_pixels)}")
     if overall.get("run"):
         print(f"overall: {overall['run']} photos run ({len(overall['skipped'])} skipped), hand found in "
               f"{overall['hand_found']} ({100 * overall['hand_found_rate']:.0f} %), mean IoU {overall['mean_iou']:.3f} "

@@ -92,6 +92,20 @@ def test_the_gallery_manifest_is_valid(mod):
             assert p.why_not_shipped and not (mod.GALLERY / p.file).exists()
 
 
+def test_only_permissively_licensed_photos_are_shipped_and_the_notice_names_exactly_them(mod):
+    photos = mod.read_manifest(mod.GALLERY)
+    shipped = {p.file for p in photos if p.shipped}
+    assert shipped  # the figure's pixel-free tiles are not all it draws
+    for p in photos:
+        if p.shipped:  # a permissive repository, and no dataset terms on the frame itself (FreiHAND, HO-3D)
+            assert p.source["licence"] in {"MIT", "Apache-2.0"} and "research" not in p.note.lower(), p.file
+        if "freihand" in p.note.lower():
+            assert not p.shipped and "research-only" in p.why_not_shipped, p.file
+    notice = (mod.GALLERY / "NOTICE.md").read_text()
+    noticed = {line.split("`")[1] for line in notice.splitlines() if line.startswith("- `")}
+    assert noticed == shipped
+
+
 def _gallery(tmp_path: Path, sha: str) -> Path:
     gallery = tmp_path / "gallery"
     gallery.mkdir(parents=True)
@@ -145,3 +159,60 @@ def test_the_overall_figures_count_failures_as_zero(mod):
 def test_the_recorded_command_hides_the_users_photo_folder(mod):
     assert mod.command_words(["--photos", "/home/me/p", "--only", "a.png"]) == ["--photos", "PHOTOS", "--only", "a.png"]
     assert mod.command_words(["--photos=/home/me/p"]) == ["--photos=PHOTOS"]
+
+
+def _shown_and_result(mod, shipped: bool, found: bool):
+    """A 60x80 photo of magenta noise with a square mask; found: a reconstruction whose object is a square of the
+    photo and whose hand is a quad beside it, its 21 landmarks on a line."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+    rgb = np.zeros((60, 80, 3), np.uint8)
+    rgb[..., 0] = rgb[..., 2] = rng.integers(200, 256, (60, 80))
+    mask = mod.PolygonMask("p.png", (80, 60), [square(20, 10, 50, 40)])
+    K = np.array([[100.0, 0, 40], [0, 100.0, 30], [0, 0, 1]])
+    R = mod.PhotoResult
+    if not found:
+        return (mod.Shown(rgb, mask, None, np.zeros((60, 80), bool)),
+                R("p.png", "mug", shipped, "no hand", False, iou=0.0, seconds=0.05))
+    quad = np.array([[0.0, -0.1, 1.0], [0.2, -0.1, 1.0], [0.2, 0.1, 1.0], [0.0, 0.1, 1.0]])  # x 40..60, y 20..40 px
+    hand = trimesh.Trimesh(quad, [[0, 1, 2], [0, 2, 3]], process=False)
+    sil = mod.polygon_mask([square(25, 15, 45, 35)], 80, 60)
+    landmarks = SimpleNamespace(uv=np.stack([np.linspace(42, 58, 21), np.full(21, 30.0)], 1))
+    rec = SimpleNamespace(mesh=None, hand_mesh=hand, K=K, landmarks=landmarks)
+    return mod.Shown(rgb, mask, rec, sil), R("p.png", "mug", shipped, "reconstructed", True, iou=0.44, seconds=3.0)
+
+
+def _magenta(tile: np.ndarray) -> int:
+    """How many of a tile's pixels look like the test photo (red and blue high, green low)."""
+    t = tile.astype(int)
+    return int(((t[..., 0] > 150) & (t[..., 2] > 150) & (t[..., 1] < 100)).sum())
+
+
+@pytest.mark.parametrize("found", [True, False])
+def test_the_figure_draws_an_unshipped_photos_tiles_without_its_pixels(mod, found):
+    shown, result = _shown_and_result(mod, shipped=False, found=found)
+    tiles, captions = mod.tiles_of(shown, result, 128, pixels=False)
+    assert [_magenta(t) for t in tiles] == [0, 0]
+    grey = np.all(tiles[1] == mod.GREY, axis=-1).sum()
+    assert grey > 0.2 * 128 * 128  # the canvas is the neutral grey
+    green = np.all(np.abs(tiles[0].astype(int) - (0.4 * np.array(mod.GREY) + 0.6 * np.array(mod.MASK_RGB))) <= 2,
+                   axis=-1)
+    assert green.sum() > 0.1 * 128 * 128  # the mask filled
+    yellow = np.all(tiles[0] == mod.KEYPOINT_RGB, axis=-1).sum()
+    assert (yellow > 0) == found  # the landmarks, where a hand was found
+    blue = (tiles[1][..., 2].astype(int) - tiles[1][..., 0] > 60).sum()
+    assert (blue > 0.05 * 128 * 128) == found  # the object's silhouette
+    assert captions[0] == "p.png (mug)" and "IoU" in captions[1]
+    with_pixels, _ = mod.tiles_of(shown, result, 128, pixels=True)
+    assert _magenta(with_pixels[0]) > 0.3 * 128 * 128  # the same photo drawn with its pixels
+
+
+def test_the_figure_shows_the_pixels_of_shipped_photos_only_unless_asked(mod, tmp_path):
+    items = [_shown_and_result(mod, shipped=True, found=False), _shown_and_result(mod, shipped=False, found=False)]
+    shown, results = [s for s, _ in items], [r for _, r in items]
+    for all_pixels, expected in ((False, [True, False]), (True, [True, True])):
+        path = mod.write_figure(tmp_path / "f.png", shown, results, tile=64, per_row=1, all_pixels=all_pixels)
+        sheet = np.asarray(Image.open(path).convert("RGB"))
+        rows = np.array_split(sheet, 2, axis=0)  # one photo a row
+        assert [_magenta(r) > 0.3 * 64 * 64 for r in rows] == expected
