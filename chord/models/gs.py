@@ -44,6 +44,7 @@ from chord.models.features import APPEARANCE_MAPS, appearance_features, map_pyra
 from chord.models.prior_scale import PriorScaleHead, scaled_canonical
 from chord.models.shape_codes import ShapeCodeVolume
 from chord.objects.categories import category_names
+from chord.objects.sdf import MeshSDF, sdf_torch
 
 STREAM_WIDTHS = {"points": 6}
 """Fixed widths of the streams that are not learned mappings (image and shape widths are settings; the
@@ -109,7 +110,12 @@ class GSConfig(Config):
     """Channels of the scale head's first convolution."""
     decoder: bool = True
     """The per-point decoder and its feature streams; off (with ``prior_residual``): the SDF is the (scaled) posed
-    prior's alone, a smooth watertight surface of the prior's topology."""
+    prior's alone, and the reconstruction is the prior's own mesh, scaled and posed: smooth, watertight, of the
+    prior's topology (no marching cubes)."""
+    prior_sdf: str = setting("grid", choices=("grid", "mesh"))
+    """How the prior's SDF is evaluated: 'grid' trilinearly in the ``prior_grid`` grid (fast, differentiable in
+    the points; parts thinner than its cells are lost: at 48 points a knife's blade), 'mesh' exactly from the
+    prior's mesh (:func:`chord.objects.sdf.sdf_torch`, on the CPU)."""
     point_scale: float = setting(0.1, gt=0)
     """Metres per unit of the point and pose streams' coordinates."""
     clamp: float = setting(0.02, gt=0)
@@ -203,8 +209,6 @@ def prior_frames(meshes: dict[str, trimesh.Trimesh], anchors: int, margin: float
         if n in meshes:
             vertices[i, : counts[i, 0]] = f32(meshes[n].vertices)
             faces[i, : counts[i, 1]] = torch.as_tensor(np.asarray(meshes[n].faces), dtype=torch.int32)
-    from chord.objects.sdf import MeshSDF
-
     sdf_grids = torch.ones(len(names), grid, grid, grid) * 0.1
     centres = (np.arange(grid) + 0.5) / grid
     unit = np.stack(np.meshgrid(centres, centres, centres, indexing="ij"), -1).reshape(-1, 3)
@@ -312,6 +316,13 @@ class ChordSDF(nn.Module):
             self.register_buffer("prior_cube_lo", frames.cube_lo.clone())
             self.register_buffer("prior_cube_side", frames.cube_side.clone())
 
+    def _prior_mesh_sdf(self, index: int) -> MeshSDF:
+        """The exact SDF of category ``index``'s prior mesh (built once)."""
+        cache = self.__dict__.setdefault("_mesh_sdfs", {})
+        if index not in cache:
+            cache[index] = MeshSDF(self.prior_meshes()[category_names()[index]])
+        return cache[index]
+
     def prior_meshes(self) -> dict[str, trimesh.Trimesh]:
         """The priors the network was trained with (canonical frames, metres), by category."""
         out = {}
@@ -380,10 +391,15 @@ class ChordSDF(nn.Module):
         if ctx.prior_log_scale is not None:
             points_can = scaled_canonical(points_can, ctx.prior_log_scale, ctx.prior_shift)
         k = ctx.category_index
-        rel = (points_can - self.prior_cube_lo[k][:, None]) / self.prior_cube_side[k][:, None, None]
-        grid = (2 * rel - 1).flip(-1)[:, :, None, None]  # (x->W, y->H, z->D); the grid is (ix, iy, iz)
-        out = F.grid_sample(self.prior_sdf[k][:, None], grid, mode="bilinear", padding_mode="border", align_corners=False)
-        out = out[:, 0, :, 0, 0]
+        if self.config.prior_sdf == "mesh":
+            out = torch.empty(points_can.shape[:2], dtype=points_can.dtype, device=points_can.device)
+            for c in torch.unique(k).tolist():
+                out[k == c] = sdf_torch(self._prior_mesh_sdf(c), points_can[k == c])
+        else:
+            rel = (points_can - self.prior_cube_lo[k][:, None]) / self.prior_cube_side[k][:, None, None]
+            grid = (2 * rel - 1).flip(-1)[:, :, None, None]  # (x->W, y->H, z->D); the grid is (ix, iy, iz)
+            out = F.grid_sample(self.prior_sdf[k][:, None], grid, mode="bilinear", padding_mode="border",
+                                align_corners=False)[:, 0, :, 0, 0]
         if ctx.prior_log_scale is not None:  # distances of the unscaled frame, shrunk to a lower bound
             out = out * torch.exp(ctx.prior_log_scale.min(dim=1).values)[:, None]
         return out

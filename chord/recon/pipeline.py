@@ -27,7 +27,7 @@ import trimesh
 
 from chord.config import Config, setting
 from chord.data.augment import hand_box, warp_image
-from chord.geometry.marching import POINT_BATCH, extract_meshes_coarse_to_fine
+from chord.geometry.marching import POINT_BATCH, CoarseToFine, extract_meshes_coarse_to_fine
 from chord.geometry.mesh import bounding_sphere, drop_small_parts
 from chord.hand import HandModel
 from chord.hand.pose_features import hand_surface
@@ -222,6 +222,14 @@ class Reconstructor:
         half = radius * self.config.cube_scale
         return centre - half, centre + half
 
+    def posed_prior(self, estimate: Estimate, scale: np.ndarray, shift: np.ndarray) -> trimesh.Trimesh:
+        """The category prior's mesh scaled by ``scale`` (3,) and shifted by ``shift`` (3,) m along its canonical axes,
+        at ``estimate``'s prior pose (camera frame)."""
+        prior = self.models.priors[estimate.category]
+        T = estimate.T_cam_prior
+        v = (np.asarray(prior.vertices) * scale + shift) @ T[:3, :3].T + T[:3, 3]
+        return trimesh.Trimesh(v, np.asarray(prior.faces), process=False)
+
     def encode(self, image: torch.Tensor, K: torch.Tensor, estimate: Estimate):
         """Steps 2-3 and G_S's per-image part: ``(G_S context, G_N output or None without G_N, seconds per step)``.
 
@@ -322,9 +330,13 @@ class Reconstructor:
             return [y[k, : len(p)] for k, p in enumerate(points)]
 
         c = self.config
-        boxes = [self.cube(est, scale, shift) for est, scale, shift in zip(estimates, *self.models.gs.prior_scaling(ctx),
-                                                                           strict=True)]
-        found = extract_meshes_coarse_to_fine(sdf_many, boxes, coarse=c.coarse, levels=c.levels, margin=c.margin)
+        scales, shifts = self.models.gs.prior_scaling(ctx)
+        boxes = [self.cube(est, scale, shift) for est, scale, shift in zip(estimates, scales, shifts, strict=True)]
+        if self.models.gs.decoder is None:  # G_S is the scaled prior: its own mesh, no grid to search
+            found = [CoarseToFine(self.posed_prior(est, scale, shift), queries=0, cells=0, step=0.0)
+                     for est, scale, shift in zip(estimates, scales, shifts, strict=True)]
+        else:
+            found = extract_meshes_coarse_to_fine(sdf_many, boxes, coarse=c.coarse, levels=c.levels, margin=c.margin)
         shared = (time.perf_counter() - start) / len(images)
         results = []
         for (_, gn, seconds), est, f, (lo, hi) in zip(encoded, estimates, found, boxes, strict=True):

@@ -301,3 +301,18 @@ def test_the_prior_only_forms_need_the_prior_residual():
     batch.prior_depth = None
     with pytest.raises(ValueError, match="prior_depth"):
         net.encode(batch)
+
+
+def test_the_exact_prior_sdf_keeps_a_blade_the_grid_loses():
+    blade = trimesh.creation.box(extents=[0.2, 0.03, 0.002])  # a 2 mm blade in a 26 cm cube: 5 mm grid cells
+    frames = prior_frames({"knife": blade}, anchors=16, margin=1.3, grid=48)
+    batch = _batch(B=1, N=1)
+    batch.category_index = torch.tensor([category_names().index("knife")])
+    T = batch.T_cam_prior[0]
+    x = (torch.tensor([[0.05, 0.0, 0.0]]) @ T[:3, :3].T + T[:3, 3])[None]  # inside the blade, 1 mm from both faces
+    for prior_sdf, inside in (("grid", False), ("mesh", True)):
+        net = ChordSDF(replace(GSConfig(), input_size=64, decoder=False, prior_sdf=prior_sdf), frames)
+        d = net.query(net.encode(batch), x)[0, 0].item()
+        assert (d < 0) == inside
+        if inside:
+            assert d == pytest.approx(-0.001, abs=1e-5)

@@ -165,3 +165,25 @@ def test_several_images_reconstruct_as_one_batch(tiny_run, tiny_dataset, tmp_pat
     for s, est, m in zip(samples, ests, many, strict=True):
         one = rec.reconstruct(s["image"], s["K"], est)
         assert m.queries == one.queries and np.allclose(m.mesh.vertices, one.mesh.vertices, atol=1e-7)
+
+
+def test_a_decoderless_g_s_reconstructs_the_scaled_prior_mesh_itself(tiny_run, tiny_dataset):
+    from dataclasses import replace
+
+    from chord.models.gs import ChordSDF, GSConfig, prior_frames
+    from chord.recon.models import ChordModels
+
+    hand = load_hand_model()
+    trained = load_chord(tiny_run / "gn" / "checkpoints" / "last.ckpt", tiny_run / "gs" / "checkpoints" / "last.ckpt")
+    gs = ChordSDF(replace(GSConfig(), input_size=32, prior_scale=True, decoder=False, scale_width=4),
+                  prior_frames(trained.priors, anchors=16, margin=1.3, grid=24))
+    with torch.no_grad():  # the head answers "1.2 times longer along canonical x", whatever the image
+        gs.scale_head.mlp[-1].bias[0] = float(np.arctanh(np.log(1.2) / 0.5))
+    models = ChordModels(trained.gn, gs.eval(), gs.prior_meshes(), trained.image_size)
+    sample = ComicDataset(tiny_dataset, "test", sdf_points=0)[0]
+    rec = Reconstructor(models, hand).reconstruct(sample["image"], sample["K"], estimate_from_sample(sample, hand))
+    prior = models.priors[sample["category"]]
+    expected = (np.asarray(prior.vertices) * [1.2, 1.0, 1.0]) @ sample["T_cam_obj"][:3, :3].double().numpy().T \
+        + sample["T_cam_obj"][:3, 3].double().numpy()
+    assert rec.queries == 0 and np.array_equal(rec.mesh.faces, prior.faces)
+    assert np.abs(rec.mesh.vertices - expected).max() < 1e-5
