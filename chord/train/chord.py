@@ -104,6 +104,9 @@ class GNTraining(Config):
     """The network and its loss (cpu: 2 residual blocks, half the cost of 4)."""
     train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=9, batch_size=16, lr=1e-3, lr_milestones=(7,)))
     """Optimiser, schedule, hardware."""
+    init: str = ""
+    """Weights to start from instead of random ones (a G_N checkpoint or exported weights of the same network, e.g.
+    the shipped ``chord/weights/chord-gn.pt``: fine-tuning); empty: from scratch. A resumed run ignores it."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,9 @@ class GSTraining(Config):
     """The network and its loss (cpu: a 24^3 shape volume; a width-32 encoder, which oneDNN runs faster than 16)."""
     train: TrainConfig = setting(factory=lambda: TrainConfig(epochs=14, batch_size=16, lr=5e-4, lr_milestones=(11,)))
     """Optimiser, schedule, hardware."""
+    init: str = ""
+    """Weights to start from (a G_S checkpoint or exported weights of the same network and priors); empty: from
+    scratch. A resumed run ignores it."""
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,8 @@ class StageExperiment(Config):
     """G_S's settings (stage gs)."""
     train: TrainConfig = setting(factory=TrainConfig)
     """The stage's training."""
+    init: str = ""
+    """The weights the stage started from (empty: random; :attr:`GNTraining.init`)."""
 
 
 _PAPER_TRAIN = replace(PAPER_TRAIN, num_workers=4)
@@ -163,7 +171,8 @@ def stage_experiment(experiment: ChordExperiment, stage: str) -> StageExperiment
         raise ValueError(f"unknown stage {stage!r}; choose one of {STAGES}")
     part = experiment.gn if stage == "gn" else experiment.gs
     other = {"gs": GSConfig()} if stage == "gn" else {"gn": GNConfig()}  # the other network's settings: defaults
-    return StageExperiment(stage=stage, data=experiment.data, train=part.train, **{stage: part.model}, **other)
+    return StageExperiment(stage=stage, data=experiment.data, train=part.train, init=part.init, **{stage: part.model},
+                           **other)
 
 
 class GNLoss(nn.Module):
@@ -211,11 +220,23 @@ def dataset_categories(root: str | Path, wanted: tuple[str, ...]) -> list[str]:
 
 
 def build_network(stage: StageExperiment, meshes: dict) -> nn.Module:
-    """The stage's plain network (G_S anchors its codes on the priors ``meshes``)."""
+    """The stage's plain network (G_S anchors its codes on the priors ``meshes``), its weights those of
+    ``stage.init`` when given.
+
+    Raises:
+        ValueError: ``stage.init`` holds another network's weights (one line naming the file)."""
     if stage.stage == "gn":
-        return NormalDepthNet(stage.gn)
-    return ChordSDF(stage.gs, prior_frames(meshes, stage.gs.anchors, stage.gs.cube_margin, seed=stage.train.seed,
-                                           grid=stage.gs.prior_grid))
+        net = NormalDepthNet(stage.gn)
+    else:
+        net = ChordSDF(stage.gs, prior_frames(meshes, stage.gs.anchors, stage.gs.cube_margin, seed=stage.train.seed,
+                                              grid=stage.gs.prior_grid))
+    if stage.init:
+        start = (load_gn if stage.stage == "gn" else load_gs)(stage.init)[0]
+        try:
+            net.load_state_dict(start.state_dict())
+        except RuntimeError as e:
+            raise ValueError(f"{stage.init}: not weights of this {stage.stage.upper()} ({str(e).splitlines()[0]})") from None
+    return net
 
 
 def _trained_gn(run: Path) -> NormalDepthNet:
@@ -292,7 +313,7 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
                   seed=t.seed, categories=tuple(categories),
                   progress=progress)
     gn_path = None
-    if stage.stage == "gs" and d.object_maps == "gn" and stage.gs.use_appearance:  # only the appearance stream reads them
+    if stage.stage == "gs" and d.object_maps == "gn" and (stage.gs.use_appearance or stage.gs.prior_scale):  # who reads them
         gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
 

@@ -198,6 +198,16 @@ def test_both_stages_train_and_resume_and_log_the_validation_loss_of_their_weigh
     with pytest.raises(ValueError, match="carries no prior of mug"):
         chord_training.load_priors(from_weights, ["mug"])
     assert chord_training.samples_key(tiny_dataset, replace(gs, data=from_weights), ["box", "bottle"], gn_ckpt) != key
+    # a run may start from trained weights (fine-tuning): the network built holds them; another network's refused
+    gn_trained = load_chord(gn_ckpt, runs["gs"].last).gn
+    tuned = chord_training.build_network(stage_experiment(replace(e, gn=replace(e.gn, init=str(gn_ckpt))), "gn"), {})
+    assert all(torch.equal(a, b) for a, b in zip(tuned.state_dict().values(), gn_trained.state_dict().values(), strict=True))
+    fresh = chord_training.build_network(stage_experiment(e, "gn"), {})
+    assert not all(torch.equal(a, b) for a, b in zip(fresh.state_dict().values(), gn_trained.state_dict().values(),
+                                                      strict=True))
+    wrong = stage_experiment(replace(e, gn=replace(e.gn, init=str(gn_ckpt), model=replace(e.gn.model, channels=8))), "gn")
+    with pytest.raises(ValueError, match="not weights of this GN"):
+        chord_training.build_network(wrong, {})
 
 
 def test_a_few_steps_lower_each_stage_loss_on_a_fixed_batch_and_the_loss_is_the_clamped_l1(tiny_dataset, tiny_priors):
