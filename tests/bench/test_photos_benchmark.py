@@ -3,9 +3,7 @@ photos that are not there, and the overall figures."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,17 +12,14 @@ import trimesh
 from PIL import Image
 
 from chord.io.checksum import sha256_file
+from tests.bench import BENCHMARKS, load_benchmark
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "photos.py"
+SCRIPT = BENCHMARKS / "photos.py"
 
 
 @pytest.fixture(scope="module")
 def mod():
-    spec = importlib.util.spec_from_file_location("photos_benchmark", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("photos")
 
 
 def square(x0, y0, x1, y1):

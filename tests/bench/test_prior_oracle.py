@@ -2,24 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from chord.metrics.chamfer import surface_points
+from tests.bench import BENCHMARKS, load_benchmark
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "prior_oracle.py"
+SCRIPT = BENCHMARKS / "prior_oracle.py"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("prior_oracle_benchmark", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("prior_oracle")
 
 
 def test_the_axis_scale_fit_recovers_a_known_stretch_and_shift():

@@ -3,29 +3,24 @@ error figure checked against an independent projection of the true keypoints."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from chord.data import comic_format as fmt
 from chord.recon.landmarks import default_bundle
+from tests.bench import BENCHMARKS, load_benchmark
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "realism.py"
+SCRIPT = BENCHMARKS / "realism.py"
 needs_landmarker = pytest.mark.skipif(
     not default_bundle().is_file(), reason="needs the hand landmarker: chord setup landmarker (and mediapipe)")
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("realism_benchmark", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("realism")
 
 
 def test_samples_are_picked_evenly_and_the_report_adds_up(tiny_dataset):

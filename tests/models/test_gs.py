@@ -170,6 +170,16 @@ def test_prior_frames_mark_the_categories_without_a_prior():
     assert f.anchors.shape == (6, 32, 3) and f.cube_side[0].item() == pytest.approx(0.1 * 1.3, rel=1e-5)
 
 
+def _fit(net: ChordSDF, batch: GSBatch, steps: int, lr: float) -> None:
+    """``steps`` Adam steps of G_S's loss on one batch."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    for _ in range(steps):
+        loss = gs_loss(net(batch), batch, net.config)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+
 @pytest.mark.slow
 def test_overfit_one_object_reaches_a_small_sdf_error():
     torch.manual_seed(0)
@@ -183,12 +193,7 @@ def test_overfit_one_object_reaches_a_small_sdf_error():
     config = replace(GSConfig(), input_size=64, width=64, clamp=0.05, use_image=False,  # BatchNorm at B=1 is noise
                      shape_resolution=8)
     net = ChordSDF(config, frames)
-    opt = torch.optim.Adam(net.parameters(), lr=2e-3)
-    for _ in range(300):
-        loss = gs_loss(net(batch), batch, config)["total"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    _fit(net, batch, steps=300, lr=2e-3)
     net.eval()
     with torch.no_grad():
         err = (net(batch) - batch.sdf).abs().mean().item()
@@ -274,16 +279,10 @@ def test_a_short_training_run_teaches_the_scale_head_a_larger_instance():
     g = torch.Generator().manual_seed(2)
     can = (torch.rand(256, 3, generator=g) - 0.5) * 0.1
     batch.points_cam = (can @ T[:3, :3].T + T[:3, 3])[None]
-    batch.sdf = (can / torch.tensor([0.04, 0.03, 0.03]) - 0).norm(dim=-1)[None] * 0.03 - 0.03  # an ellipsoid, 4 cm on x
-    config = net.config
-    first = gs_loss(net(batch), batch, config)["total"].item()
-    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
-    for _ in range(60):
-        loss = gs_loss(net(batch), batch, config)["total"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    last = gs_loss(net(batch), batch, config)["total"].item()
+    batch.sdf = (can / torch.tensor([0.04, 0.03, 0.03])).norm(dim=-1)[None] * 0.03 - 0.03  # an ellipsoid, 4 cm on x
+    first = gs_loss(net(batch), batch, net.config)["total"].item()
+    _fit(net, batch, steps=60, lr=3e-3)
+    last = gs_loss(net(batch), batch, net.config)["total"].item()
     scale, _ = ChordSDF.prior_scaling(net.encode(batch))
     assert last < 0.3 * first and scale[0, 0] == pytest.approx(4 / 3, abs=0.08)
     assert scale[0, 1] == pytest.approx(1.0, abs=0.08) and scale[0, 2] == pytest.approx(1.0, abs=0.08)
