@@ -399,6 +399,13 @@ def arm_seed(config: GenerateConfig, category: str, index: int, g: int) -> int:
     return derive_seed(config.seed, _ARM, _category_key(category), index, g)
 
 
+VIEW_RESCUE = 8
+"""A view none of whose first ``view.max_tries`` camera draws passes the visibility rule goes on drawing, up to this
+many times as many, before the generator stops with an error. The draws continue the same random stream, so a
+view found within ``max_tries`` is the same as before; only views that would have stopped the run change (the
+large set's trigger_sprayer-00057-g01, view 1, needed 60 of its 30)."""
+
+
 def render_view(config: GenerateConfig, scene: GraspScene, category: str, index: int, g: int, v: int) -> tuple[dict, dict]:
     """Render view ``v`` of grasp ``g`` of an instance; returns (arrays, strings) as stored in
     ``samples/<id>.npz``."""
@@ -412,7 +419,7 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     res = config.res
     elbow = scene.arm.elbow if scene.arm is not None else None
     look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))  # photo style: drawn per proposal
-    for _ in range(config.view.max_tries):
+    for _ in range(config.view.max_tries * VIEW_RESCUE):
         view: View | None = propose_view(scene.hand_vertices, scene.obj_vertices, res, rng, config.view, elbow,
                                          scene.palm)
         if view is None:
@@ -439,7 +446,7 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     else:
         raise RuntimeError(
             f"no view of {fmt.grasp_id(fmt.instance_id(category, index), g)} passed the visibility rule "
-            f"in {config.view.max_tries} tries"
+            f"in {config.view.max_tries * VIEW_RESCUE} tries ({VIEW_RESCUE} x view.max_tries)"
         )
     R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
     obj_cam, hand_cam = scene.obj_vertices @ R.T + t, scene.hand_vertices @ R.T + t

@@ -47,7 +47,8 @@ class ViewSettings(Config):
     min_hand_visible: float = setting(0.1, ge=0, le=1)
     """Smallest visible fraction of the hand's silhouette."""
     max_tries: int = setting(30, ge=1, le=10_000)
-    """Camera draws per view before the generator gives up with an error."""
+    """Camera draws per view; where none of them passes the rule, up to ``chord.data.generate.VIEW_RESCUE`` times as many
+    are drawn (the same stream continued) before the generator gives up with an error."""
     elevation_range: tuple[float, float] = setting((-10.0, 65.0), ge=-90, le=90)
     """Photo style: the camera's elevation above the horizontal plane through the hand, degrees (uniform)."""
     arm_clearance: float = setting(35.0, ge=0, le=180)

@@ -248,3 +248,31 @@ def test_an_interrupted_pool_kills_the_workers_a_sigterm_cannot_stop(monkeypatch
     G._stop_workers(pool)
     assert time.monotonic() - start < 10
     assert [p.exitcode for p in workers] == [-9, -9]
+
+
+def test_a_view_that_needs_more_draws_gets_them_and_views_found_early_are_unchanged(tiny_dataset, tiny_config,
+                                                                                      monkeypatch):
+    import chord.data.generate as gen
+
+    inst = gen.build_instance(tiny_config, "box", 0)
+    grasp = gen.make_grasps(tiny_dataset, tiny_config, "box", 0, [0], instance=inst)[0]
+    scene = gen.GraspScene(tiny_config, inst.mesh.vertices.astype(np.float64), inst.mesh.faces.astype(np.int64), grasp,
+                           arm_seed=gen.arm_seed(tiny_config, "box", 0, 0))
+    stored = fmt.read_npz(fmt.sample_path(tiny_dataset, "box-00000-g00-v00"))
+    again, _ = gen.render_view(tiny_config, scene, "box", 0, 0, 0)
+    assert np.array_equal(again["rgb"], stored["rgb"])  # found within max_tries: the same view as ever
+
+    real, calls = gen.visibility_ok, []
+
+    def refuse_first(n):
+        def rule(*args, **kwargs):
+            calls.append(1)
+            return len(calls) > n and real(*args, **kwargs)
+        return rule
+
+    monkeypatch.setattr(gen, "visibility_ok", refuse_first(tiny_config.view.max_tries + 2))
+    arrays, strings = gen.render_view(tiny_config, scene, "box", 0, 0, 0)  # past max_tries: drawing went on
+    assert strings["sample_id"] == "box-00000-g00-v00" and len(calls) > tiny_config.view.max_tries
+    monkeypatch.setattr(gen, "visibility_ok", lambda *a, **k: False)
+    with pytest.raises(RuntimeError, match=rf"in {8 * tiny_config.view.max_tries} tries \(8 x view.max_tries\)"):
+        gen.render_view(tiny_config, scene, "box", 0, 0, 0)
