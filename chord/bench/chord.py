@@ -134,7 +134,7 @@ def estimated_poses(sample: dict, hand: HandModel, config: ChordEvalConfig, prec
         from chord.recon.photo import choose_hand, hand_from_landmarks
 
         rgb = (sample["image"].permute(1, 2, 0) * 255.0).round().to(torch.uint8).numpy()
-        hands = landmarker.detect(rgb)
+        hands = landmarker.detect(rgb, config.recon.landmarks_pad_retry)
         fields = hand_from_landmarks(hands[choose_hand(hands)], sample["K"].double().numpy(), hand, config.recon, iknet)
         est = Estimate(category=sample["category"], T_cam_prior=truth.T_cam_prior, **fields)
     if config.protocol == "root_aligned":  # the estimate (with the network's prior pose) moved onto the true wrist

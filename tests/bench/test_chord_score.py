@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import pytest
 import trimesh
 
@@ -134,6 +136,7 @@ def test_the_landmarks_source_fits_the_detected_hand_and_a_missing_hand_is_refus
     from chord.hand import load_hand_model
     from chord.recon.landmarks import HandLandmarks
     from chord.recon.photo import NoHandError
+    from chord.recon.pipeline import ReconConfig
 
     hand = load_hand_model()
     s = _sample(hand)
@@ -147,12 +150,14 @@ def test_the_landmarks_source_fits_the_detected_hand_and_a_missing_hand_is_refus
         def __init__(self, hands):
             self.hands = hands
 
-        def detect(self, rgb):
+        def detect(self, rgb, pad_retry=0.0):
             assert rgb.shape == (256, 256, 3) and rgb.dtype == np.uint8
             return self.hands
 
     found = Detector([HandLandmarks(p[:, :2] / p[:, 2:], joints - joints.mean(0), True, 0.9)])
-    config = ChordEvalConfig(pose="est", hand_from="landmarks", object_from="true", protocol="camera")
+    # its pixels are chord's keypoints already, not MediaPipe's: no move onto chord's definitions
+    config = ChordEvalConfig(pose="est", hand_from="landmarks", object_from="true", protocol="camera",
+                             recon=replace(ReconConfig(), landmarks_offsets=False))
     est = estimated_poses(s, hand, config, None, None, None, found)
     assert np.linalg.norm(est.joints_cam - joints, axis=1).mean() < 0.005  # metres
     np.testing.assert_allclose(est.T_cam_prior, truth.T_cam_prior)

@@ -137,8 +137,8 @@ def test_with_two_hands_found_the_command_names_them_and_refuses_a_hand_not_ther
 
     real_detect = HandLandmarker.detect
 
-    def two_hands(self, rgb):  # MediaPipe's hand, and a small, more confident left hand in a corner
-        return [_detection(2, 2, 30, False, 0.99), *real_detect(self, rgb)]
+    def two_hands(self, rgb, pad_retry=0.0):  # MediaPipe's hand, and a small, more confident left hand in a corner
+        return [_detection(2, 2, 30, False, 0.99), *real_detect(self, rgb, pad_retry)]
 
     monkeypatch.setattr(HandLandmarker, "detect", two_hands)
     image, K, true_hand = _example(tmp_path)
@@ -154,6 +154,6 @@ def test_with_two_hands_found_the_command_names_them_and_refuses_a_hand_not_ther
         assert main(["reconstruct", str(image), "--category", "bottle", *flags, "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err
         assert expected in err and len(err.strip().splitlines()) == 1 and err.startswith("chord: error:")
-    monkeypatch.setattr(HandLandmarker, "detect", lambda self, rgb: real_detect(self, rgb)[:1])  # one right hand
+    monkeypatch.setattr(HandLandmarker, "detect", lambda self, rgb, pad_retry=0.0: real_detect(self, rgb, pad_retry)[:1])  # one right hand
     assert main(["reconstruct", str(image), "--category", "bottle", "--hand-side", "left", "--out", str(out)]) == 2
     assert f"{image}: no left hand: MediaPipe found 1 hand: #0 right" in capsys.readouterr().err
