@@ -401,9 +401,14 @@ def arm_seed(config: GenerateConfig, category: str, index: int, g: int) -> int:
 
 VIEW_RESCUE = 8
 """A view none of whose first ``view.max_tries`` camera draws passes the visibility rule goes on drawing, up to this
-many times as many, before the generator stops with an error. The draws continue the same random stream, so a
-view found within ``max_tries`` is the same as before; only views that would have stopped the run change (the
-large set's trigger_sprayer-00057-g01, view 1, needed 60 of its 30)."""
+many times as many, under the rescue rule (:data:`RESCUE_HAND_VISIBLE`), before the generator stops with an error.
+The draws continue the same random stream, so a view found within ``max_tries`` is the same as before; only views
+that would have stopped the run are new."""
+
+RESCUE_HAND_VISIBLE = 0.15
+"""The rescue rule: the photo style's hand visibility threshold (``view.photo_min_hand_visible``, 0.95) lowered by
+this much. Some grasps hide more than 5 % of the hand behind the object from every side (measured: the large set's
+trigger_sprayer-00061-g00, whose 204 of 240 draws that saw both kept at most 94.7 % of the hand visible)."""
 
 
 def render_view(config: GenerateConfig, scene: GraspScene, category: str, index: int, g: int, v: int) -> tuple[dict, dict]:
@@ -419,7 +424,11 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
     res = config.res
     elbow = scene.arm.elbow if scene.arm is not None else None
     look_rng = np.random.default_rng(derive_seed(config.seed, _LOOK, *keys))  # photo style: drawn per proposal
-    for _ in range(config.view.max_tries * VIEW_RESCUE):
+    rule = config.view
+    for attempt in range(config.view.max_tries * VIEW_RESCUE):
+        if attempt == config.view.max_tries:  # none passed: the rescue rule for the rest
+            rule = replace(config.view, photo_min_hand_visible=max(
+                config.view.min_hand_visible, config.view.photo_min_hand_visible - RESCUE_HAND_VISIBLE))
         view: View | None = propose_view(scene.hand_vertices, scene.obj_vertices, res, rng, config.view, elbow,
                                          scene.palm)
         if view is None:
@@ -427,26 +436,27 @@ def render_view(config: GenerateConfig, scene: GraspScene, category: str, index:
         maps = combine_maps({n: r.render(view.T_cam_obj, view.K, res, res) for n, r in scene.renderers.items()})
         o, h = maps.layers["object"], maps.layers["hand"]
         if scene.arm is None:
-            if visibility_ok(o.mask, h.mask, maps.visible, config.view):
+            if visibility_ok(o.mask, h.mask, maps.visible, rule):
                 break
             continue
         # The photo style's rule, cheapest test first: the object alone, then the forearm, then the surroundings
         # (drawn only for a view that passed the others).
-        if not visibility_ok(o.mask, h.mask, maps.visible, config.view, np.zeros_like(o.mask)):
+        if not visibility_ok(o.mask, h.mask, maps.visible, rule, np.zeros_like(o.mask)):
             continue
         from chord.data.photo_style import arm_occluders, occlusion
 
         arm_hides = occlusion(maps.depth, arm_occluders(scene.arm, view.T_cam_obj, len(scene.hand_vertices)),
                               view.T_cam_obj, view.K, res)
-        if not visibility_ok(o.mask, h.mask, maps.visible, config.view, arm_hides):
+        if not visibility_ok(o.mask, h.mask, maps.visible, rule, arm_hides):
             continue
         photo = _photo_view(config, scene, view, maps.depth, look_rng, arm_hides)
-        if visibility_ok(o.mask, h.mask, maps.visible, config.view, photo[2]):
+        if visibility_ok(o.mask, h.mask, maps.visible, rule, photo[2]):
             break
     else:
         raise RuntimeError(
             f"no view of {fmt.grasp_id(fmt.instance_id(category, index), g)} passed the visibility rule "
-            f"in {config.view.max_tries * VIEW_RESCUE} tries ({VIEW_RESCUE} x view.max_tries)"
+            f"in {config.view.max_tries * VIEW_RESCUE} tries ({VIEW_RESCUE} x view.max_tries, the last under the rescue "
+            f"rule: at least {rule.photo_min_hand_visible:.0%} of the hand visible)"
         )
     R, t = view.T_cam_obj[:3, :3], view.T_cam_obj[:3, 3]
     obj_cam, hand_cam = scene.obj_vertices @ R.T + t, scene.hand_vertices @ R.T + t

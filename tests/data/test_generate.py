@@ -265,14 +265,18 @@ def test_a_view_that_needs_more_draws_gets_them_and_views_found_early_are_unchan
     real, calls = gen.visibility_ok, []
 
     def refuse_first(n):
-        def rule(*args, **kwargs):
-            calls.append(1)
-            return len(calls) > n and real(*args, **kwargs)
+        def rule(obj_mask, hand_mask, visible, settings, *rest):
+            calls.append(settings.photo_min_hand_visible)
+            return len(calls) > n and real(obj_mask, hand_mask, visible, settings, *rest)
         return rule
 
-    monkeypatch.setattr(gen, "visibility_ok", refuse_first(tiny_config.view.max_tries + 2))
+    n = tiny_config.view.max_tries
+    monkeypatch.setattr(gen, "visibility_ok", refuse_first(n + 2))
     arrays, strings = gen.render_view(tiny_config, scene, "box", 0, 0, 0)  # past max_tries: drawing went on
-    assert strings["sample_id"] == "box-00000-g00-v00" and len(calls) > tiny_config.view.max_tries
+    assert strings["sample_id"] == "box-00000-g00-v00" and len(calls) > n
+    strict = tiny_config.view.photo_min_hand_visible
+    assert set(calls[:n]) == {strict} and set(calls[n:]) == {strict - gen.RESCUE_HAND_VISIBLE}  # then the rescue rule
     monkeypatch.setattr(gen, "visibility_ok", lambda *a, **k: False)
-    with pytest.raises(RuntimeError, match=rf"in {8 * tiny_config.view.max_tries} tries \(8 x view.max_tries\)"):
+    rescue = rf"in {8 * tiny_config.view.max_tries} tries \(8 x view.max_tries, the last under the rescue rule"
+    with pytest.raises(RuntimeError, match=rescue):
         gen.render_view(tiny_config, scene, "box", 0, 0, 0)
