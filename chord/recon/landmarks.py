@@ -254,17 +254,18 @@ def palm_frame(uv: np.ndarray, right: bool = True) -> tuple[np.ndarray, np.ndarr
 
 
 MEDIAPIPE_OFFSETS = np.array([
-    [-0.1928, -0.0418], [0.0292, 0.0854], [0.0295, -0.0908], [-0.0382, -0.0869], [-0.0450, 0.2337],
-    [0.1248, -0.0225], [0.1578, -0.0215], [0.0933, -0.0147], [0.0016, -0.0191], [0.0770, 0.0092],
-    [0.1178, 0.0294], [0.0702, 0.0140], [0.0049, 0.0241], [0.0543, 0.0092], [0.0885, 0.0379],
-    [0.1175, 0.0299], [0.0506, -0.0030], [0.0517, 0.0377], [0.0791, 0.0372], [0.0686, 0.0306],
-    [0.0110, 0.0067]])
+    [-0.1736, -0.0383], [0.0309, 0.0876], [0.0480, -0.0908], [0.0329, -0.1074], [0.0771, 0.0876],
+    [0.1200, -0.0219], [0.1414, -0.0300], [0.0898, -0.0287], [-0.0278, -0.0058], [0.0739, 0.0072],
+    [0.1153, 0.0373], [0.0724, 0.0230], [-0.0007, 0.0071], [0.0504, 0.0103], [0.0886, 0.0467],
+    [0.1174, 0.0245], [0.0420, -0.0298], [0.0484, 0.0389], [0.0808, 0.0356], [0.0702, 0.0217],
+    [0.0275, -0.0047]])
 """(21,2) where chord's keypoints (MANO's definitions) lie relative to MediaPipe's landmarks of the same
 hand, in :func:`palm_frame` units (along ``a``, along ``b``, as fractions of ``s``): the median over
 correctly labelled detections on renders, where both are known. MediaPipe's wrist landmark sits about
 a fifth of the wrist-to-knuckle length towards the fingers from MANO's wrist joint (the centre of the
 wrist), its fingertips short of the mesh's tip vertices. Calibrated by ``benchmarks/realism.py
---calibrate`` (docs/data_format.md, "How real the renders look") on training-split renders only."""
+--calibrate`` (docs/data_format.md, "How real the renders look") on training-split renders only: 1,162
+right-labelled finds in 1,500 images of the large set's train split."""
 
 
 def to_chord_keypoints(uv: np.ndarray, right: bool = True, offsets: np.ndarray = MEDIAPIPE_OFFSETS) -> np.ndarray:
