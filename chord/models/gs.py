@@ -121,6 +121,11 @@ class GSConfig(Config):
     clamp: float = setting(0.02, gt=0)
     """Clamp (m) of the clamped L1 loss (DeepSDF's delta); predictions are metres."""
 
+    @property
+    def reads_object_maps(self) -> bool:
+        """Whether G_S reads the object's depth and normal maps (its appearance stream, or the prior scale head)."""
+        return self.use_appearance or self.prior_scale
+
     def input_width(self) -> int:
         """The decoder's input width: the sum of the enabled streams' widths."""
         return (STREAM_WIDTHS["points"] * self.use_points + self.image_dim * self.use_image

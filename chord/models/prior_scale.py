@@ -3,8 +3,9 @@
 Why (measured, docs/chord.md "Surfaces"): on unseen instances of the large set, the category
 prior stretched by the best per-axis scale and shifted in its canonical frame is 0.09 of the
 unscaled prior's Chamfer distance (mug 47 -> 11 mm², box 344 -> 3): six numbers per object hold
-most of what the shape of an instance adds to its category. Learning six numbers from the image
-is what a CPU can train; the smooth, watertight, one-piece surface comes with the prior.
+most of what the shape of an instance adds to its category, and the smooth, watertight, one-piece
+surface comes with the prior. (Learned from scratch on 2,880 images this head read little more than
+one scale per category: docs/chord.md, "Surfaces".)
 
 :class:`PriorScaleHead` sees, at the networks' resolution, the image, the hand's and the prior's
 rendered depth and normal maps and the object's (G_N's) maps (15 channels; depths relative to the
@@ -23,15 +24,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from chord.models.features import DEPTH_SCALE
+from chord.models.gn import encode_depth
 
 INPUT_CHANNELS = 15
 """RGB (3), hand depth + normals (4), prior depth + normals (4), object depth + normals (4)."""
-
-
-def _relative_depth(depth: torch.Tensor, z_ref: torch.Tensor) -> torch.Tensor:
-    """(B,H,W) metres (0 empty) -> (B,1,H,W) ``(D - z_ref) / DEPTH_SCALE``, 0 where empty."""
-    return torch.where(depth > 0, (depth - z_ref[:, None, None]) / DEPTH_SCALE, torch.zeros_like(depth))[:, None]
 
 
 class PriorScaleHead(nn.Module):
@@ -65,8 +61,8 @@ class PriorScaleHead(nn.Module):
         """Images (B,3,H,W) in [0,1]; depth maps (B,H,W) m (0 empty); normal maps (B,3,H,W) camera frame;
         T_cam_prior (B,4,4); category_index (B,) long."""
         z_ref = T_cam_prior[:, 2, 3]
-        x = torch.cat([image, _relative_depth(hand_depth, z_ref), hand_normal, _relative_depth(prior_depth, z_ref),
-                       prior_normal, _relative_depth(obj_depth, z_ref), obj_normal], dim=1)
+        x = torch.cat([image, encode_depth(hand_depth, z_ref), hand_normal, encode_depth(prior_depth, z_ref),
+                       prior_normal, encode_depth(obj_depth, z_ref), obj_normal], dim=1)
         h = self.encoder(x)
         pooled = torch.cat([h.mean((2, 3)), h.amax((2, 3))], dim=1)
         onehot = F.one_hot(category_index, self.categories).to(pooled.dtype)

@@ -240,7 +240,7 @@ class Reconstructor:
         m, seconds = self.models, {}
         if estimate.category not in m.priors:
             raise ValueError(f"the weights know no {estimate.category!r} (they have {', '.join(m.categories)})")
-        if m.gn is None and (m.gs.config.use_appearance or m.gs.config.prior_scale) and estimate.obj_maps is None:
+        if m.gn is None and m.gs.config.reads_object_maps and estimate.obj_maps is None:
             raise ValueError("these weights have no G_N, and their G_S reads object depth and normal maps: give the "
                              "true maps (Estimate.obj_maps) or load a G_N")
         start = time.perf_counter()

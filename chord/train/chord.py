@@ -313,7 +313,7 @@ def train_stage(data: str | Path, out: str | Path, stage: StageExperiment, resum
                   seed=t.seed, categories=tuple(categories),
                   progress=progress)
     gn_path = None
-    if stage.stage == "gs" and d.object_maps == "gn" and (stage.gs.use_appearance or stage.gs.prior_scale):  # who reads them
+    if stage.stage == "gs" and d.object_maps == "gn" and stage.gs.reads_object_maps:
         gn_path = stage_checkpoint(Path(out).parent, "gn").resolve()
         common["gn"] = _trained_gn(Path(out).parent)
 
